@@ -1,0 +1,58 @@
+# vs_lightning — one entry point per job. `make help` lists them.
+SHELL := /bin/bash
+PYTHON_SYS ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip --disable-pip-version-check
+SAPIEN_VERSION := 3.0.3
+STAMP := $(VENV)/.installed
+VK_STAMP := $(VENV)/.vulkan-ok
+PYTEST_ARGS ?=
+
+.PHONY: help install test test-slow test-all lock clean-venv
+
+help:
+	@echo "make install    create $(VENV)/ with pinned deps + the package (editable); CPU Vulkan for SAPIEN"
+	@echo "make test       install if needed, then run the default (fast) test suite"
+	@echo "make test-slow  run the slow tests too"
+	@echo "make lock       regenerate requirements.lock from the current venv"
+
+install: $(STAMP) $(VK_STAMP)
+
+# The venv is rebuilt only when the lock or the project metadata change; otherwise `make install`
+# is a no-op that takes well under a second.
+$(STAMP): requirements.lock pyproject.toml
+	@test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
+	@echo "[install] pinned dependencies (requirements.lock) ..."
+	$(PIP) install -q -r requirements.lock "setuptools==84.2.1" "wheel==0.45.1"
+	@# sapien's wheel requires opencv-python (GUI build) which would shadow opencv-python-headless:
+	@# install sapien without its dependencies; its other requirements are in the lock / pyproject.
+	$(PIP) install -q --no-deps sapien==$(SAPIEN_VERSION)
+	$(PIP) install -q --no-deps --no-build-isolation -e .
+	@$(PY) -c "import importlib.metadata as m, sys; bad=[d for d in ('opencv-python','opencv-contrib-python') if any(x.metadata['Name']==d for x in m.distributions())]; sys.exit('[install] conflicting OpenCV builds installed: %s' % bad) if bad else None"
+	@touch $@
+	@echo "[install] done."
+
+# CPU rendering: SAPIEN needs a Vulkan device (Mesa >= 24 lavapipe on CPU-only machines).
+$(VK_STAMP): $(STAMP) scripts/ensure_vulkan.sh
+	@scripts/ensure_vulkan.sh $(PY)
+	@touch $@
+
+test: install
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+test-slow: install
+	$(PY) -m pytest -m slow $(PYTEST_ARGS)
+
+test-all: install
+	$(PY) -m pytest -m "slow or not slow" $(PYTEST_ARGS)
+
+lock:
+	@{ echo "# Exact, mutually compatible versions installed by \`make install\` (Python 3.11, x86_64)."; \
+	   echo "# Regenerate with \`make lock\` after changing dependencies in pyproject.toml."; \
+	   echo "# sapien==$(SAPIEN_VERSION) is installed separately with --no-deps (see Makefile / README: one cv2 only)."; \
+	   $(PIP) freeze --exclude-editable | grep -viE '^(sapien|vs.lightning)=='; } > requirements.lock.new
+	mv requirements.lock.new requirements.lock
+
+clean-venv:
+	rm -rf $(VENV)
