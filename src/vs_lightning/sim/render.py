@@ -72,6 +72,24 @@ def box_mesh(half_size: Sequence[float], texture_scale: float = 1.0):
             np.asarray(norms, np.float32), np.asarray(uvs, np.float32))
 
 
+_PIPELINE_ANCHOR = None
+
+
+def _keep_pipelines_alive(sapien) -> None:
+    """Keep one tiny scene alive for the life of the process.
+
+    SAPIEN releases its compiled render pipelines when the last scene is destroyed; on lavapipe
+    recompiling them costs ≈ 9 s, so without an anchor every new scene would pay it again.
+    """
+    global _PIPELINE_ANCHOR
+    if _PIPELINE_ANCHOR is None:
+        scene = sapien.Scene()
+        cam = scene.add_camera("anchor", 8, 8, 1.0, 0.01, 10.0)
+        scene.update_render()
+        cam.take_picture()
+        _PIPELINE_ANCHOR = (scene, cam)
+
+
 class Renderer:
     """A SAPIEN scene with one pinhole camera.
 
@@ -99,6 +117,7 @@ class Renderer:
                 f"SAPIEN could not create a renderer ({exc}). On a CPU-only machine install Mesa >= 24 "
                 "(lavapipe): run `make install` (it does this on Debian 12) or see scripts/ensure_vulkan.sh."
             ) from exc
+        _keep_pipelines_alive(sapien)
         self._cam = self.scene.add_camera("camera", camera.width, camera.height, camera.fovy,
                                           camera.near, camera.far)
         self._textures: dict[int, object] = {}

@@ -1,0 +1,406 @@
+"""Synthetic training-data renderer: procedural scenes → the exact 7-Scenes on-disk format.
+
+    python -m vs_lightning.data.render out_dir=data/synthetic num_scenes=48 seed=0
+
+Every option is a field of :class:`RenderConfig` (``key=value`` on the command line, or a YAML
+preset with ``preset=conf/render/default.yaml``). The output is a 7-Scenes tree::
+
+    OUT/train_scene_000/{TrainSplit.txt,TestSplit.txt,intrinsics.json}
+    OUT/train_scene_000/seq-01/frame-000000.{color.png,depth.png,pose.txt}
+    OUT/generator.json           settings, per-scene descriptions, timing
+    OUT/motion_stats.json        histogram of pair translation / rotation magnitudes (gap ≤ max_gap)
+    OUT/motion_histogram.png
+
+Separation from the evaluation scenes (VSSD, :mod:`vs_lightning.sim.vssd`): training scenes are
+built here, by their own layout generators (random rooms and yards of axis-aligned clutter),
+with textures drawn only from the ``TRAIN_DOMAIN`` seed space; VSSD scenes use hand-designed
+layouts and ``EVAL_DOMAIN`` textures. The two never share a layout, a mesh or a texture.
+
+Resumable: each scene is written to a temporary folder and renamed when complete, so a killed
+run keeps every finished scene and a rerun renders only what is missing.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vs_lightning.errors import VSLightningError
+
+SCENE_PREFIX = "train_scene_"
+
+
+@dataclass
+class RenderConfig:
+    """Settings of the training-data renderer (defaults: the embedded CPU dataset)."""
+
+    out_dir: str = "data/synthetic"
+    num_scenes: int = 48
+    train_sequences: int = 2  # per scene
+    test_sequences: int = 1  # per scene
+    frames_per_sequence: int = 60
+    test_frames_per_sequence: int = 30
+    width: int = 128
+    height: int = 96
+    fovy_deg: float = 60.0
+    #: mean camera speed along a trajectory (metres per frame) and rotational jitter amplitude;
+    #: with max_gap = 10 this puts pair motions over the servo benchmark's easy+medium tiers
+    speed_m_per_frame: float = 0.02
+    jitter_deg: float = 8.0
+    max_gap: int = 10  # used for the motion statistics (the loader has its own setting)
+    outdoor_fraction: float = 0.3
+    texture_size: int = 256
+    seed: int = 0
+    workers: int = 2
+    overwrite: bool = False
+
+
+# ----------------------------------------------------------------------------- scenes
+
+
+def build_training_scene(renderer, index: int, seed: int, outdoor: bool):
+    """Populate ``renderer`` with training scene ``index`` (a room or a yard); returns SceneInfo."""
+    from vs_lightning.sim.builders import (SceneInfo, TextureSource, add_random_lights, add_room,
+                                           box_top_and_faces, obstacle_box, yaw_matrix)
+    from vs_lightning.sim.render import Material
+    from vs_lightning.sim.textures import TRAIN_DOMAIN
+
+    rng = np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index]))
+    tex = TextureSource(TRAIN_DOMAIN, seed * 100_000 + index)
+    targets, obstacles = [], []
+    weak = rng.random() < 0.25  # some weakly textured scenes
+    weights = None if not weak else [1 if f != "plain" else 6 for f in __import__(
+        "vs_lightning.sim.textures", fromlist=["FAMILIES"]).FAMILIES]
+    from vs_lightning.sim.textures import FAMILIES
+
+    if not outdoor:
+        size = np.array([rng.uniform(4.0, 8.0), rng.uniform(4.0, 8.0), rng.uniform(2.6, 3.6)])
+        walls = [tex.material(rng, FAMILIES, weights) for _ in range(4)]
+        add_room(renderer, size, walls, tex.material(rng, FAMILIES, weights), tex.material(rng, FAMILIES, weights))
+        n = int(rng.integers(6, 16))
+        for _ in range(n):
+            half = rng.uniform([0.1, 0.1, 0.1], [0.6, 0.6, 0.6])
+            if rng.random() < 0.2:  # tall shelf-like
+                half[2] = rng.uniform(0.6, 1.1)
+            c = np.array([rng.uniform(half.max() + 0.2, size[0] - half.max() - 0.2),
+                          rng.uniform(half.max() + 0.2, size[1] - half.max() - 0.2), half[2]])
+            if rng.random() < 0.2:  # stacked on the floor of a wall? float against a wall at height
+                c[2] = rng.uniform(0.8, 2.0)
+            yaw = float(rng.uniform(-np.pi, np.pi))
+            renderer.add_box(c, half, yaw_matrix(yaw), tex.material(rng, FAMILIES, weights))
+            targets.append(box_top_and_faces(c, half, yaw))
+            obstacles.append(obstacle_box(c, half))
+        # wall points
+        for _ in range(12):
+            wall = rng.integers(4)
+            p = np.array([rng.uniform(0.3, size[0] - 0.3), rng.uniform(0.3, size[1] - 0.3), rng.uniform(0.3, 2.2)])
+            p[wall // 2] = 0.0 if wall % 2 == 0 else size[wall // 2]
+            targets.append(p[None])
+        lo, hi = np.array([0.5, 0.5, 0.9]), size - np.array([0.5, 0.5, 0.4])
+        lights = add_random_lights(renderer, rng, np.array([0.3, 0.3, 1.5]), size - 0.3, indoor=True,
+                                   uneven=float(rng.uniform(0, 1)))
+        scene_min, scene_max = np.zeros(3), size
+    else:
+        half_extent = rng.uniform(8.0, 14.0)
+        ground = tex.material(rng, FAMILIES, weights, scale_range=(0.8, 3.0))
+        renderer.add_box((0, 0, -0.05), (half_extent, half_extent, 0.05), material=ground)
+        n = int(rng.integers(8, 20))
+        for _ in range(n):
+            half = rng.uniform([0.4, 0.4, 0.5], [2.5, 2.5, 3.0])
+            ang, rad = rng.uniform(-np.pi, np.pi), rng.uniform(3.5, half_extent - 2.5)
+            c = np.array([rad * np.cos(ang), rad * np.sin(ang), half[2]])
+            yaw = float(rng.uniform(-np.pi, np.pi))
+            renderer.add_box(c, half, yaw_matrix(yaw), tex.material(rng, FAMILIES, weights, (0.5, 2.5)))
+            targets.append(box_top_and_faces(c, half, yaw))
+            obstacles.append(obstacle_box(c, half))
+        for _ in range(int(rng.integers(3, 8))):  # small ground clutter near the camera region
+            half = rng.uniform(0.1, 0.4, 3)
+            c = np.array([*rng.uniform(-3.0, 3.0, 2), half[2]])
+            renderer.add_box(c, half, yaw_matrix(float(rng.uniform(-np.pi, np.pi))), tex.material(rng))
+            targets.append(c[None] + [[0, 0, half[2]]])
+            obstacles.append(obstacle_box(c, half))
+        lo, hi = np.array([-3.0, -3.0, 0.9]), np.array([3.0, 3.0, 2.5])
+        lights = add_random_lights(renderer, rng, np.array([-6, -6, 2.0]), np.array([6, 6, 6.0]), indoor=False,
+                                   uneven=float(rng.uniform(0, 0.6)))
+        scene_min, scene_max = np.array([-half_extent, -half_extent, 0]), np.array([half_extent, half_extent, 10])
+    info = SceneInfo(name=f"{SCENE_PREFIX}{index:03d}", camera_min=lo, camera_max=hi,
+                     targets=np.concatenate(targets, axis=0), scene_min=scene_min, scene_max=scene_max,
+                     distance_range=(0.8, 4.0), obstacles=np.asarray(obstacles).reshape(-1, 2, 3),
+                     meta={"kind": "yard" if outdoor else "room", "weak_texture": bool(weak), "lights": lights})
+    return info
+
+
+# ----------------------------------------------------------------------------- trajectories
+
+
+def handheld_trajectory(info, rng: np.random.Generator, n_frames: int, speed: float, jitter_deg: float,
+                        knot_every: int = 12, tries: int = 50) -> np.ndarray:
+    """Like :func:`_trajectory_once`, retried until no camera position lies inside an obstacle."""
+    for _ in range(tries):
+        poses = _trajectory_once(info, rng, n_frames, speed, jitter_deg, knot_every)
+        if not info.inside_obstacle(poses[:, :3, 3]).any():
+            return poses
+    return poses  # a very cluttered scene: keep the last try rather than fail the dataset
+
+
+def _trajectory_once(info, rng: np.random.Generator, n_frames: int, speed: float, jitter_deg: float,
+                     knot_every: int = 12) -> np.ndarray:
+    """Smooth handheld-like camera poses ``T_w_c`` (n, 4, 4) that keep looking at scene content.
+
+    Camera positions and look-at points are cubic splines through random-walk knots (one
+    every ``knot_every`` frames, steps sized for ``speed`` metres/frame), clipped to the
+    camera box; a smooth random roll/pitch/yaw jitter of amplitude ``jitter_deg`` decouples
+    rotation from translation (servo episodes rotate and translate independently).
+    """
+    from scipy.interpolate import CubicSpline
+
+    from vs_lightning.geometry import euler_to_matrix
+    from vs_lightning.sim.camera import look_at
+
+    lo, hi = info.camera_min, info.camera_max
+    k = max(2, n_frames // knot_every + 2)
+    dmin, dmax = info.distance_range
+    # start: a camera position that sees a target at a good distance
+    for _ in range(200):
+        p = rng.uniform(lo, hi)
+        d = np.linalg.norm(info.targets - p, axis=1)
+        ok = np.nonzero((d > dmin) & (d < dmax))[0]
+        if len(ok) and not info.inside_obstacle(p[None])[0]:
+            break
+    else:  # pragma: no cover - generators guarantee reachable targets
+        raise VSLightningError(f"{info.name}: no target within {info.distance_range} m of the camera box")
+    t = info.targets[rng.choice(ok)]
+    P, Tg = [p], [t]
+    step = speed * knot_every
+    for _ in range(k - 1):
+        p = np.clip(p + rng.normal(size=3) * step / np.sqrt(3) * rng.uniform(0.5, 1.5), lo, hi)
+        d = np.linalg.norm(info.targets - p, axis=1)
+        good = (d > dmin) & (d < dmax)
+        if rng.random() < 0.3 and good.any():  # switch attention to another nearby target
+            near = np.nonzero(good)[0]
+            cand = info.targets[near]
+            t_new = cand[np.argmin(np.linalg.norm(cand - t, axis=1) + rng.uniform(0, 1.0, len(cand)))]
+            t = 0.5 * t + 0.5 * t_new
+        else:
+            t = t + rng.normal(size=3) * 0.1
+        P.append(p)
+        Tg.append(t)
+    knots = np.linspace(0, n_frames - 1, k)
+    frames = np.arange(n_frames)
+    pos = CubicSpline(knots, np.asarray(P), bc_type="natural")(frames)
+    pos = np.clip(pos, lo, hi)
+    tgt = CubicSpline(knots, np.asarray(Tg), bc_type="natural")(frames)
+    jit = CubicSpline(knots, rng.normal(size=(k, 3)) * np.radians(jitter_deg) / 2, bc_type="natural")(frames)
+    poses = np.empty((n_frames, 4, 4))
+    for i in range(n_frames):
+        T = look_at(pos[i], tgt[i])
+        T[:3, :3] = T[:3, :3] @ euler_to_matrix(jit[i], "xyz")
+        poses[i] = T
+    return poses
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def _render_scene(args) -> dict:
+    cfg_dict, index = args
+    cfg = RenderConfig(**cfg_dict)
+    from vs_lightning.data.seven_scenes import (Intrinsics, sequence_dir_name, write_color, write_depth,
+                                                write_intrinsics, write_pose, write_split)
+    from vs_lightning.sim.camera import PinholeCamera
+    from vs_lightning.sim.render import Renderer
+
+    out = Path(cfg.out_dir)
+    name = f"{SCENE_PREFIX}{index:03d}"
+    final = out / name
+    if final.is_dir():
+        return json.loads((final / "scene.json").read_text())
+    tmp = out / f".tmp-{name}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    t0 = time.time()
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 7]))
+    outdoor = bool(rng.random() < cfg.outdoor_fraction)
+    cam = PinholeCamera(cfg.width, cfg.height, cfg.fovy_deg, near=0.05, far=60.0)
+    sky = tuple(rng.uniform([0.4, 0.5, 0.6], [0.7, 0.8, 1.0])) if outdoor else None
+    renderer = Renderer(cam, background=sky)
+    info = build_training_scene(renderer, index, cfg.seed, outdoor)
+    n_seq = cfg.train_sequences + cfg.test_sequences
+    for s in range(1, n_seq + 1):
+        n = cfg.frames_per_sequence if s <= cfg.train_sequences else cfg.test_frames_per_sequence
+        poses = handheld_trajectory(info, rng, n, cfg.speed_m_per_frame, cfg.jitter_deg)
+        seq = tmp / sequence_dir_name(s)
+        seq.mkdir()
+        for i, T in enumerate(poses):
+            rgb, depth = renderer.render(T)
+            stem = seq / f"frame-{i:06d}"
+            write_color(f"{stem}.color.png", rgb)
+            write_depth(f"{stem}.depth.png", depth)
+            write_pose(f"{stem}.pose.txt", T)
+    write_split(tmp / "TrainSplit.txt", range(1, cfg.train_sequences + 1))
+    write_split(tmp / "TestSplit.txt", range(cfg.train_sequences + 1, n_seq + 1))
+    K = cam.K
+    write_intrinsics(tmp, Intrinsics(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
+                                     width=cfg.width, height=cfg.height))
+    desc = {"name": name, **info.meta, "objects": renderer.n_objects, "seconds": round(time.time() - t0, 2)}
+    (tmp / "scene.json").write_text(json.dumps(desc, indent=2))
+    os.replace(tmp, final)
+    return desc
+
+
+def pair_motion_stats(root: Path, max_gap: int, bins: int = 20) -> dict:
+    """Histogram of translation (cm) / rotation (deg) magnitudes of all pairs with gap ≤ max_gap."""
+    from vs_lightning.data.seven_scenes import read_pose
+    from vs_lightning.geometry import relative_pose, rotation_angle
+
+    trans, rot = [], []
+    for seq in sorted(root.glob(f"{SCENE_PREFIX}*/seq-*")):
+        poses = np.stack([read_pose(p) for p in sorted(seq.glob("frame-*.pose.txt"))])
+        for g in range(1, max_gap + 1):
+            T = relative_pose(poses[:-g], poses[g:])
+            trans.append(np.linalg.norm(T[:, :3, 3], axis=1) * 100)
+            rot.append(np.degrees(rotation_angle(T[:, :3, :3])))
+    trans, rot = np.concatenate(trans), np.concatenate(rot)
+    th, te = np.histogram(trans, bins=bins, range=(0, 40))
+    rh, re = np.histogram(rot, bins=bins, range=(0, 30))
+    pct = lambda a, q: float(np.percentile(a, q))  # noqa: E731
+    return {
+        "pairs_one_direction": int(len(trans)),
+        "translation_cm": {"median": pct(trans, 50), "p90": pct(trans, 90), "max": float(trans.max()),
+                           "hist": th.tolist(), "edges": te.tolist()},
+        "rotation_deg": {"median": pct(rot, 50), "p90": pct(rot, 90), "max": float(rot.max()),
+                         "hist": rh.tolist(), "edges": re.tolist()},
+        "coverage": {
+            "easy (2-10 cm & 1-5 deg)": float(np.mean((trans >= 2) & (trans <= 10) & (rot >= 1) & (rot <= 5))),
+            "medium (10-20 cm & 5-15 deg)": float(np.mean((trans >= 10) & (trans <= 20) & (rot >= 5) & (rot <= 15))),
+            "translation >= 10 cm": float(np.mean(trans >= 10)),
+            "rotation >= 5 deg": float(np.mean(rot >= 5)),
+        },
+        "_arrays": (trans, rot),
+    }
+
+
+def _plot_motion(stats: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    trans, rot = stats["_arrays"]
+    fig, ax = plt.subplots(1, 3, figsize=(12, 3.2))
+    ax[0].hist(trans, bins=40, range=(0, 40), color="tab:blue")
+    ax[0].set_xlabel("pair translation (cm)")
+    ax[1].hist(rot, bins=40, range=(0, 30), color="tab:orange")
+    ax[1].set_xlabel("pair rotation (deg)")
+    ax[2].hist2d(trans, rot, bins=40, range=[[0, 40], [0, 30]], cmap="viridis")
+    for (x0, x1, y0, y1, c) in ((2, 10, 1, 5, "w"), (10, 20, 5, 15, "r")):
+        ax[2].add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec=c, lw=1.5))
+    ax[2].set_xlabel("translation (cm)")
+    ax[2].set_ylabel("rotation (deg)")
+    ax[2].set_title("easy (white) / medium (red) tiers", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
+    """Render the synthetic dataset described by ``cfg``; returns the generator summary."""
+    from tqdm import tqdm
+
+    out = Path(cfg.out_dir)
+    if cfg.num_scenes < 1 or cfg.frames_per_sequence < 2 or cfg.train_sequences < 1:
+        raise VSLightningError(f"render: need num_scenes >= 1, frames_per_sequence >= 2, train_sequences >= 1; got "
+                               f"{cfg.num_scenes}, {cfg.frames_per_sequence}, {cfg.train_sequences}")
+    settings_path = out / "generator.json"
+    settings = {k: v for k, v in asdict(cfg).items() if k not in ("out_dir", "workers", "overwrite")}
+    if out.exists() and any(out.iterdir()):
+        old = json.loads(settings_path.read_text()).get("settings") if settings_path.is_file() else None
+        if old is not None and old != settings and not cfg.overwrite:
+            raise VSLightningError(
+                f"{out} holds a dataset rendered with other settings ({settings_path}); pass overwrite=true "
+                "to replace it or choose another out_dir")
+        if cfg.overwrite and old != settings:
+            for d in out.glob(f"{SCENE_PREFIX}*"):
+                shutil.rmtree(d)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    jobs = [(asdict(cfg), i) for i in range(cfg.num_scenes)]
+    descs = []
+    workers = max(1, min(cfg.workers, cfg.num_scenes))
+    bar = tqdm(total=cfg.num_scenes, desc="render scenes", unit="scene", disable=not progress)
+    if workers == 1:
+        for job in jobs:
+            descs.append(_render_scene(job))
+            bar.update()
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for d in pool.imap(_render_scene, jobs):
+                descs.append(d)
+                bar.update()
+    bar.close()
+    stats = pair_motion_stats(out, cfg.max_gap)
+    _plot_motion(stats, out / "motion_histogram.png")
+    stats.pop("_arrays")
+    (out / "motion_stats.json").write_text(json.dumps(stats, indent=2))
+    n_frames = cfg.num_scenes * (cfg.train_sequences * cfg.frames_per_sequence
+                                 + cfg.test_sequences * cfg.test_frames_per_sequence)
+    summary = {"settings": settings, "scenes": descs, "frames": n_frames,
+               "seconds": round(time.time() - t0, 1),
+               "bytes": sum(f.stat().st_size for f in out.rglob("*") if f.is_file())}
+    settings_path.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def load_config(argv: list[str]) -> RenderConfig:
+    """``key=value`` overrides (and optional ``preset=FILE.yaml``) on top of :class:`RenderConfig`."""
+    from omegaconf import OmegaConf
+
+    base = OmegaConf.structured(RenderConfig)
+    cli = OmegaConf.from_dotlist(argv)
+    preset = cli.pop("preset", None)
+    layers = [base]
+    if preset is not None:
+        if not Path(preset).is_file():
+            raise VSLightningError(f"render preset not found: {preset}")
+        layers.append(OmegaConf.load(preset))
+    layers.append(cli)
+    try:
+        merged = OmegaConf.merge(*layers)
+    except Exception as exc:  # unknown key or wrong type
+        raise VSLightningError(f"render: bad setting ({exc}); known settings: {list(asdict(RenderConfig()))}") from None
+    return RenderConfig(**OmegaConf.to_container(merged))
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in ("-h", "--help"):
+        print(__doc__)
+        print("settings (key=value):")
+        for k, v in asdict(RenderConfig()).items():
+            print(f"  {k}={v}")
+        return 0
+    try:
+        cfg = load_config(argv)
+        summary = render_dataset(cfg)
+    except VSLightningError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    stats = json.loads((Path(cfg.out_dir) / "motion_stats.json").read_text())
+    print(f"wrote {summary['frames']} frames of {cfg.num_scenes} scenes to {cfg.out_dir} "
+          f"({summary['bytes'] / 1e6:.1f} MB) in {summary['seconds']} s")
+    print(f"pair motion (gap <= {cfg.max_gap}): translation median {stats['translation_cm']['median']:.1f} cm, "
+          f"p90 {stats['translation_cm']['p90']:.1f} cm; rotation median {stats['rotation_deg']['median']:.1f} deg, "
+          f"p90 {stats['rotation_deg']['p90']:.1f} deg")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""The synthetic renderer writes the real 7-Scenes format, loadable by the same code path."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from vs_lightning.data.render import RenderConfig, load_config, main, render_dataset
+from vs_lightning.errors import VSLightningError
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synthetic")
+    cfg = RenderConfig(out_dir=str(out), num_scenes=2, train_sequences=1, test_sequences=1,
+                       frames_per_sequence=20, test_frames_per_sequence=8, width=64, height=48, workers=1)
+    summary = render_dataset(cfg, progress=False)
+    return out, cfg, summary
+
+
+def test_layout_is_seven_scenes(tiny_dataset):
+    out, cfg, summary = tiny_dataset
+    from vs_lightning.data.seven_scenes import read_color, read_depth, read_depth_raw, read_pose, read_split
+
+    scene = out / "train_scene_000"
+    assert read_split(scene / "TrainSplit.txt") == [1]
+    assert read_split(scene / "TestSplit.txt") == [2]
+    frames = sorted((scene / "seq-01").glob("frame-*.color.png"))
+    assert len(frames) == 20
+    rgb = read_color(frames[0])
+    assert rgb.shape == (48, 64, 3) and rgb.dtype == np.uint8
+    raw = read_depth_raw(str(frames[0]).replace("color", "depth"))
+    assert raw.dtype == np.uint16
+    d = read_depth(str(frames[0]).replace("color", "depth"))
+    assert np.median(d[d > 0]) > 0.3  # metres, inside a room / yard
+    T = read_pose(str(frames[0]).replace("color.png", "pose.txt"))
+    np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-6)
+    intr = json.loads((scene / "intrinsics.json").read_text())
+    assert intr["width"] == 64 and intr["height"] == 48
+    assert summary["frames"] == 2 * (20 + 8)
+    stats = json.loads((out / "motion_stats.json").read_text())
+    assert stats["translation_cm"]["median"] > 0.5
+    assert (out / "motion_histogram.png").stat().st_size > 1000
+
+
+def test_loads_through_pairs_and_datamodule(tiny_dataset):
+    out, _, _ = tiny_dataset
+    from vs_lightning.data.datamodule import PairDataModule
+    from vs_lightning.data.seven_scenes import SevenScenesPairs
+
+    ds = SevenScenesPairs(out, "all", split="train", max_gap=5, image_size=(48, 64))
+    assert len(ds) == 2 * 2 * sum(20 - g for g in range(1, 6))
+    item = ds[0]
+    assert item["current"].shape == (3, 48, 64) and item["pose"].shape == (7,)
+    dm = PairDataModule(out, scenes="all", max_gap=5, image_size=(48, 64), batch_size=4, num_workers=0)
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    assert batch["current"].shape == (4, 3, 48, 64)
+    assert batch["T_c_cs"].shape == (4, 4, 4)
+    val = next(iter(dm.val_dataloader()))
+    assert val["desired"].shape[1:] == (3, 48, 64)
+
+
+def test_deterministic_and_resumable(tiny_dataset, tmp_path):
+    out, cfg, _ = tiny_dataset
+    # A second call with the same settings renders nothing new (scenes are complete).
+    before = (out / "train_scene_001" / "seq-01" / "frame-000003.color.png").read_bytes()
+    render_dataset(cfg, progress=False)
+    assert (out / "train_scene_001" / "seq-01" / "frame-000003.color.png").read_bytes() == before
+    # Same seed, other folder: identical poses and images.
+    cfg2 = RenderConfig(**{**cfg.__dict__, "out_dir": str(tmp_path / "again"), "num_scenes": 1})
+    render_dataset(cfg2, progress=False)
+    a = (out / "train_scene_000" / "seq-01" / "frame-000005.pose.txt").read_text()
+    b = (tmp_path / "again" / "train_scene_000" / "seq-01" / "frame-000005.pose.txt").read_text()
+    assert a == b
+
+
+def test_bad_settings(tiny_dataset, capsys):
+    out, cfg, _ = tiny_dataset
+    with pytest.raises(VSLightningError, match="other settings"):
+        render_dataset(RenderConfig(**{**cfg.__dict__, "seed": 99}), progress=False)
+    with pytest.raises(VSLightningError, match="bad setting"):
+        load_config(["no_such_key=3"])
+    assert main(["num_scenes=0", f"out_dir={out}_x"]) == 2
+    assert "error:" in capsys.readouterr().err
