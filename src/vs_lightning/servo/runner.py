@@ -1,0 +1,193 @@
+"""The servo loop: render → estimate → control → move, until the controller stops or 200 iterations.
+
+Outcome against ground truth (DESIGN.md): **success** when the final translation error is below
+10 % of the desired camera's distance to the scene point at its image centre and the rotation
+error below 10°; **precise** when below 1 cm and 1°. Leaving the scene bounds, a non-finite
+command or an exception inside the controller end the episode as failed, with its reason.
+"""
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vs_lightning.geometry import relative_pose, rotation_angle
+from vs_lightning.servo.controllers import (NEEDS_DEPTH, NEEDS_GROUND_TRUTH, NEEDS_INTRINSICS, Controller,
+                                            Observation)
+
+SUCCESS_FRACTION = 0.10
+SUCCESS_ROT_DEG = 10.0
+PRECISE_T_M = 0.01
+PRECISE_ROT_DEG = 1.0
+
+
+@dataclass
+class EpisodeResult:
+    """Per-episode outcome and per-iteration traces (traces are numpy arrays, one row per iteration)."""
+
+    key: str
+    scene: str
+    controller: str
+    index: int
+    tier: str
+    seed: int
+    iterations: int
+    initial_translation_mm: float
+    initial_rotation_deg: float
+    final_translation_mm: float
+    final_rotation_deg: float
+    desired_distance_m: float
+    success: bool
+    precise: bool
+    converged: bool
+    failure: str
+    ms_render: float
+    ms_estimate: float
+    ms_control: float
+    final_delta: list = field(default_factory=list)  # [tx, ty, tz (mm), rx, ry, rz (deg)] of T_cs_c
+    traces: dict = field(default_factory=dict)
+    images: dict = field(default_factory=dict)
+
+    def row(self) -> dict:
+        """Flat dict for episodes.csv."""
+        skip = {"traces", "images", "final_delta"}
+        out = {k: v for k, v in self.__dict__.items() if k not in skip}
+        for name, v in zip(("tx_mm", "ty_mm", "tz_mm", "rx_deg", "ry_deg", "rz_deg"), self.final_delta):
+            out[f"final_{name}"] = v
+        return out
+
+
+def pose_error(T_w_c: np.ndarray, T_w_cs: np.ndarray) -> tuple[float, float]:
+    """(translation error in m, rotation error in deg) between the current and desired pose."""
+    T = relative_pose(T_w_c, T_w_cs)
+    return float(np.linalg.norm(T[:3, 3])), float(np.degrees(rotation_angle(T[:3, :3])))
+
+
+def _delta(T_w_c, T_w_cs) -> list:
+    """Current camera in the desired frame as [t (mm), extrinsic xyz Euler (deg)] (the paper's Δr)."""
+    from scipy.spatial.transform import Rotation
+
+    T = relative_pose(T_w_cs, T_w_c)
+    e = Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True)
+    return [*(1000 * T[:3, 3]).tolist(), *e.tolist()]
+
+
+def _gray(rgb: np.ndarray) -> np.ndarray:
+    return rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+
+
+def run_episode(renderer, info, episode, controller: Controller, robot, max_iterations: int = 200,
+                record_images: bool = True) -> EpisodeResult:
+    """Servo ``controller`` from ``episode.T_w_c0`` towards ``episode.T_w_cs`` in a built scene."""
+    needs = controller.needs
+    K = renderer.K
+
+    def observe(T_w_c):
+        t0 = time.perf_counter()
+        rgb, depth = renderer.render(T_w_c)
+        dt = time.perf_counter() - t0
+        return Observation(rgb=rgb, depth=depth if NEEDS_DEPTH in needs else None,
+                           K=K if NEEDS_INTRINSICS in needs else None,
+                           T_w_c=T_w_c if NEEDS_GROUND_TRUTH in needs else None), dt
+
+    desired, _ = observe(episode.T_w_cs)
+    T = episode.T_w_c0.copy()
+    t0_err, r0_err = pose_error(T, episode.T_w_cs)
+    traces = {k: [] for k in ("twist", "t_err_mm", "r_err_deg", "photometric", "position")}
+    times = np.zeros(3)
+    failure, converged, it = "", False, 0
+    gray_des = _gray(desired.rgb)
+    first_rgb = None
+    current = None
+    try:
+        controller.reset(desired)
+        while it < max_iterations:
+            current, t_render = observe(T)
+            if first_rgb is None:
+                first_rgb = current.rgb
+            e_t, e_r = pose_error(T, episode.T_w_cs)
+            traces["t_err_mm"].append(1000 * e_t)
+            traces["r_err_deg"].append(e_r)
+            traces["photometric"].append(float(np.mean((_gray(current.rgb) - gray_des) ** 2)))
+            traces["position"].append(T[:3, 3].copy())
+            t1 = time.perf_counter()
+            est = controller.estimate(current)
+            t2 = time.perf_counter()
+            out = controller.control(est)
+            t3 = time.perf_counter()
+            times += (t_render, t2 - t1, t3 - t2)
+            it += 1
+            twist = np.asarray(out.twist, dtype=np.float64)
+            traces["twist"].append(twist.copy())
+            if twist.shape != (6,) or not np.all(np.isfinite(twist)):
+                failure = "non-finite command"
+                break
+            if out.converged:
+                converged = True
+                break
+            T = robot.step(T, twist)
+            if np.any(T[:3, 3] < info.scene_min) or np.any(T[:3, 3] > info.scene_max):
+                failure = "left the scene bounds"
+                break
+        else:
+            failure = "" if False else "max iterations"
+    except Exception as exc:  # one episode's failure must not stop the benchmark
+        failure = f"controller error: {type(exc).__name__}: {exc}"
+        traceback.print_exc()
+    final_rgb, _ = renderer.render(T)
+    e_t, e_r = pose_error(T, episode.T_w_cs)
+    success = (not failure.startswith(("non-finite", "left", "controller error"))
+               and e_t < SUCCESS_FRACTION * episode.desired_distance and e_r < SUCCESS_ROT_DEG)
+    precise = success and e_t < PRECISE_T_M and e_r < PRECISE_ROT_DEG
+    if failure == "max iterations" and success:
+        failure = ""  # reached the goal but the stop test never fired: not a failure of outcome
+    elif failure == "max iterations":
+        failure = "did not converge in max iterations"
+    elif not failure and not success:
+        failure = "stopped away from the goal"
+    n = max(it, 1)
+    result = EpisodeResult(
+        key=episode.key, scene=episode.scene, controller=controller.name, index=episode.index, tier=episode.tier,
+        seed=episode.seed, iterations=it, initial_translation_mm=1000 * t0_err, initial_rotation_deg=r0_err,
+        final_translation_mm=1000 * e_t, final_rotation_deg=e_r, desired_distance_m=episode.desired_distance,
+        success=bool(success), precise=bool(precise), converged=converged, failure=failure,
+        ms_render=1000 * times[0] / n, ms_estimate=1000 * times[1] / n, ms_control=1000 * times[2] / n,
+        final_delta=_delta(T, episode.T_w_cs),
+        traces={k: np.asarray(v) for k, v in traces.items()},
+    )
+    if record_images:
+        result.images = {"initial": first_rgb if first_rgb is not None else final_rgb, "desired": desired.rgb,
+                         "final": final_rgb}
+    return result
+
+
+def summarize(results: list, startup_s: float | None = None) -> dict:
+    """Aggregate metrics over episode results (dicts from episodes.csv or EpisodeResult rows)."""
+    rows = [r.row() if hasattr(r, "row") else r for r in results]
+    if not rows:
+        return {"episodes": 0}
+    f = lambda k: np.asarray([float(r[k]) for r in rows])  # noqa: E731
+    b = lambda k: np.asarray([str(r[k]).lower() in ("true", "1") for r in rows])  # noqa: E731
+    out = {
+        "episodes": len(rows),
+        "success_rate": float(b("success").mean()),
+        "precise_rate": float(b("precise").mean()),
+        "median_translation_error_mm": float(np.median(f("final_translation_mm"))),
+        "median_rotation_error_deg": float(np.median(f("final_rotation_deg"))),
+        "mean_iterations": float(f("iterations").mean()),
+        "ms_per_iteration": {
+            "render": float(np.mean(f("ms_render"))),
+            "estimate": float(np.mean(f("ms_estimate"))),
+            "control": float(np.mean(f("ms_control"))),
+        },
+        "failures": {},
+    }
+    out["ms_per_iteration"]["total"] = float(sum(out["ms_per_iteration"].values()))
+    for r in rows:
+        if r["failure"]:
+            out["failures"][r["failure"]] = out["failures"].get(r["failure"], 0) + 1
+    if startup_s is not None:
+        out["startup_s"] = float(startup_s)
+    return out
