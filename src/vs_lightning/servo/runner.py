@@ -79,7 +79,7 @@ def _gray(rgb: np.ndarray) -> np.ndarray:
 
 
 def run_episode(renderer, info, episode, controller: Controller, robot, max_iterations: int = 200,
-                record_images: bool = True) -> EpisodeResult:
+                record_images: bool = True, record_frames: bool = False) -> EpisodeResult:
     """Servo ``controller`` from ``episode.T_w_c0`` towards ``episode.T_w_cs`` in a built scene."""
     needs = controller.needs
     K = renderer.K
@@ -101,12 +101,15 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
     gray_des = _gray(desired.rgb)
     first_rgb = None
     current = None
+    frames: list = []
     try:
         controller.reset(desired)
         while it < max_iterations:
             current, t_render = observe(T)
             if first_rgb is None:
                 first_rgb = current.rgb
+            if record_frames:
+                frames.append(current.rgb)
             e_t, e_r = pose_error(T, episode.T_w_cs)
             traces["t_err_mm"].append(1000 * e_t)
             traces["r_err_deg"].append(e_r)
@@ -132,7 +135,7 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
                 failure = "left the scene bounds"
                 break
         else:
-            failure = "" if False else "max iterations"
+            failure = "max iterations"
     except Exception as exc:  # one episode's failure must not stop the benchmark
         failure = f"controller error: {type(exc).__name__}: {exc}"
         traceback.print_exc()
@@ -160,6 +163,8 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
     if record_images:
         result.images = {"initial": first_rgb if first_rgb is not None else final_rgb, "desired": desired.rgb,
                          "final": final_rgb}
+    if record_frames:
+        result.images["frames"] = frames + [final_rgb]
     return result
 
 

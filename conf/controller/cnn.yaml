@@ -1,0 +1,11 @@
+# The paper's controller: PBVS driven by the network's T_c_cs (images only).
+_target_: vs_lightning.servo.controllers.CNNController
+name: cnn
+ckpt: ${paths.root_dir}/outputs/train/checkpoints/best.ckpt   # the checkpoint `dvc repro` trains
+gain: 0.25
+device: cpu
+stop_translation_m: 0.004
+stop_rotation_deg: 0.3
+stop_patience: 3
+max_step_m: 0.05
+max_step_deg: 5.0

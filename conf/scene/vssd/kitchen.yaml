@@ -1,0 +1,3 @@
+# VSSD evaluation scene 'kitchen' (held out from training: see src/vs_lightning/sim/vssd.py)
+kind: vssd
+name: kitchen
