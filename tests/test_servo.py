@@ -1,0 +1,154 @@
+"""Closed-loop servoing in the VSSD scenes: PBVS properties with the oracle, robots, the CLI."""
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vs_lightning.servo.controllers import OracleController
+from vs_lightning.servo.episodes import TIERS, make_episodes, paper_house_episode
+from vs_lightning.servo.robots import FreeFlyer, Quadrotor
+from vs_lightning.servo.runner import run_episode, summarize
+from vs_lightning.sim.camera import PinholeCamera
+from vs_lightning.sim.render import Renderer
+from vs_lightning.sim.vssd import BACKGROUND, SCENES, build_vssd_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    out = {}
+    for name in SCENES:
+        r = Renderer(PinholeCamera(96, 72, 60.0, 0.02, 80.0), background=BACKGROUND.get(name))
+        out[name] = (r, build_vssd_scene(name, r))
+    return out
+
+
+@pytest.mark.parametrize("tier", ["easy", "medium"])
+def test_oracle_precise_everywhere(scenes, tier):
+    for name, (r, info) in scenes.items():
+        eps = make_episodes(info, r, tier, 3, seed=0)
+        for ep in eps:
+            t_lo, t_hi = TIERS[tier][0]
+            d0 = np.linalg.norm((np.linalg.inv(ep.T_w_cs) @ ep.T_w_c0)[:3, 3])
+            assert t_lo - 1e-9 <= d0 <= t_hi + 1e-9
+            res = run_episode(r, info, ep, OracleController(), FreeFlyer(), record_images=False)
+            assert res.precise, (name, tier, ep.index, res.failure, res.final_translation_mm)
+
+
+def test_episodes_are_fixed_by_seed(scenes):
+    r, info = scenes["office"]
+    a = make_episodes(info, r, "medium", 2, seed=5)
+    b = make_episodes(info, r, "medium", 2, seed=5)
+    c = make_episodes(info, r, "medium", 2, seed=6)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.T_w_c0, y.T_w_c0)
+        np.testing.assert_array_equal(x.T_w_cs, y.T_w_cs)
+    assert not np.allclose(a[0].T_w_c0, c[0].T_w_c0)
+
+
+def test_pbvs_exponential_decrease_and_straight_line(scenes):
+    r, info = scenes["house"]
+    ep = make_episodes(info, r, "medium", 1, seed=3)[0]
+    res = run_episode(r, info, ep, OracleController(gain=0.2), FreeFlyer(), record_images=False)
+    e = res.traces["t_err_mm"]
+    ratios = e[1:8] / e[:7]
+    np.testing.assert_allclose(ratios, 0.8, atol=0.02)  # (1 − λ) per iteration
+    rot = res.traces["r_err_deg"]
+    np.testing.assert_allclose(rot[1:8] / rot[:7], 0.8, atol=0.02)
+    # the camera centre moves on a nearly straight line towards the goal
+    p = res.traces["position"]
+    goal = ep.T_w_cs[:3, 3]
+    line = (goal - p[0]) / np.linalg.norm(goal - p[0])
+    off = np.linalg.norm(np.cross(p - p[0], line), axis=1)
+    assert off.max() < 0.03 * np.linalg.norm(goal - p[0])
+
+
+def test_quadrotor_reaches_reachable_goal(scenes):
+    r, info = scenes["outdoor"]
+    robot = Quadrotor()
+    for ep in make_episodes(info, r, "medium", 2, seed=0, robot=robot):
+        res = run_episode(r, info, ep, OracleController(), robot, record_images=False)
+        assert res.precise, res.failure
+        # roll and pitch stayed level: the camera's y axis is world-down along the way
+        T = ep.T_w_c0
+        assert abs(T[2, 1] + 1) < 1e-9
+
+
+def test_quadrotor_projection_removes_roll_pitch():
+    robot = Quadrotor()
+    T = robot.level(np.eye(4) @ np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1.0]]))
+    tw = robot.project(T, np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]))
+    np.testing.assert_allclose(tw[:3], [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(tw[3:], [0, 0.5, 0], atol=1e-12)  # only yaw (camera y = vertical)
+
+
+def test_paper_house_oracle_below_one_percent(scenes):
+    r, info = scenes["house"]
+    ep = paper_house_episode(info, r)
+    res = run_episode(r, info, ep, OracleController(), FreeFlyer(), record_images=False)
+    assert abs(res.initial_translation_mm - 135.0) < 1.0 and abs(res.initial_rotation_deg - 13.7) < 0.5
+    assert res.final_translation_mm / res.initial_translation_mm < 0.01
+    assert res.final_rotation_deg / res.initial_rotation_deg < 0.01
+
+
+def test_controller_exception_marks_episode_failed(scenes):
+    r, info = scenes["objects"]
+    ep = make_episodes(info, r, "easy", 1, seed=0)[0]
+
+    class Broken(OracleController):
+        name = "broken"
+
+        def estimate(self, current):
+            raise RuntimeError("boom")
+
+    res = run_episode(r, info, ep, Broken(), FreeFlyer(), record_images=False)
+    assert not res.success and "boom" in res.failure
+    summary = summarize([res])
+    assert summary["success_rate"] == 0.0
+
+
+def _run_cli(*args, timeout=600):
+    return subprocess.run([sys.executable, str(ROOT / "evaluate.py"), *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_cli_writes_everything_and_resumes(tmp_path):
+    out = tmp_path / "ev"
+    common = ["scene=vssd/objects", "controller=oracle", "tier=easy", "episodes=3", f"out_dir={out}",
+              "camera.width=96", "camera.height=72", "outputs.plot_episodes=1", "progress=false"]
+    p = _run_cli(*common)
+    assert p.returncode == 0, p.stderr[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    for k in ("success_rate", "precise_rate", "median_translation_error_mm", "median_rotation_error_deg",
+              "mean_iterations", "ms_per_iteration", "startup_s"):
+        assert k in m
+    assert set(m["ms_per_iteration"]) >= {"render", "estimate", "control"}
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert len(rows) == 3
+    assert {"initial_translation_mm", "final_translation_mm", "iterations", "success", "failure"} <= set(rows[0])
+    assert list((out / "plots").glob("*.png")) and list((out / "images").glob("*.png"))
+    assert (out / "qualitative_grid.png").stat().st_size > 0
+    assert (out / "episode.mp4").exists() or (out / "episode.gif").exists()
+    # kill-and-rerun: drop the last episode as if the run had been killed; the rerun keeps the
+    # finished ones (byte-identical rows) and only runs the missing one.
+    lines = (out / "episodes.csv").read_text().splitlines(keepends=True)
+    (out / "episodes.csv").write_text("".join(lines[:-1]))
+    p = _run_cli(*common, "episodes=4")
+    assert p.returncode == 0, p.stderr[-2000:]
+    new_lines = (out / "episodes.csv").read_text().splitlines(keepends=True)
+    assert new_lines[:len(lines) - 1] == lines[:-1]
+    assert len(new_lines) == 1 + 4
+
+
+def test_cli_missing_checkpoint_is_a_clear_error(tmp_path):
+    p = _run_cli("scene=vssd/house", "controller=cnn", f"controller.ckpt={tmp_path}/none.ckpt",
+                 f"out_dir={tmp_path}/o", timeout=120)
+    assert p.returncode == 2
+    assert "checkpoint not found" in p.stderr and "train.py" in p.stderr
