@@ -1,0 +1,106 @@
+# The main job: render data → train → servo benchmark → report.  `dvc repro` (or `make demo`).
+stages:
+  prepare:
+    cmd: >-
+      python -m vs_lightning.data.render out_dir=data/synthetic
+      num_scenes=${render.num_scenes} frames_per_sequence=${render.frames_per_sequence}
+      test_frames_per_sequence=${render.test_frames_per_sequence}
+      width=${render.width} height=${render.height} seed=${render.seed} overwrite=true
+    deps:
+      - src/vs_lightning/data/render.py
+      - src/vs_lightning/sim/builders.py
+      - src/vs_lightning/sim/textures.py
+      - src/vs_lightning/sim/render.py
+      - src/vs_lightning/sim/camera.py
+    params:
+      - render
+    outs:
+      - data/synthetic
+    metrics:
+      - data/synthetic/motion_stats.json:
+          cache: false
+
+  train:
+    cmd: >-
+      python train.py experiment=${train.experiment} hydra.run.dir=outputs/train
+      data.root=data/synthetic trainer.max_steps=${train.max_steps} seed=${train.seed}
+    deps:
+      - data/synthetic
+      - train.py
+      - conf/train.yaml
+      - conf/experiment
+      - conf/model
+      - conf/loss
+      - conf/optim
+      - conf/scheduler
+      - conf/data
+      - conf/trainer
+      - src/vs_lightning/models
+      - src/vs_lightning/data/datamodule.py
+      - src/vs_lightning/data/seven_scenes.py
+    params:
+      - train
+    outs:
+      - outputs/train/checkpoints
+    metrics:
+      - outputs/train/metrics.json:
+          cache: false
+    plots:
+      - outputs/train/training_curves.csv:
+          cache: false
+          x: step
+
+  evaluate:
+    cmd:
+      - >-
+        python evaluate.py scene=all controller=all
+        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
+        tier=${evaluate.tier} episodes=${evaluate.episodes} seed=${evaluate.seed}
+        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        controller.cnn.ckpt=outputs/train/checkpoints/best.ckpt
+        out_dir=outputs/evaluate/medium progress=false
+      - >-
+        python evaluate.py scene=vssd/house episode=paper_house controller=all
+        'controller.names=${evaluate.controllers}' seed=${evaluate.seed}
+        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        controller.cnn.ckpt=outputs/train/checkpoints/best.ckpt
+        out_dir=outputs/evaluate/paper_house progress=false
+    deps:
+      - outputs/train/checkpoints
+      - evaluate.py
+      - conf/evaluate.yaml
+      - conf/controller
+      - conf/scene
+      - src/vs_lightning/servo
+      - src/vs_lightning/sim
+      - src/vs_lightning/models/estimator.py
+    params:
+      - evaluate
+    outs:
+      - outputs/evaluate
+
+  report:
+    cmd: python -m vs_lightning.report eval_dir=outputs/evaluate train_dir=outputs/train out_dir=outputs/report
+    deps:
+      - outputs/evaluate
+      - outputs/train/metrics.json
+      - src/vs_lightning/report.py
+      - src/vs_lightning/viz
+    outs:
+      - outputs/report/figures:
+          cache: false
+      - outputs/report/report.md:
+          cache: false
+    metrics:
+      - outputs/report/metrics.json:
+          cache: false
+    plots:
+      - outputs/report/success_by_scene.csv:
+          cache: false
+          template: bar_horizontal
+          x: success_rate
+          y: scene
+
+plots:
+  - outputs/report/figures/qualitative_grid.png
+  - outputs/report/figures/comparison.png

@@ -1,0 +1,21 @@
+# Knobs of the DVC pipeline (dvc.yaml). Change one and `dvc repro` reruns only the stages that
+# depend on it, e.g. `dvc exp run -S train.max_steps=6000` or edit and `dvc repro`.
+render:                    # python -m vs_lightning.data.render (see RenderConfig)
+  num_scenes: 48
+  frames_per_sequence: 60
+  test_frames_per_sequence: 30
+  width: 128
+  height: 96
+  seed: 0
+train:                     # python train.py experiment=cpu + these overrides
+  experiment: cpu
+  max_steps: 6000
+  seed: 42
+evaluate:                  # python evaluate.py scene=all controller=all
+  tier: medium
+  episodes: 8              # per scene, identical for every controller
+  seed: 0
+  scenes: [house, kitchen, outdoor, office, objects]
+  controllers: [cnn, oracle, pnp, photometric, flow_ibvs]
+  camera_width: 160
+  camera_height: 120

@@ -1,0 +1,136 @@
+"""Pipeline report: gather the benchmark runs into ``outputs/report/``.
+
+    python -m vs_lightning.report [eval_dir=outputs/evaluate] [train_dir=outputs/train] [out_dir=outputs/report]
+
+Writes ``metrics.json`` keyed by controller (aggregated over the scenes, with per-scene
+entries and the paper_house case), ``report.md`` (tables), ``success_by_scene.csv`` (for
+``dvc plots``) and the figures: qualitative grid, a trajectory plot, the comparison bar chart,
+success per scene and training curves.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from vs_lightning.errors import VSLightningError
+
+
+def _load(path: Path) -> dict:
+    if not path.is_file():
+        raise VSLightningError(f"report: {path} not found; run the evaluate stage first (dvc repro evaluate)")
+    m = json.loads(path.read_text())
+    if "_meta" in m:
+        return {k: v for k, v in m.items() if k != "_meta"}, m["_meta"]
+    name = m.get("controller", "controller")
+    return {name: m}, {k: m[k] for k in ("tier", "episodes_per_scene", "seed", "robot", "scenes") if k in m}
+
+
+def _metrics_file(d: Path) -> Path:
+    f = d / "metrics_by_controller.json"
+    return f if f.is_file() else d / "metrics.json"
+
+
+def build_report(eval_dir: Path, train_dir: Path, out_dir: Path) -> dict:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    medium, meta = _load(_metrics_file(eval_dir / "medium"))
+    paper = {}
+    if (eval_dir / "paper_house").is_dir():
+        paper, _ = _load(_metrics_file(eval_dir / "paper_house"))
+    report = {}
+    for name, m in medium.items():
+        entry = dict(m)
+        if name in paper and "paper_house" in paper[name]:
+            entry["paper_house"] = paper[name]["paper_house"]
+        report[name] = entry
+    train_metrics = {}
+    if (train_dir / "metrics.json").is_file():
+        train_metrics = json.loads((train_dir / "metrics.json").read_text())
+    (out_dir / "metrics.json").write_text(json.dumps(report, indent=2))
+
+    scenes = sorted({s for m in report.values() for s in m.get("per_scene", {})})
+    with (out_dir / "success_by_scene.csv").open("w") as f:
+        f.write("scene,controller,success_rate,precise_rate\n")
+        for s in scenes:
+            for c, m in report.items():
+                ps = m.get("per_scene", {}).get(s)
+                if ps and ps.get("episodes"):
+                    f.write(f"{s},{c},{ps['success_rate']:.4f},{ps['precise_rate']:.4f}\n")
+
+    lines = [f"# vs_lightning benchmark report", "",
+             f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; tier **{meta.get('tier')}**, "
+             f"{meta.get('episodes_per_scene')} episodes per scene, seed {meta.get('seed')}, robot {meta.get('robot')}.", "",
+             "| controller | needs | success | precise | median t (mm) | median r (deg) | iterations | ms/iter (render / estimate / control) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for c, m in report.items():
+        if not m.get("episodes"):
+            continue
+        ms = m["ms_per_iteration"]
+        lines.append(f"| {c} | {m.get('needs', '')} | {100 * m['success_rate']:.0f} % | {100 * m['precise_rate']:.0f} % | "
+                     f"{m['median_translation_error_mm']:.1f} | {m['median_rotation_error_deg']:.2f} | "
+                     f"{m['mean_iterations']:.1f} | {ms['total']:.1f} ({ms['render']:.1f} / {ms['estimate']:.1f} / {ms['control']:.1f}) |")
+    lines += ["", "## Success / precise rate per scene", "", "| scene | " + " | ".join(report) + " |",
+              "|---|" + "---|" * len(report)]
+    for s in scenes:
+        cells = []
+        for c in report:
+            ps = report[c].get("per_scene", {}).get(s)
+            cells.append(f"{100 * ps['success_rate']:.0f} / {100 * ps['precise_rate']:.0f}" if ps and ps.get("episodes") else "–")
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    if any("paper_house" in m for m in report.values()):
+        lines += ["", "## The paper's House case (final Δr: mm, mm, mm, deg, deg, deg)", "",
+                  "| controller | final Δr | residual |", "|---|---|---|"]
+        for c, m in report.items():
+            ph = m.get("paper_house")
+            if ph:
+                fd = ", ".join(f"{v:.2f}" for v in ph["final_delta"])
+                lines.append(f"| {c} | [{fd}] | {ph['residual_pct']:.1f} % |")
+        ph = next(m["paper_house"] for m in report.values() if "paper_house" in m)
+        lines.append(f"| paper (ICRA 2017) | [{', '.join(f'{v:.2f}' for v in ph['paper_final_delta'])}] | ≈ 4 % |")
+        lines.append(f"\nInitial Δr = [{', '.join(f'{v:.1f}' for v in ph['initial_delta'])}].")
+    if train_metrics:
+        lines += ["", "## Training (CPU preset)", "", "```", json.dumps(train_metrics, indent=2), "```"]
+    (out_dir / "report.md").write_text("\n".join(lines) + "\n")
+
+    # figures
+    med = eval_dir / "medium"
+    for src, dst in ((med / "qualitative_grid.png", "qualitative_grid.png"), (med / "comparison.png", "comparison.png"),
+                     (med / "success_by_scene.png", "success_by_scene.png")):
+        if src.is_file():
+            shutil.copyfile(src, out_dir / dst)
+    traj = sorted((med / "plots").glob("*_cnn_*.png")) or sorted((med / "plots").glob("*.png"))
+    if traj:
+        shutil.copyfile(traj[0], out_dir / "trajectory.png")
+    csvs = sorted(train_dir.rglob("metrics.csv"))
+    if csvs:
+        try:
+            from vs_lightning.viz.plots import training_curves
+
+            training_curves(csvs[0], out_dir / "training_curves.png")
+        except Exception as exc:  # a figure must not fail the report
+            print(f"warning: training curves not drawn: {exc}", file=sys.stderr)
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    opts = {"eval_dir": "outputs/evaluate", "train_dir": "outputs/train", "out_dir": "outputs/report"}
+    for a in argv:
+        k, _, v = a.partition("=")
+        if k not in opts or not v:
+            print(f"error: unknown argument {a!r}; expected {', '.join(k + '=PATH' for k in opts)}", file=sys.stderr)
+            return 2
+        opts[k] = v
+    try:
+        build_report(Path(opts["eval_dir"]), Path(opts["train_dir"]), Path(opts["out_dir"]))
+    except VSLightningError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print((Path(opts["out_dir"]) / "report.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
