@@ -4,7 +4,7 @@
 
 Writes ``metrics.json`` keyed by controller (aggregated over the scenes, with per-scene
 entries and the paper_house case), ``report.md`` (tables), ``success_by_scene.csv`` (for
-``dvc plots``) and the figures: qualitative grid, a trajectory plot, the comparison bar chart,
+``dvc plots``) and the figures (``figures/``): qualitative grid, a trajectory plot, the comparison bar chart,
 success per scene and training curves.
 """
 from __future__ import annotations
@@ -95,20 +95,22 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path) -> dict:
     (out_dir / "report.md").write_text("\n".join(lines) + "\n")
 
     # figures
+    fig_dir = out_dir / "figures"
+    fig_dir.mkdir(exist_ok=True)
     med = eval_dir / "medium"
     for src, dst in ((med / "qualitative_grid.png", "qualitative_grid.png"), (med / "comparison.png", "comparison.png"),
                      (med / "success_by_scene.png", "success_by_scene.png")):
         if src.is_file():
-            shutil.copyfile(src, out_dir / dst)
+            shutil.copyfile(src, fig_dir / dst)
     traj = sorted((med / "plots").glob("*_cnn_*.png")) or sorted((med / "plots").glob("*.png"))
     if traj:
-        shutil.copyfile(traj[0], out_dir / "trajectory.png")
+        shutil.copyfile(traj[0], fig_dir / "trajectory.png")
     csvs = sorted(train_dir.rglob("metrics.csv"))
     if csvs:
         try:
             from vs_lightning.viz.plots import training_curves
 
-            training_curves(csvs[0], out_dir / "training_curves.png")
+            training_curves(csvs[0], fig_dir / "training_curves.png")
         except Exception as exc:  # a figure must not fail the report
             print(f"warning: training curves not drawn: {exc}", file=sys.stderr)
     return report

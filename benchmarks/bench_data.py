@@ -1,0 +1,161 @@
+"""Throughput of `PairDataModule`'s train loader, in pairs per second.
+
+Builds a fake 7-Scenes tree in a temporary folder (640×480 colour PNGs with camera-like
+texture and noise, uint16 depth, 7-Scenes-format poses and splits), then times the train
+loader at 128×96 and 512×384 input with 0 and 2 workers (and, unless ``--no-jitter``,
+with colour jitter on). The first batch (worker start-up) is timed separately.
+
+    python benchmarks/bench_data.py [outputs/bench/data.json] [--batches 8] [--batch-size 16]
+
+Prints a table and writes JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import vs_lightning  # noqa: F401
+except ImportError:  # running from a checkout without an install
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+import cv2  # noqa: E402
+import torch  # noqa: E402
+
+from vs_lightning.data.datamodule import PairDataModule  # noqa: E402
+from vs_lightning.data.seven_scenes import (  # noqa: E402
+    frame_path,
+    sequence_dir_name,
+    write_color,
+    write_depth,
+    write_pose,
+    write_split,
+)
+
+JITTER = {"brightness": 0.2, "contrast": 0.2, "saturation": 0.2, "hue": 0.02}
+
+
+def _texture(rng: np.random.Generator, hw: tuple[int, int]) -> np.ndarray:
+    """Camera-like image: smooth colour blobs + edges + sensor noise (compresses like a photo)."""
+    h, w = hw
+    low = rng.uniform(0, 255, size=(h // 32 + 1, w // 32 + 1, 3)).astype(np.float32)
+    img = cv2.resize(low, (w, h), interpolation=cv2.INTER_CUBIC)
+    mid = rng.uniform(-40, 40, size=(h // 4, w // 4, 3)).astype(np.float32)
+    img += cv2.resize(mid, (w, h), interpolation=cv2.INTER_LINEAR)
+    img += rng.normal(0, 6, size=(h, w, 3)).astype(np.float32)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def make_fake_tree(root: Path, train_frames: int = 48, test_frames: int = 8,
+                   hw: tuple[int, int] = (480, 640), distinct: int = 8, seed: int = 0) -> Path:
+    """One scene ``bench``: seq-01 (train) and seq-02 (test), ``distinct`` images reused."""
+    rng = np.random.default_rng(seed)
+    scene = root / "bench"
+    scene.mkdir(parents=True, exist_ok=True)
+    write_split(scene / "TrainSplit.txt", [1])
+    write_split(scene / "TestSplit.txt", [2])
+    src = root / "_src"
+    src.mkdir(exist_ok=True)
+    for k in range(distinct):
+        write_color(src / f"{k}.color.png", _texture(rng, hw))
+        write_depth(src / f"{k}.depth.png", rng.uniform(0.5, 4.0, size=hw))
+    for seq, n in ((1, train_frames), (2, test_frames)):
+        d = scene / sequence_dir_name(seq)
+        d.mkdir(exist_ok=True)
+        t = np.zeros(3)
+        for f in range(n):
+            T = np.eye(4)
+            c, s = np.cos(0.01 * f), np.sin(0.01 * f)
+            T[:3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+            t = t + rng.normal(0, 0.01, 3)
+            T[:3, 3] = t
+            write_pose(frame_path(d, f, "pose"), T)
+            shutil.copyfile(src / f"{f % distinct}.color.png", frame_path(d, f, "color"))
+            shutil.copyfile(src / f"{f % distinct}.depth.png", frame_path(d, f, "depth"))
+    shutil.rmtree(src)
+    return root
+
+
+def measure(root: Path, image_size: tuple[int, int], num_workers: int, batch_size: int,
+            batches: int, jitter: dict | None) -> dict:
+    dm = PairDataModule(root, scenes="all", max_gap=10, image_size=image_size,
+                        batch_size=batch_size, num_workers=num_workers, seed=0, jitter=jitter,
+                        pin_memory=False)
+    dm.setup("fit")
+    loader = dm.train_dataloader()
+    t0 = time.perf_counter()
+    it = iter(loader)
+    next(it)
+    first = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    n = 0
+    for _ in range(batches):
+        b = next(it)
+        n += len(b["index"])
+    dt = time.perf_counter() - t1
+    del it, loader
+    return {"image_size_hw": list(image_size), "width_x_height": f"{image_size[1]}x{image_size[0]}",
+            "num_workers": num_workers, "jitter": jitter is not None, "batch_size": batch_size,
+            "batches": batches, "pairs": n, "seconds": dt, "pairs_per_s": n / dt,
+            "first_batch_s": first}
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("out", nargs="?", default="outputs/bench/data.json", help="JSON output path")
+    ap.add_argument("--batches", type=int, default=8, help="timed batches per setting")
+    ap.add_argument("--batch-size", type=int, default=16)
+    ap.add_argument("--workers", type=int, nargs="+", default=[0, 2])
+    ap.add_argument("--no-jitter", action="store_true", help="skip the rows with colour jitter")
+    args = ap.parse_args(argv)
+
+    sizes = [(96, 128), (384, 512)]
+    jitters = [None] if args.no_jitter else [None, JITTER]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_data_") as tmp:
+        t0 = time.perf_counter()
+        root = make_fake_tree(Path(tmp))
+        build_s = time.perf_counter() - t0
+        png_kb = os.path.getsize(root / "bench" / "seq-01" / "frame-000000.color.png") / 1024
+        for hw in sizes:
+            for jitter in jitters:
+                for w in args.workers:
+                    rows.append(measure(root, hw, w, args.batch_size, args.batches, jitter))
+                    r = rows[-1]
+                    print(f"  {r['width_x_height']:>8} workers={w} jitter={r['jitter']!s:5} "
+                          f"{r['pairs_per_s']:8.1f} pairs/s", file=sys.stderr, flush=True)
+
+    header = f"{'input WxH':>10} | {'workers':>7} | {'jitter':>6} | {'pairs/s':>8} | {'first batch s':>13}"
+    print(f"PairDataModule train loader, fake 7-Scenes 640x480 PNGs ({png_kb:.0f} KiB each), "
+          f"batch {args.batch_size}, {os.cpu_count()} CPUs")
+    print(header)
+    print("-" * len(header))
+    for r in rows:
+        print(f"{r['width_x_height']:>10} | {r['num_workers']:>7} | {str(r['jitter']):>6} | "
+              f"{r['pairs_per_s']:8.1f} | {r['first_batch_s']:13.2f}")
+
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({
+        "benchmark": "data_loader",
+        "source_image_hw": [480, 640], "source_png_kib": png_kb, "tree_build_s": build_s,
+        "cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+        "python": platform.python_version(), "torch": torch.__version__, "opencv": cv2.__version__,
+        "rows": rows,
+    }, indent=2) + "\n")
+    print(f"wrote {out}")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
