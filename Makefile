@@ -9,12 +9,14 @@ STAMP := $(VENV)/.installed
 VK_STAMP := $(VENV)/.vulkan-ok
 PYTEST_ARGS ?=
 
-.PHONY: help install test test-slow test-all lock clean-venv
+.PHONY: help install test test-slow test-all lock clean-venv demo bench
 
 help:
 	@echo "make install    create $(VENV)/ with pinned deps + the package (editable); CPU Vulkan for SAPIEN"
 	@echo "make test       install if needed, then run the default (fast) test suite"
 	@echo "make test-slow  run the slow tests too"
+	@echo "make demo       the main job: dvc repro (render data → train → servo benchmark → report)"
+	@echo "make bench      speed benchmarks → outputs/bench/bench.json and a table"
 	@echo "make lock       regenerate requirements.lock from the current venv"
 
 install: $(STAMP) $(VK_STAMP)
@@ -56,3 +58,16 @@ lock:
 
 clean-venv:
 	rm -rf $(VENV)
+
+# The main job. DVC runs each stage with `python` from the venv (PATH below); a second
+# `make demo` with nothing changed reports every stage up to date.
+demo: install
+	@start=$$(date +%s); \
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(VENV)/bin/dvc repro; \
+	status=$$?; end=$$(date +%s); \
+	if [ $$status -ne 0 ]; then exit $$status; fi; \
+	echo; cat outputs/report/report.md; \
+	echo "make demo: pipeline wall time $$((end - start)) s"
+
+bench: install
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(PY) benchmarks/run_all.py --out outputs/bench/bench.json
