@@ -147,8 +147,11 @@ class Renderer:
                 tex = np.concatenate([tex, np.full(tex.shape[:2] + (1,), 255, np.uint8)], axis=2)
             key = id(m.texture)
             if key not in self._textures:
-                self._textures[key] = render.RenderTexture2D(tex, "R8G8B8A8Unorm", address_mode="repeat",
-                                                             srgb=True)
+                # mipmaps: without them minified textures alias (shimmer) when the camera moves
+                # by a fraction of a pixel, which caps the precision of every controller
+                levels = int(np.log2(max(tex.shape[:2]))) + 1
+                self._textures[key] = render.RenderTexture2D(tex, "R8G8B8A8Unorm", mipmap_levels=levels,
+                                                             address_mode="repeat", srgb=True)
             mat.base_color_texture = self._textures[key]
         return mat
 
