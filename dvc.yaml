@@ -6,6 +6,7 @@ stages:
       num_scenes=${render.num_scenes} frames_per_sequence=${render.frames_per_sequence}
       test_frames_per_sequence=${render.test_frames_per_sequence}
       width=${render.width} height=${render.height} seed=${render.seed} overwrite=true
+      stats_out=outputs/prepare/motion_stats.json
     deps:
       - src/vs_lightning/data/render.py
       - src/vs_lightning/sim/builders.py
@@ -17,13 +18,13 @@ stages:
     outs:
       - data/synthetic
     metrics:
-      - data/synthetic/motion_stats.json:
+      - outputs/prepare/motion_stats.json:
           cache: false
 
   train:
     cmd: >-
       python train.py experiment=${train.experiment} hydra.run.dir=outputs/train
-      data.root=data/synthetic trainer.max_steps=${train.max_steps} seed=${train.seed}
+      data.root=data/synthetic trainer.max_steps=${train.max_steps} seed=${train.seed} ${train.extra}
     deps:
       - data/synthetic
       - train.py
@@ -57,14 +58,12 @@ stages:
         'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
         tier=${evaluate.tier} episodes=${evaluate.episodes} seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        controller.cnn.ckpt=outputs/train/checkpoints/best.ckpt
-        out_dir=outputs/evaluate/medium progress=false
+        out_dir=outputs/evaluate/medium progress=false ${evaluate.extra}
       - >-
         python evaluate.py scene=vssd/house episode=paper_house controller=all
         'controller.names=${evaluate.controllers}' seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        controller.cnn.ckpt=outputs/train/checkpoints/best.ckpt
-        out_dir=outputs/evaluate/paper_house progress=false
+        out_dir=outputs/evaluate/paper_house progress=false ${evaluate.extra}
     deps:
       - outputs/train/checkpoints
       - evaluate.py

@@ -11,11 +11,13 @@ train:                     # python train.py experiment=cpu + these overrides
   experiment: cpu
   max_steps: 6000
   seed: 42
+  extra: ''                # more train.py overrides, e.g. 'model=resnet18 loss.beta=300'
 evaluate:                  # python evaluate.py scene=all controller=all
   tier: medium
   episodes: 8              # per scene, identical for every controller
   seed: 0
-  scenes: [house, kitchen, outdoor, office, objects]
-  controllers: [cnn, oracle, pnp, photometric, flow_ibvs]
+  scenes: '[house,kitchen,outdoor,office,objects]'        # strings: DVC interpolates no lists
+  controllers: '[cnn,oracle,pnp,photometric,flow_ibvs]'
+  extra: ''                # more evaluate.py overrides, e.g. 'max_iterations=100'
   camera_width: 160
   camera_height: 120

@@ -59,6 +59,8 @@ class RenderConfig:
     seed: int = 0
     workers: int = 2
     overwrite: bool = False
+    #: optional extra copy of motion_stats.json (DVC tracks metrics outside the dataset folder)
+    stats_out: str | None = None
 
 
 # ----------------------------------------------------------------------------- scenes
@@ -318,7 +320,7 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
         raise VSLightningError(f"render: need num_scenes >= 1, frames_per_sequence >= 2, train_sequences >= 1; got "
                                f"{cfg.num_scenes}, {cfg.frames_per_sequence}, {cfg.train_sequences}")
     settings_path = out / "generator.json"
-    settings = {k: v for k, v in asdict(cfg).items() if k not in ("out_dir", "workers", "overwrite")}
+    settings = {k: v for k, v in asdict(cfg).items() if k not in ("out_dir", "workers", "overwrite", "stats_out")}
     if out.exists() and any(out.iterdir()):
         old = json.loads(settings_path.read_text()).get("settings") if settings_path.is_file() else None
         if old is not None and old != settings and not cfg.overwrite:
@@ -350,6 +352,9 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
     _plot_motion(stats, out / "motion_histogram.png")
     stats.pop("_arrays")
     (out / "motion_stats.json").write_text(json.dumps(stats, indent=2))
+    if cfg.stats_out:
+        Path(cfg.stats_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(cfg.stats_out).write_text(json.dumps(stats, indent=2))
     n_frames = cfg.num_scenes * (cfg.train_sequences * cfg.frames_per_sequence
                                  + cfg.test_sequences * cfg.test_frames_per_sequence)
     summary = {"settings": settings, "scenes": descs, "frames": n_frames,

@@ -1,0 +1,66 @@
+"""Pipeline smoke test: every DVC stage at tiny sizes, then `dvc repro` again has nothing to do."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = {
+    "render": {"num_scenes": 2, "frames_per_sequence": 12, "test_frames_per_sequence": 6, "width": 64, "height": 48,
+               "seed": 0},
+    "train": {"experiment": "cpu", "max_steps": 4, "seed": 1,
+              "extra": "data.batch_size=4 data.num_workers=0 data.val_pairs=8 'data.image_size=[48,64]' "
+                       "trainer.val_check_interval=2 trainer.num_sanity_val_steps=0 "
+                       "callbacks.last_checkpoint.every_n_train_steps=2 max_minutes=null"},
+    "evaluate": {"tier": "easy", "episodes": 1, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,pnp]",
+                 "camera_width": 96, "camera_height": 72,
+                 "extra": "max_iterations=12 outputs.video=false outputs.plot_episodes=1"},
+}
+
+
+def _dvc(cwd: Path, *args: str, timeout: int = 900) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
+    env.pop("VS_LIGHTNING_ROOT", None)
+    return subprocess.run([str(Path(sys.executable).parent / "dvc"), *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_pipeline_all_stages_tiny(tmp_path):
+    work = tmp_path / "repo"
+    work.mkdir()
+    for name in ("dvc.yaml", "train.py", "evaluate.py"):
+        shutil.copy(ROOT / name, work / name)
+    for name in ("conf", "src"):
+        shutil.copytree(ROOT / name, work / name, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    (work / "params.yaml").write_text(yaml.safe_dump(TINY))
+    assert _dvc(work, "init", "--no-scm", "-q").returncode == 0
+    p = _dvc(work, "repro")
+    assert p.returncode == 0, (p.stdout[-3000:], p.stderr[-3000:])
+    report = json.loads((work / "outputs/report/metrics.json").read_text())
+    assert {"cnn", "oracle", "pnp"} <= set(report)
+    for m in report.values():
+        assert "success_rate" in m and "per_scene" in m and "paper_house" in m
+    assert (work / "outputs/report/report.md").read_text().startswith("# vs_lightning benchmark report")
+    assert (work / "outputs/train/checkpoints/best.ckpt").is_file()
+    # nothing changed: every stage is up to date
+    p = _dvc(work, "repro")
+    assert p.returncode == 0
+    assert "Running stage" not in p.stdout, p.stdout
+    p = _dvc(work, "metrics", "show")
+    assert p.returncode == 0 and "success_rate" in p.stdout.replace("cnn.success_rate", "success_rate")
+    p = _dvc(work, "plots", "show", "--out", str(tmp_path / "plots"))
+    assert p.returncode == 0, p.stderr
+    # a training parameter changed: train and what follows rerun, prepare does not
+    params = yaml.safe_load((work / "params.yaml").read_text())
+    params["train"]["seed"] = 2
+    (work / "params.yaml").write_text(yaml.safe_dump(params))
+    p = _dvc(work, "status")
+    assert "train" in p.stdout and "prepare" not in p.stdout, p.stdout
