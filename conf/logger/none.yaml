@@ -1,0 +1,1 @@
+# no logger (metrics.json and checkpoints are still written)

@@ -1,0 +1,200 @@
+"""Training callbacks: a non-finite-loss guard and a checkpoint callback that
+never writes non-finite weights and always leaves ``last.ckpt`` at the final step."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import Callback, ModelCheckpoint
+from lightning.pytorch.utilities import rank_zero_warn
+
+from vs_lightning.errors import VSLightningError
+
+__all__ = ["NonFiniteLossError", "FiniteLossGuard", "SafeModelCheckpoint", "TrainingCurves", "parameters_finite"]
+
+
+class NonFiniteLossError(VSLightningError):
+    """Training produced a NaN/inf loss (or gradient); the message names the step."""
+
+
+def parameters_finite(module: torch.nn.Module) -> bool:
+    params = [p.detach() for p in module.parameters()]
+    if not params:
+        return True
+    return bool(all(torch.isfinite(p).all() for p in params))
+
+
+def _nonfinite_message(step: int, value: float, what: str = "loss") -> str:
+    return (
+        f"non-finite training {what} ({value}) at global step {step}; training stopped, "
+        "no checkpoint was written with these weights. Lower optim.lr, set "
+        "trainer.gradient_clip_val, or check the data (loss.beta / loss.translation_unit)."
+    )
+
+
+class FiniteLossGuard(Callback):
+    """Stop training on the first non-finite loss or gradient.
+
+    :class:`~vs_lightning.models.module.PoseRegressor` already skips the optimiser
+    update of a batch whose loss is not finite and records ``(step, value)`` in
+    ``pl_module.nonfinite``; this callback also catches non-finite gradients (from a
+    finite loss) before the optimiser step, dropping them, and then
+
+    - ``action="raise"`` (default): raises :class:`NonFiniteLossError` naming the step;
+    - ``action="stop"``: logs the message and sets ``trainer.should_stop`` (a sweep goes
+      on with its next run).
+
+    :class:`SafeModelCheckpoint` refuses to save once this has tripped.
+    """
+
+    def __init__(self, action: str = "raise", check_grads: bool = True) -> None:
+        if action not in ("raise", "stop"):
+            raise VSLightningError(f"callbacks.finite_loss.action={action!r}: expected 'raise' or 'stop'")
+        self.action = action
+        self.check_grads = bool(check_grads)
+        self.message: str | None = None
+
+    def on_before_optimizer_step(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, optimizer: torch.optim.Optimizer
+    ) -> None:
+        if not self.check_grads or getattr(pl_module, "nonfinite", None) is not None:
+            return
+        grads = [p.grad for p in pl_module.parameters() if p.grad is not None]
+        if not grads:
+            return
+        norms = torch._foreach_norm(grads)
+        total = torch.stack([n.float() for n in norms]).sum()
+        if not torch.isfinite(total):
+            # drop the gradients so this optimiser step changes nothing
+            for p in pl_module.parameters():
+                p.grad = None
+            pl_module.nonfinite = (int(trainer.global_step), float(total.cpu()))
+            pl_module._nonfinite_what = "gradient"
+            trainer.should_stop = True
+
+    def on_train_batch_end(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any, batch_idx: int
+    ) -> None:
+        info = getattr(pl_module, "nonfinite", None)
+        if info is None:
+            return
+        step, value = info
+        self.message = _nonfinite_message(step, value, getattr(pl_module, "_nonfinite_what", "loss"))
+        trainer.should_stop = True
+        if self.action == "raise":
+            raise NonFiniteLossError(self.message)
+        rank_zero_warn(self.message)
+
+
+class SafeModelCheckpoint(ModelCheckpoint):
+    """:class:`ModelCheckpoint` that
+
+    - skips saving once a non-finite loss was seen or when any weight is non-finite
+      (so ``best.ckpt`` / ``last.ckpt`` are never overwritten with NaNs);
+    - with ``save_last``, also writes ``last.ckpt`` at the end of training when the
+      final step was not a multiple of ``every_n_train_steps`` (a resumed run then
+      sees the true final step).
+    """
+
+    def _weights_bad(self, trainer: L.Trainer) -> bool:
+        module = trainer.lightning_module
+        if getattr(module, "nonfinite", None) is not None:
+            return True
+        return not parameters_finite(module)
+
+    def _save_checkpoint(self, trainer: L.Trainer, filepath: str) -> None:
+        if self._weights_bad(trainer):
+            rank_zero_warn(f"SafeModelCheckpoint: not writing {filepath}: the weights or the loss are non-finite")
+            return
+        super()._save_checkpoint(trainer, filepath)
+
+    def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if (
+            self.save_last
+            and not trainer.fast_dev_run
+            and self._last_global_step_saved != trainer.global_step
+        ):
+            self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
+            return
+        super().on_train_end(trainer, pl_module)
+
+
+class TrainingCurves(Callback):
+    """Write ``training_curves.csv`` (one row per logged step: ``step``, train loss, LR,
+    and the validation metrics at validation steps) for ``dvc plots`` and quick looks.
+
+    Rewritten at every validation and at the end (so a killed run keeps its curve);
+    on resume, rows of the earlier part (``step <=`` the resumed step) are kept.
+    """
+
+    COLUMNS = ("step", "train/loss", "lr", "val/pose_err", "val/trans_err_median_cm",
+               "val/trans_err_mean_cm", "val/rot_err_median_deg", "val/rot_err_mean_deg", "val/loss")
+
+    def __init__(self, path: str, every_n_steps: int = 20) -> None:
+        self.path = str(path)
+        self.every_n_steps = max(1, int(every_n_steps))
+        self.rows: dict[int, dict[str, float]] = {}
+
+    def _load_previous(self, upto: int) -> None:
+        import csv
+        from pathlib import Path
+
+        p = Path(self.path)
+        if not p.is_file():
+            return
+        with p.open() as f:
+            for row in csv.DictReader(f):
+                try:
+                    step = int(row["step"])
+                except (KeyError, ValueError):
+                    continue
+                if step <= upto:
+                    self.rows[step] = {k: float(v) for k, v in row.items() if k != "step" and v not in ("", None)}
+
+    def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self.rows = {}
+        if trainer.global_step > 0:
+            self._load_previous(trainer.global_step)
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        step = int(trainer.global_step)
+        if step % self.every_n_steps:
+            return
+        row = self.rows.setdefault(step, {})
+        loss = trainer.callback_metrics.get("train/loss")
+        if loss is not None:
+            row["train/loss"] = float(loss)
+        if trainer.optimizers:
+            row["lr"] = float(trainer.optimizers[0].param_groups[0]["lr"])
+
+    def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if trainer.sanity_checking:
+            return
+        row = self.rows.setdefault(int(trainer.global_step), {})
+        for key in self.COLUMNS[3:]:
+            if key in trainer.callback_metrics:
+                row[key] = float(trainer.callback_metrics[key])
+        self._write(trainer)
+
+    def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._write(trainer)
+
+    def _write(self, trainer: L.Trainer) -> None:
+        import csv
+        import os
+        from pathlib import Path
+
+        if not trainer.is_global_zero or not self.rows:
+            return
+        p = Path(self.path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(self.COLUMNS)
+            for step in sorted(self.rows):
+                r = self.rows[step]
+                w.writerow([step] + ["" if r.get(k) is None else f"{r[k]:.6g}" for k in self.COLUMNS[1:]])
+        os.replace(tmp, p)

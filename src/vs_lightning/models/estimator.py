@@ -1,0 +1,141 @@
+"""Inference without Lightning: :class:`PoseEstimator`.
+
+Loads a training checkpoint (``checkpoints/best.ckpt`` or ``last.ckpt``), rebuilds the
+network from the checkpoint's ``hyper_parameters`` and preprocesses images exactly as
+training did (:func:`vs_lightning.data.seven_scenes.preprocess_image` with the stored
+``image_size`` and ``mean``). Imports only torch/numpy (+ OpenCV through the
+preprocessing), so start-up stays short.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from vs_lightning.errors import VSLightningError
+from vs_lightning.models.head import normalize_pose
+from vs_lightning.models.utils import instantiate_target
+
+__all__ = ["PoseEstimator", "load_checkpoint", "build_net_from_hparams"]
+
+_NON_NET_KEYS = ("pretrained", "name")
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> dict[str, Any]:
+    """Read a training checkpoint; a clear :class:`VSLightningError` if it is missing or
+    not one of ours."""
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise VSLightningError(
+            f"checkpoint {str(path)!r} not found; train one with `python train.py` "
+            "(it writes <run_dir>/checkpoints/best.ckpt) or pass an existing .ckpt path"
+        )
+    try:
+        ckpt = torch.load(p, map_location=map_location, weights_only=True)
+    except Exception:
+        try:  # our own checkpoints may carry non-tensor objects (loop/callback state)
+            ckpt = torch.load(p, map_location=map_location, weights_only=False)
+        except Exception as exc:
+            raise VSLightningError(f"checkpoint {str(path)!r} cannot be read: {exc}") from exc
+    hp = ckpt.get("hyper_parameters") if isinstance(ckpt, dict) else None
+    if not isinstance(hp, Mapping) or "net" not in hp or "state_dict" not in ckpt:
+        raise VSLightningError(
+            f"checkpoint {str(path)!r} is not a vs_lightning PoseRegressor checkpoint "
+            "(no hyper_parameters.net / state_dict)"
+        )
+    return ckpt
+
+
+def build_net_from_hparams(hparams: Mapping[str, Any]) -> nn.Module:
+    return instantiate_target(dict(hparams["net"]), drop=_NON_NET_KEYS)
+
+
+class PoseEstimator:
+    """Relative pose of the desired camera in the current camera, from two RGB images.
+
+    ``predict(current_rgb, desired_rgb) -> T_c_cs`` (4×4 float64): both uint8 H×W×3
+    RGB, any size (resized to the training ``image_size``).
+    """
+
+    def __init__(
+        self,
+        net: nn.Module,
+        image_size: Sequence[int],
+        mean: Sequence[float] | None = None,
+        device: str | torch.device = "cpu",
+        hparams: Mapping[str, Any] | None = None,
+    ) -> None:
+        from vs_lightning.data.seven_scenes import FLOWNET_MEAN_RGB
+
+        self.device = torch.device(device)
+        self.net = net.to(self.device).eval()
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.mean = tuple(float(m) for m in (mean if mean is not None else FLOWNET_MEAN_RGB))
+        self.hparams = dict(hparams or {})
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike, device: str | torch.device = "cpu") -> "PoseEstimator":
+        ckpt = load_checkpoint(path, map_location="cpu")
+        hp = ckpt["hyper_parameters"]
+        net = build_net_from_hparams(hp)
+        state = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
+        missing, unexpected = net.load_state_dict(state, strict=False)
+        if missing or unexpected:
+            raise VSLightningError(
+                f"checkpoint {str(path)!r} does not match its own network config: "
+                f"missing {list(missing)[:5]}, unexpected {list(unexpected)[:5]}"
+            )
+        return cls(net, hp["image_size"], hp.get("mean"), device=device, hparams=hp)
+
+    # ------------------------------------------------------------------ inputs
+    def _check_image(self, img: Any, what: str) -> np.ndarray:
+        if not isinstance(img, np.ndarray):
+            raise VSLightningError(f"{what}: expected a numpy uint8 H×W×3 RGB image, got {type(img).__name__}")
+        if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3 or img.shape[0] < 1 or img.shape[1] < 1:
+            raise VSLightningError(
+                f"{what}: expected a uint8 H×W×3 RGB image, got dtype {img.dtype} shape {img.shape}"
+            )
+        return img
+
+    def preprocess(self, rgb: np.ndarray, what: str = "image") -> torch.Tensor:
+        """uint8 H×W×3 RGB -> 3×H×W float32, exactly as in training."""
+        from vs_lightning.data.seven_scenes import preprocess_image
+
+        return preprocess_image(self._check_image(rgb, what), self.image_size, mean=self.mean)
+
+    # ------------------------------------------------------------------ prediction
+    @torch.no_grad()
+    def predict_pose_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
+        """(N, 7) float64 ``[t (m), q wxyz unit, w >= 0]``."""
+        if len(currents) != len(desireds):
+            raise VSLightningError(
+                f"predict_batch: {len(currents)} current images but {len(desireds)} desired images"
+            )
+        if len(currents) == 0:
+            return np.zeros((0, 7))
+        cur = torch.stack([self.preprocess(c, f"current[{i}]") for i, c in enumerate(currents)]).to(self.device)
+        des = torch.stack([self.preprocess(d, f"desired[{i}]") for i, d in enumerate(desireds)]).to(self.device)
+        pose = normalize_pose(self.net(cur, des).float())
+        return pose.double().cpu().numpy()
+
+    def predict_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
+        """(N, 4, 4) float64 ``T_c_cs`` for N image pairs."""
+        from vs_lightning.geometry import pose_to_matrix
+
+        return np.asarray(pose_to_matrix(self.predict_pose_batch(currents, desireds)), dtype=np.float64)
+
+    def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray) -> np.ndarray:
+        """(7,) float64 ``[t (m), q wxyz]``."""
+        return self.predict_pose_batch([current_rgb], [desired_rgb])[0]
+
+    def predict(self, current_rgb: np.ndarray, desired_rgb: np.ndarray) -> np.ndarray:
+        """``T_c_cs`` (4×4 float64): the desired camera's pose in the current camera frame."""
+        return self.predict_batch([current_rgb], [desired_rgb])[0]
+
+    __call__ = predict

@@ -1,0 +1,147 @@
+"""Pose regression losses (inputs: raw prediction and target poses, ``(B, 7)``
+``[t (m), q wxyz]``; translation is in metres everywhere outside the loss).
+
+``PoseNetLoss`` (Kendall et al. 2015, used by Saxena et al. 2017)::
+
+    L = D(s·x̂, s·x) + β · min(D(q̂, q/‖q‖), D(q̂, −q/‖q‖))
+
+with ``s = 1`` (``translation_unit="m"``) or ``1000`` (``"mm"``) and
+``D(a, b) = ‖a − b‖`` (``norm="l2"``) or ``½‖a − b‖²`` (``norm="squared"``: Caffe's
+EuclideanLoss). The paper's setting is ``mm`` + ``squared`` + ``β = 5e5``: a 50 mm
+error gives ½·50² = 1,250 and a 0.07 quaternion error 5e5·½·0.07² ≈ 1,225.
+
+The predicted quaternion is *not* normalised inside the loss (as in the paper):
+the target is unit so the prediction is pulled onto the unit sphere anyway, and
+normalising would put a 1/‖q̂‖ singularity into the gradient. It is normalised at
+inference (:func:`vs_lightning.models.head.normalize_pose`). ``q`` and ``−q`` are
+the same rotation, so the rotation term takes the nearer of the two.
+
+``LearnedPoseLoss`` (Kendall & Cipolla 2017, homoscedastic uncertainty)::
+
+    L = D_x · exp(−s_x) + s_x + D_q · exp(−s_q) + s_q
+
+with learnable ``s_x``, ``s_q`` (initialised 0 and −3, or ``s_q = s_x − ln β`` when
+``beta`` is given, i.e. starting at the fixed-β balance).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+__all__ = ["PoseNetLoss", "LearnedPoseLoss", "pose_loss_terms"]
+
+_UNITS = {"m": 1.0, "mm": 1000.0}
+_NORMS = ("l2", "squared")
+
+
+def _check(translation_unit: str, norm: str) -> float:
+    if translation_unit not in _UNITS:
+        from vs_lightning.errors import VSLightningError
+
+        raise VSLightningError(
+            f"loss.translation_unit={translation_unit!r}: expected one of {sorted(_UNITS)}"
+        )
+    if norm not in _NORMS:
+        from vs_lightning.errors import VSLightningError
+
+        raise VSLightningError(f"loss.norm={norm!r}: expected one of {list(_NORMS)}")
+    return _UNITS[translation_unit]
+
+
+def _dist(diff: torch.Tensor, norm: str) -> torch.Tensor:
+    sq = (diff * diff).sum(dim=-1)
+    if norm == "squared":
+        return 0.5 * sq
+    # plain L2 norm; the eps keeps the gradient finite at exactly zero error
+    return torch.sqrt(sq + 1e-12)
+
+
+def pose_loss_terms(
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    translation_unit: str = "m",
+    norm: str = "l2",
+    sign_invariant: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-sample translation and rotation terms ``(B,), (B,)`` before weighting."""
+    scale = _check(translation_unit, norm)
+    t_hat, q_hat = pred[..., :3], pred[..., 3:7]
+    t, q = target[..., :3], target[..., 3:7]
+    q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    lt = _dist((t_hat - t) * scale, norm)
+    lq = _dist(q_hat - q, norm)
+    if sign_invariant:
+        lq = torch.minimum(lq, _dist(q_hat + q, norm))
+    return lt, lq
+
+
+class PoseNetLoss(nn.Module):
+    """``forward(pred, target) -> dict(loss, loss_t, loss_q)`` (batch means)."""
+
+    def __init__(
+        self,
+        beta: float = 1.0,
+        translation_unit: str = "m",
+        norm: str = "l2",
+        sign_invariant: bool = True,
+    ) -> None:
+        super().__init__()
+        _check(translation_unit, norm)
+        self.beta = float(beta)
+        self.translation_unit = translation_unit
+        self.norm = norm
+        self.sign_invariant = bool(sign_invariant)
+
+    def forward(self, pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
+        lt, lq = pose_loss_terms(pred, target, self.translation_unit, self.norm, self.sign_invariant)
+        lt, lq = lt.mean(), lq.mean()
+        return {"loss": lt + self.beta * lq, "loss_t": lt, "loss_q": lq}
+
+    def extra_repr(self) -> str:
+        return f"beta={self.beta:g}, translation_unit={self.translation_unit}, norm={self.norm}"
+
+
+class LearnedPoseLoss(nn.Module):
+    """Homoscedastic-uncertainty weighting with learnable ``s_x`` and ``s_q``.
+
+    ``forward`` returns ``loss``, ``loss_t``, ``loss_q`` and the current ``s_x``,
+    ``s_q`` (the effective β is ``exp(s_x − s_q)``).
+    """
+
+    def __init__(
+        self,
+        s_x_init: float = 0.0,
+        s_q_init: float = -3.0,
+        beta: float | None = None,
+        translation_unit: str = "m",
+        norm: str = "l2",
+        sign_invariant: bool = True,
+    ) -> None:
+        super().__init__()
+        _check(translation_unit, norm)
+        if beta is not None:
+            if not beta > 0:
+                from vs_lightning.errors import VSLightningError
+
+                raise VSLightningError(f"loss.beta={beta}: expected a positive number or null")
+            s_q_init = s_x_init - math.log(beta)
+        self.s_x = nn.Parameter(torch.tensor(float(s_x_init)))
+        self.s_q = nn.Parameter(torch.tensor(float(s_q_init)))
+        self.translation_unit = translation_unit
+        self.norm = norm
+        self.sign_invariant = bool(sign_invariant)
+
+    def forward(self, pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
+        lt, lq = pose_loss_terms(pred, target, self.translation_unit, self.norm, self.sign_invariant)
+        lt, lq = lt.mean(), lq.mean()
+        loss = lt * torch.exp(-self.s_x) + self.s_x + lq * torch.exp(-self.s_q) + self.s_q
+        return {
+            "loss": loss,
+            "loss_t": lt,
+            "loss_q": lq,
+            "s_x": self.s_x.detach(),
+            "s_q": self.s_q.detach(),
+        }

@@ -1,0 +1,398 @@
+"""Networks, configs, transfer, the estimator and ONNX export (fast)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+from torch import nn
+
+from vs_lightning.errors import VSLightningError
+from vs_lightning.models.flownet import FlowNetS, FlowNetSPose, flow_map_size, scaled_channels
+from vs_lightning.models.head import normalize_pose
+from vs_lightning.models.resnet import ResNet18Pose
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """The test machines have 2 shared cores: 2 OpenMP threads under contention spin and
+    run 10-50x slower than one, so these tests use one (restored afterwards)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _compose(overrides=()):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("train", overrides=list(overrides))
+
+
+# --------------------------------------------------------------------------- FlowNetS
+
+
+# (name, in, out, kernel, stride) — DESIGN.md's layer table
+ENCODER = [
+    ("conv1", 6, 64, 7, 2), ("conv2", 64, 128, 5, 2), ("conv3", 128, 256, 5, 2),
+    ("conv3_1", 256, 256, 3, 1), ("conv4", 256, 512, 3, 2), ("conv4_1", 512, 512, 3, 1),
+    ("conv5", 512, 512, 3, 2), ("conv5_1", 512, 512, 3, 1), ("conv6", 512, 1024, 3, 2),
+    ("conv6_1", 1024, 1024, 3, 1),
+]
+DECONV = [("deconv5", 1024, 512), ("deconv4", 1026, 256), ("deconv3", 770, 128), ("deconv2", 386, 64)]
+PREDICT = [("predict_flow6", 1024), ("predict_flow5", 1026), ("predict_flow4", 770),
+           ("predict_flow3", 386), ("predict_flow2", 194)]
+
+
+@pytest.fixture(scope="module")
+def flownet_full() -> FlowNetS:
+    torch.manual_seed(0)
+    return FlowNetS(width=1.0)
+
+
+def test_flownet_layer_table(flownet_full):
+    net = flownet_full
+    for name, cin, cout, k, s in ENCODER:
+        seq = getattr(net, name)
+        conv, act = seq[0], seq[1]
+        assert isinstance(conv, nn.Conv2d) and isinstance(act, nn.LeakyReLU), name
+        assert act.negative_slope == pytest.approx(0.1)
+        assert (conv.in_channels, conv.out_channels) == (cin, cout), name
+        assert conv.kernel_size == (k, k) and conv.stride == (s, s) and conv.padding == ((k - 1) // 2,) * 2
+    for name, cin, cout in DECONV:
+        d = getattr(net, name)[0]
+        assert isinstance(d, nn.ConvTranspose2d)
+        assert (d.in_channels, d.out_channels, d.kernel_size, d.stride, d.padding) == (cin, cout, (4, 4), (2, 2), (1, 1))
+    for name, cin in PREDICT:
+        p = getattr(net, name)
+        assert (p.in_channels, p.out_channels, p.kernel_size) == (cin, 2, (3, 3))
+    for a, b in [(6, 5), (5, 4), (4, 3), (3, 2)]:
+        u = getattr(net, f"upsampled_flow{a}_to_{b}")
+        assert (u.in_channels, u.out_channels, u.kernel_size, u.stride, u.padding) == (2, 2, (4, 4), (2, 2), (1, 1))
+    keys = set(net.state_dict())
+    for key in ["conv1.0.weight", "conv1.0.bias", "conv3_1.0.weight", "deconv5.0.weight",
+                "predict_flow6.weight", "upsampled_flow6_to_5.weight"]:
+        assert key in keys
+    n = sum(p.numel() for p in net.parameters())
+    assert 38_000_000 < n < 39_500_000  # FlowNetS: ~38.7M
+
+
+@pytest.mark.parametrize("hw", [(24, 32), (33, 47), (96, 128)])
+def test_flow_map_quarter_resolution(hw):
+    net = FlowNetS(width=0.125)
+    out = net(torch.zeros(1, 6, *hw))
+    assert out.shape == (1, 2, *flow_map_size(hw))
+    assert flow_map_size((384, 512)) == (96, 128)
+
+
+def test_width_scales_channels_not_flow():
+    c = scaled_channels(0.5)
+    assert c["conv1"] == 32 and c["conv6_1"] == 512 and c["deconv2"] == 32
+    net = FlowNetS(width=0.5)
+    assert net.conv1[0].in_channels == 6
+    assert net.predict_flow2.out_channels == 2
+    assert net.deconv4[0].in_channels == 256 + 256 + 2
+
+
+def test_batch_norm_variant_uses_the_ports_bn_layout():
+    net = FlowNetS(width=0.125, batch_norm=True)
+    keys = set(net.state_dict())
+    assert {"conv1.0.weight", "conv1.1.weight", "conv1.1.running_mean", "conv6_1.1.bias"} <= keys
+    assert "conv1.0.bias" not in keys and net(torch.zeros(2, 6, 24, 32)).shape == (2, 2, 6, 8)
+
+
+def test_pose_net_fc_size_and_shapes():
+    m = FlowNetSPose(width=0.125, image_size=(24, 32), fc_dim=16)
+    assert m.head.in_features == 2 * 6 * 8
+    x = torch.randn(3, 3, 24, 32)
+    assert m(x, x).shape == (3, 7)
+    with pytest.raises(ValueError, match="image_size"):
+        m(torch.randn(1, 3, 32, 32), torch.randn(1, 3, 32, 32))
+    # untrained: "no motion" (identity quaternion)
+    m.eval()
+    p = normalize_pose(m(x, x))
+    assert torch.allclose(p[:, 3], torch.ones(3), atol=1e-2)
+
+
+def test_resnet18_six_channel_stem():
+    m = ResNet18Pose(image_size=(32, 32), fc_dim=16).eval()
+    assert m.backbone.conv1.in_channels == 6
+    x = torch.randn(2, 3, 32, 32)
+    assert m(x, x).shape == (2, 7)
+
+
+def test_normalize_pose_unit_and_sign():
+    p = torch.tensor([[1.0, 2.0, 3.0, -2.0, 0.0, 0.0, 0.0], [0, 0, 0, 0.0, 3.0, 4.0, 0.0]])
+    n = normalize_pose(p)
+    assert torch.allclose(n[:, 3:].norm(dim=1), torch.ones(2))
+    assert torch.allclose(n[0], torch.tensor([1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0]))
+    assert (n[:, 3] >= 0).all()
+
+
+# --------------------------------------------------------------------------- configs
+
+
+GROUPS = {
+    "model": ["flownet", "flownet_small", "resnet18"],
+    "loss": ["posenet", "learned"],
+    "optim": ["adam", "adamw"],
+    "scheduler": ["step", "cosine", "onecycle", "constant"],
+    "trainer": ["cpu", "gpu", "ddp"],
+    "logger": ["csv", "wandb", "none"],
+    "callbacks": ["default"],
+    "experiment": ["cpu", "paper"],
+}
+
+
+def test_every_group_option_has_a_file():
+    for group, options in GROUPS.items():
+        found = sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+        assert sorted(options) == found, group
+
+
+@pytest.mark.parametrize("group,option", [(g, o) for g, opts in GROUPS.items() for o in opts])
+def test_configs_compose_and_instantiate(group, option, tmp_path):
+    from vs_lightning.models.module import PoseRegressor, resolve_scheduler_config
+
+    ov = [f"{group}={option}", f"paths.output_dir={tmp_path}", "data.image_size=[24,32]",
+          "model.width=0.125" if option != "resnet18" else "model.fc_dim=16"]
+    if group == "experiment" and option == "paper":
+        ov = [f"{group}={option}", f"paths.output_dir={tmp_path}", f"data.root={tmp_path}"]
+    if group == "model" and option == "resnet18":
+        ov = [o for o in ov if not o.startswith("model.width")]
+    cfg = _compose(ov)
+    if group == "experiment" and option == "paper":
+        assert list(cfg.data.image_size) == [384, 512] and cfg.data.batch_size == 40
+        assert cfg.trainer.max_steps == 75000 and cfg.model.width == 1.0
+        assert (cfg.loss.translation_unit, cfg.loss.norm, cfg.loss.beta) == ("mm", "squared", 5e5)
+        assert cfg.trainer.precision == "bf16-mixed"
+        sch, interval, _, _ = resolve_scheduler_config(cfg.scheduler, cfg.trainer.max_steps)
+        assert sch["step_size"] == 30000 and sch["gamma"] == 0.5 and interval == "step"
+        assert cfg.optim.lr == 1e-4 and list(cfg.optim.betas) == [0.9, 0.99]
+        return  # the full-size network is built in other tests
+    if group in ("model", "loss", "optim", "scheduler"):
+        m = PoseRegressor(net=cfg.model, loss=cfg.loss, optimizer=cfg.optim, scheduler=cfg.scheduler)
+        opt = instantiate(cfg.optim)(m.parameters())
+        assert isinstance(opt, torch.optim.Optimizer)
+        sch, _, _, _ = resolve_scheduler_config(cfg.scheduler, 100)
+        from vs_lightning.models.utils import instantiate_target
+
+        assert instantiate_target(sch, opt) is not None
+    elif group == "trainer":
+        if option != "cpu":  # no GPU here: same preset, CPU accelerator
+            ov += ["trainer.accelerator=cpu", "trainer.precision=32-true"]
+            if option == "ddp":
+                ov += ["trainer.devices=2", "trainer.strategy=ddp_spawn"]
+            cfg = _compose(ov)
+        trainer = instantiate(cfg.trainer, logger=False, enable_checkpointing=False,
+                              enable_progress_bar=False)
+        assert trainer.max_steps == cfg.trainer.max_steps
+    elif group == "logger":
+        loggers = [instantiate(lg) for lg in (cfg.logger or {}).values()]
+        assert len(loggers) == (0 if option == "none" else 1)
+        if option == "wandb":
+            assert cfg.logger.wandb.offline is True
+    elif group == "callbacks":
+        cbs = [instantiate(cb) for cb in cfg.callbacks.values()]
+        names = {type(c).__name__ for c in cbs}
+        assert {"SafeModelCheckpoint", "FiniteLossGuard", "TQDMProgressBar"} <= names
+    elif group == "experiment":
+        assert cfg.max_minutes is not None and cfg.model.width < 1
+    assert instantiate(cfg.data).image_size == tuple(cfg.data.image_size)
+
+
+def test_cli_overrides_beat_the_default_experiment(tmp_path):
+    cfg = _compose(["model=flownet", "loss.beta=5e5", f"paths.output_dir={tmp_path}"])
+    assert cfg.model.width == 1.0 and cfg.loss.beta == 5e5
+    assert "FlowNetSPose" in cfg.model._target_
+
+
+# --------------------------------------------------------------------------- transfer
+
+
+class _PortFlowNetS(nn.Module):
+    """The public FlowNetS PyTorch port's module layout (batchNorm=False), written out
+    independently of ours, to produce a checkpoint in that layout."""
+
+    def __init__(self):
+        super().__init__()
+
+        def conv(i, o, k=3, s=1):
+            return nn.Sequential(nn.Conv2d(i, o, k, s, (k - 1) // 2, bias=True), nn.LeakyReLU(0.1))
+
+        def deconv(i, o):
+            return nn.Sequential(nn.ConvTranspose2d(i, o, 4, 2, 1, bias=False), nn.LeakyReLU(0.1))
+
+        self.conv1, self.conv2, self.conv3 = conv(6, 64, 7, 2), conv(64, 128, 5, 2), conv(128, 256, 5, 2)
+        self.conv3_1, self.conv4, self.conv4_1 = conv(256, 256), conv(256, 512, s=2), conv(512, 512)
+        self.conv5, self.conv5_1, self.conv6 = conv(512, 512, s=2), conv(512, 512), conv(512, 1024, s=2)
+        self.conv6_1 = conv(1024, 1024)
+        self.deconv5, self.deconv4 = deconv(1024, 512), deconv(1026, 256)
+        self.deconv3, self.deconv2 = deconv(770, 128), deconv(386, 64)
+        for i, c in zip(range(6, 1, -1), [1024, 1026, 770, 386, 194]):
+            setattr(self, f"predict_flow{i}", nn.Conv2d(c, 2, 3, 1, 1, bias=False))
+        for a in range(6, 2, -1):
+            setattr(self, f"upsampled_flow{a}_to_{a - 1}", nn.ConvTranspose2d(2, 2, 4, 2, 1, bias=False))
+
+
+@pytest.fixture(scope="module")
+def port_checkpoint(tmp_path_factory) -> Path:
+    torch.manual_seed(1)
+    sd = _PortFlowNetS().state_dict()
+    sd["some_extra.weight"] = torch.zeros(3)
+    path = tmp_path_factory.mktemp("flownet") / "flownets_EPE1.951.pth.tar"
+    torch.save({"epoch": 1, "arch": "flownets", "div_flow": 20, "state_dict": sd}, path)
+    return path
+
+
+def test_transfer_full_width(port_checkpoint, caplog):
+    from vs_lightning.models.transfer import load_flownet_weights
+
+    model = FlowNetSPose(width=1.0, image_size=(24, 32), fc_dim=8)
+    head_before = model.head.fc[0].weight.clone()
+    with caplog.at_level("INFO", logger="vs_lightning.models.transfer"):
+        report = load_flownet_weights(model, port_checkpoint)
+    src = torch.load(port_checkpoint, weights_only=True)["state_dict"]
+    assert report.missing == [] and report.mismatched == []
+    assert report.unexpected == ["some_extra.weight"]
+    assert len(report.loaded) == len(model.flownet.state_dict())
+    for key in ["conv1.0.weight", "conv3_1.0.weight", "deconv5.0.weight", "predict_flow6.weight",
+                "upsampled_flow6_to_5.weight"]:
+        assert torch.equal(model.flownet.state_dict()[key], src[key])
+    assert torch.equal(model.head.fc[0].weight, head_before)
+    assert "loaded" in caplog.text and "unexpected" in caplog.text
+
+
+def test_transfer_width_mismatch_reported_not_raised(port_checkpoint, caplog):
+    from vs_lightning.models.transfer import load_flownet_weights
+
+    model = FlowNetSPose(width=0.25, image_size=(24, 32), fc_dim=8)
+    before = model.flownet.conv2[0].weight.clone()
+    with caplog.at_level("WARNING", logger="vs_lightning.models.transfer"):
+        report = load_flownet_weights(model, port_checkpoint)
+    mism = dict((k, (a, b)) for k, a, b in report.mismatched)
+    assert mism["conv2.0.weight"] == ((128, 64, 5, 5), (32, 16, 5, 5))
+    # upsampling kernels are 2->2 at every width: those still transfer
+    assert "upsampled_flow6_to_5.weight" in report.loaded
+    assert torch.equal(model.flownet.conv2[0].weight, before)
+    assert "shape mismatch" in caplog.text
+
+
+def test_transfer_errors(tmp_path):
+    from vs_lightning.models.transfer import load_flownet_weights
+
+    with pytest.raises(VSLightningError, match="no such file"):
+        load_flownet_weights(FlowNetSPose(width=0.125, image_size=(24, 32)), tmp_path / "nope.pth")
+    bad = tmp_path / "bad.pth"
+    torch.save({"state_dict": {"x": 1}}, bad)
+    with pytest.raises(VSLightningError, match="state_dict"):
+        load_flownet_weights(FlowNetSPose(width=0.125, image_size=(24, 32)), bad)
+    with pytest.raises(VSLightningError, match="flownet"):
+        load_flownet_weights(ResNet18Pose(image_size=(24, 32)), bad)
+
+
+# --------------------------------------------------------------------------- estimator + ONNX
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(tmp_path_factory) -> Path:
+    """A real Lightning checkpoint of a tiny model after one training step."""
+    import lightning as L
+
+    from vs_lightning.models.module import PoseRegressor
+
+    torch.manual_seed(0)
+    model = PoseRegressor(
+        net={"_target_": "vs_lightning.models.flownet.FlowNetSPose", "width": 0.125,
+             "image_size": [24, 32], "fc_dim": 16, "dropout": 0.0, "pretrained": None},
+    )
+    batch = {"current": torch.randn(2, 3, 24, 32), "desired": torch.randn(2, 3, 24, 32),
+             "pose": torch.tensor([[0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]] * 2)}
+    loader = torch.utils.data.DataLoader([batch], batch_size=None)
+    trainer = L.Trainer(max_steps=1, logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False, accelerator="cpu")
+    trainer.fit(model, train_dataloaders=loader)
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.ckpt"
+    trainer.save_checkpoint(path)
+    return path
+
+
+def test_estimator_predict(tiny_ckpt):
+    from vs_lightning.data.seven_scenes import preprocess_image
+    from vs_lightning.models.estimator import PoseEstimator
+    from vs_lightning.models.module import PoseRegressor
+
+    est = PoseEstimator.from_checkpoint(tiny_ckpt)
+    assert est.image_size == (24, 32)
+    rng = np.random.default_rng(0)
+    a = rng.integers(0, 256, (48, 70, 3), dtype=np.uint8)  # any size
+    b = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    T = est.predict(a, b)
+    assert T.shape == (4, 4) and T.dtype == np.float64
+    R = T[:3, :3]
+    assert np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.allclose(T[3], [0, 0, 0, 1])
+    # identical to the LightningModule on identically preprocessed inputs
+    module = PoseRegressor.load_from_checkpoint(tiny_ckpt, map_location="cpu").eval()
+    ref = module.predict_pose(preprocess_image(a, (24, 32))[None], preprocess_image(b, (24, 32))[None])
+    assert np.allclose(est.predict_pose(a, b), ref[0].double().numpy(), atol=1e-6)
+    Tb = est.predict_batch([a, b], [b, a])
+    assert Tb.shape == (2, 4, 4) and np.allclose(Tb[0], T, atol=1e-6)
+
+
+def test_estimator_errors(tmp_path, tiny_ckpt):
+    from vs_lightning.models.estimator import PoseEstimator
+
+    with pytest.raises(VSLightningError, match="not found"):
+        PoseEstimator.from_checkpoint(tmp_path / "missing.ckpt")
+    junk = tmp_path / "junk.ckpt"
+    torch.save({"weights": torch.zeros(1)}, junk)
+    with pytest.raises(VSLightningError, match="not a vs_lightning"):
+        PoseEstimator.from_checkpoint(junk)
+    est = PoseEstimator.from_checkpoint(tiny_ckpt)
+    with pytest.raises(VSLightningError, match="uint8"):
+        est.predict(np.zeros((10, 10, 3), np.float32), np.zeros((10, 10, 3), np.uint8))
+    with pytest.raises(VSLightningError, match="H×W×3"):
+        est.predict(np.zeros((10, 10), np.uint8), np.zeros((10, 10, 3), np.uint8))
+
+
+def test_onnx_export_parity(tiny_ckpt, tmp_path, capsys):
+    import onnxruntime as ort
+
+    from vs_lightning.export import main
+    from vs_lightning.models.estimator import PoseEstimator
+
+    out = tmp_path / "model.onnx"
+    assert main([f"ckpt={tiny_ckpt}", f"out={out}"]) == 0
+    assert out.is_file() and '"max_abs_diff"' in capsys.readouterr().out
+    est = PoseEstimator.from_checkpoint(tiny_ckpt)
+    rng = np.random.default_rng(1)
+    imgs = [rng.integers(0, 256, (30, 40, 3), dtype=np.uint8) for _ in range(4)]
+    cur = np.stack([est.preprocess(i).numpy() for i in imgs[:2]])
+    des = np.stack([est.preprocess(i).numpy() for i in imgs[2:]])
+    sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    got = sess.run(["pose"], {"current": cur, "desired": des})[0]
+    ref = est.predict_pose_batch(imgs[:2], imgs[2:])
+    assert np.abs(got - ref).max() < 1e-4
+    # bad usage: a clear message, exit code 2
+    assert main(["out=x.onnx"]) == 2
+    assert main([f"ckpt={tmp_path / 'none.ckpt'}"]) == 2
+
+
+def test_models_package_is_light_and_exports_lazily():
+    import subprocess
+    import sys
+
+    code = ("import sys, vs_lightning.models as m; assert 'torch' not in sys.modules; "
+            "from vs_lightning.models import PoseEstimator, FlowNetSPose; "
+            "assert 'lightning' not in sys.modules and 'hydra' not in sys.modules, 'heavy import'; "
+            "print(PoseEstimator.__name__)")
+    env = dict(__import__("os").environ, OMP_NUM_THREADS="1",
+               PYTHONPATH=str(Path(__file__).resolve().parents[1] / "src"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "PoseEstimator"

@@ -1,0 +1,29 @@
+"""Train the pose regressor: ``python train.py [overrides]`` (see conf/train.yaml).
+
+Thin entry point: Hydra composes conf/train.yaml, everything else happens in
+:func:`vs_lightning.models.training.train`.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+try:  # an installed package (pip install -e .) is preferred; a plain checkout works too
+    import vs_lightning  # noqa: F401
+except ImportError:  # pragma: no cover
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="train")
+def main(cfg: DictConfig) -> float | None:
+    from vs_lightning.models.training import train
+
+    return train(cfg)
+
+
+if __name__ == "__main__":
+    main()
