@@ -9,7 +9,7 @@ render:                    # python -m vs_lightning.data.render (see RenderConfi
   seed: 0
 train:                     # python train.py experiment=cpu + these overrides
   experiment: cpu
-  max_steps: 6000
+  max_steps: 3000
   seed: 42
   extra: ''                # more train.py overrides, e.g. 'model=resnet18 loss.beta=300'
 evaluate:                  # python evaluate.py scene=all controller=all
