@@ -4,7 +4,7 @@ stages:
     cmd: >-
       python -m vs_lightning.data.render out_dir=data/synthetic
       num_scenes=${render.num_scenes} frames_per_sequence=${render.frames_per_sequence}
-      test_frames_per_sequence=${render.test_frames_per_sequence}
+      test_frames_per_sequence=${render.test_frames_per_sequence} train_sequences=1 test_sequences=1
       width=${render.width} height=${render.height} seed=${render.seed} overwrite=true
       stats_out=outputs/prepare/motion_stats.json
     deps:

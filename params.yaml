@@ -1,9 +1,9 @@
 # Knobs of the DVC pipeline (dvc.yaml). Change one and `dvc repro` reruns only the stages that
 # depend on it, e.g. `dvc exp run -S train.max_steps=6000` or edit and `dvc repro`.
 render:                    # python -m vs_lightning.data.render (see RenderConfig)
-  num_scenes: 48
-  frames_per_sequence: 60
-  test_frames_per_sequence: 30
+  num_scenes: 300          # many short sequences: relative geometry, not memorised scenes
+  frames_per_sequence: 24
+  test_frames_per_sequence: 12
   width: 128
   height: 96
   seed: 0
@@ -11,7 +11,8 @@ train:                     # python train.py experiment=cpu + these overrides
   experiment: cpu
   max_steps: 3000
   seed: 42
-  extra: ''                # more train.py overrides, e.g. 'model=resnet18 loss.beta=300'
+  # more train.py overrides; zero-motion pairs teach "same view -> zero motion" (end of a servo run)
+  extra: 'data.zero_motion_fraction=0.1'
 evaluate:                  # python evaluate.py scene=all controller=all
   tier: medium
   episodes: 8              # per scene, identical for every controller

@@ -396,3 +396,19 @@ def test_models_package_is_light_and_exports_lazily():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "PoseEstimator"
+
+
+def test_pose_errors_match_geometry():
+    from vs_lightning.geometry import pose_to_matrix, rotation_error_deg
+    from vs_lightning.models.module import pose_errors
+
+    g = torch.Generator().manual_seed(0)
+    target = torch.cat([torch.randn(16, 3, generator=g) * 0.1, torch.randn(16, 4, generator=g)], 1)
+    target[:, 3:] /= target[:, 3:].norm(dim=1, keepdim=True)
+    pred = target + torch.randn(16, 7, generator=g) * 0.05
+    pred[:8, 3:] *= -3.0  # scale and sign of the raw quaternion do not matter
+    t_err, r_err = pose_errors(pred, target)
+    Tp = pose_to_matrix(normalize_pose(pred).double().numpy())
+    Tt = pose_to_matrix(target.double().numpy())
+    assert np.allclose(t_err.numpy(), np.linalg.norm(Tp[:, :3, 3] - Tt[:, :3, 3], axis=1), atol=1e-5)
+    assert np.allclose(r_err.numpy(), rotation_error_deg(Tp[:, :3, :3], Tt[:, :3, :3]), atol=1e-3)

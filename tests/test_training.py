@@ -278,6 +278,25 @@ def test_nonfinite_loss_stops_without_bad_checkpoints(action, data_root, tmp_pat
         assert all(torch.isfinite(v).all() for v in ck["state_dict"].values())
 
 
+class InfGradAt(L.Callback):
+    def __init__(self, step: int):
+        self.step = step
+
+    def on_after_backward(self, trainer, pl_module):
+        if trainer.global_step == self.step:
+            next(pl_module.parameters()).grad.fill_(float("inf"))
+
+
+def test_nonfinite_gradient_stops_before_the_update(data_root, tmp_path):
+    ov = tiny_overrides(data_root, tmp_path, **{
+        "trainer.max_steps": 6, "trainer.val_check_interval": 2, "logger": "none",
+        "callbacks.last_checkpoint.every_n_train_steps": 2})
+    with pytest.raises(NonFiniteLossError, match="gradient.*global step 3"):
+        train(compose_cfg(ov), callbacks=[InfGradAt(3)])
+    ck = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
+    assert ck["global_step"] == 2
+
+
 # --------------------------------------------------------------------------- learning
 
 
@@ -291,7 +310,8 @@ def test_short_training_lowers_val_pose_error(data_root, tmp_path):
     torch.manual_seed(0)
     ov = tiny_overrides(data_root, tmp_path, **{
         "model.width": 0.25, "model.fc_dim": 64, "model.dropout": 0.0, "data.batch_size": 16,
-        "optim.lr": 1e-3, "trainer.max_steps": 100, "trainer.val_check_interval": 100, "logger": "none"})
+        "optim.lr": 1e-3, "trainer.max_steps": 100, "trainer.val_check_interval": 100, "logger": "none",
+        "loss.beta": 1.0})  # this tree has no rotation: weigh the terms evenly
     cfg = compose_cfg(ov)
     L.seed_everything(cfg.seed)
     dm = instantiate(cfg.data)
@@ -300,6 +320,7 @@ def test_short_training_lowers_val_pose_error(data_root, tmp_path):
         model0, datamodule=dm, verbose=False)[0]
     train(cfg)
     m = read_metrics(tmp_path)["metrics"]
+    print("initial", v0, "trained", m)
     assert m["val/pose_err"] < 0.6 * v0["val/pose_err"], (v0, m)
     assert m["val/trans_err_median_cm"] < 0.6 * v0["val/trans_err_median_cm"]
 

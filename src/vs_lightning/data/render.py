@@ -41,11 +41,14 @@ class RenderConfig:
     """Settings of the training-data renderer (defaults: the embedded CPU dataset)."""
 
     out_dir: str = "data/synthetic"
-    num_scenes: int = 48
-    train_sequences: int = 2  # per scene
+    #: many scenes with short sequences: with 48 scenes × 2 × 60 frames the CPU preset learned
+    #: each scene's frames (train loss fell, validation on held-out sequences did not move);
+    #: 300 scenes × 24 frames leaves no room to memorise absolute poses, only relative geometry
+    num_scenes: int = 300
+    train_sequences: int = 1  # per scene
     test_sequences: int = 1  # per scene
-    frames_per_sequence: int = 60
-    test_frames_per_sequence: int = 30
+    frames_per_sequence: int = 24
+    test_frames_per_sequence: int = 12
     width: int = 128
     height: int = 96
     fovy_deg: float = 60.0

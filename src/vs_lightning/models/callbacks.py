@@ -61,6 +61,8 @@ class FiniteLossGuard(Callback):
     ) -> None:
         if not self.check_grads or getattr(pl_module, "nonfinite", None) is not None:
             return
+        if str(trainer.precision).startswith("16"):
+            return  # fp16 AMP: the GradScaler skips inf steps by design
         grads = [p.grad for p in pl_module.parameters() if p.grad is not None]
         if not grads:
             return
