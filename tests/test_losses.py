@@ -100,7 +100,7 @@ def test_learned_loss_formula_and_gradients():
     out = loss(PRED, TARGET)
     _, lt, lq = _hand(PRED, TARGET, "m", "l2", 0.0)
     expected = lt * math.exp(-0.5) + 0.5 + lq * math.exp(2.0) - 2.0
-    assert float(out["loss"]) == pytest.approx(expected, rel=1e-5)
+    assert float(out["loss"].detach()) == pytest.approx(expected, rel=1e-5)
     out["loss"].backward()
     assert loss.s_x.grad is not None and loss.s_q.grad is not None
     assert {n for n, _ in loss.named_parameters()} == {"s_x", "s_q"}

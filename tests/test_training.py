@@ -19,7 +19,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
-from vs_lightning.models.callbacks import NonFiniteLossError, parameters_finite
+from vs_lightning.models.callbacks import NonFiniteLossError
 from vs_lightning.models.training import train
 
 REPO = Path(__file__).resolve().parents[1]
@@ -239,6 +239,18 @@ def test_resume_after_crash_reaches_max_steps(data_root, tmp_path):
     assert rows[5]["val/pose_err"] and rows[10]["val/pose_err"]
 
 
+def test_max_minutes_stops_cleanly(data_root, tmp_path):
+    ov = tiny_overrides(data_root, tmp_path, **{
+        "max_minutes": 0.02, "trainer.max_steps": 100000, "trainer.val_check_interval": 50,
+        "logger": "none", "callbacks.last_checkpoint.every_n_train_steps": 1000})
+    train(compose_cfg(ov))
+    m = read_metrics(tmp_path)
+    assert m["status"] == "time_limit" and 0 < m["global_step"] < 100000
+    assert m["metrics"]["val/pose_err"] is not None  # final validation of the last weights
+    ck = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
+    assert ck["global_step"] == m["global_step"]
+
+
 def test_resume_missing_explicit_path_is_an_error(data_root, tmp_path):
     from vs_lightning.errors import VSLightningError
 
@@ -383,5 +395,6 @@ def test_sigkill_then_resume_loses_at_most_n_steps(data_root, tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     m = read_metrics(run)
     assert m["global_step"] == 400 and m["status"] == "finished"
-    assert torch.load(last, weights_only=False)["global_step"] == 400
-    assert parameters_finite(torch.nn.Linear(1, 1))
+    ck = torch.load(last, weights_only=False)
+    assert ck["global_step"] == 400
+    assert all(torch.isfinite(v).all() for v in ck["state_dict"].values())

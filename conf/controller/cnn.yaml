@@ -9,3 +9,4 @@ stop_rotation_deg: 0.3
 stop_patience: 3
 max_step_m: 0.05
 max_step_deg: 5.0
+threads: 1

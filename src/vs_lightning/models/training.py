@@ -211,8 +211,17 @@ def train(cfg: DictConfig, callbacks: list[Any] | None = None) -> float | None:
         log.error(message)
     elif trainer.interrupted:
         status = "interrupted"
-    elif (
-        not trainer.fast_dev_run
+    if (
+        status == "finished"
+        and "max_time" in extra
+        and trainer.max_steps is not None
+        and 0 < _final_global_step(trainer) < trainer.max_steps
+    ):
+        status = "time_limit"  # max_minutes reached before max_steps
+        log.warning("max_minutes=%s reached at step %d of %d", cfg.max_minutes, trainer.global_step, trainer.max_steps)
+    if (
+        status in ("finished", "time_limit")
+        and not trainer.fast_dev_run
         and trainer.global_step > 0
         and getattr(model, "last_val_step", None) != trainer.global_step
         and _has_val(datamodule)

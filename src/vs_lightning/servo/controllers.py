@@ -137,9 +137,14 @@ class CNNController(PBVSController):
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
 
-    def __init__(self, ckpt: str, gain: float = 0.2, device: str = "cpu", **kw):
+    def __init__(self, ckpt: str, gain: float = 0.2, device: str = "cpu", threads: int | None = 1, **kw):
         super().__init__(gain, **kw)
         from pathlib import Path
+
+        if threads:  # one thread: the render and the network alternate; 2 threads spin under load
+            import torch
+
+            torch.set_num_threads(int(threads))
 
         if not ckpt or not Path(ckpt).is_file():
             raise VSLightningError(
