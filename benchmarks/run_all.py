@@ -23,14 +23,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default="outputs/bench/bench.json")
     ap.add_argument("--ckpt", default="outputs/train/checkpoints/best.ckpt")
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     args = ap.parse_args()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     jobs = {
         "render": [str(HERE / "bench_render.py"), "--out", str(out.parent / "render.json")],
-        "model": [str(HERE / "bench_model.py"), "--out", str(out.parent / "model.json")],
-        "data": [str(HERE / "bench_data.py"), str(out.parent / "data.json")],
-        "controllers": [str(HERE / "bench_controllers.py"), "--out", str(out.parent / "controllers.json")]
+        "model": [str(HERE / "bench_model.py"), "--out", str(out.parent / "model.json")] + (["--quick"] if args.quick else []),
+        "data": [str(HERE / "bench_data.py"), str(out.parent / "data.json")] + (["--batches", "4"] if args.quick else []),
+        "controllers": [str(HERE / "bench_controllers.py"), str(out.parent / "controllers.json")]
         + (["--ckpt", args.ckpt] if Path(args.ckpt).is_file() else []),
     }
     merged, failed = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
