@@ -18,3 +18,15 @@ os.environ.setdefault("HYDRA_FULL_ERROR", "1")
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+@pytest.fixture
+def one_torch_thread():
+    """The test machines have 2 shared cores: 2 OpenMP threads under contention spin and
+    run 10-50x slower than one, so torch tests use one (restored afterwards)."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

@@ -12,14 +12,7 @@ from vs_lightning.errors import VSLightningError
 from vs_lightning.models.losses import LearnedPoseLoss, PoseNetLoss
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """The test machines have 2 shared cores: 2 OpenMP threads under contention spin and
-    run 10-50x slower than one, so these tests use one (restored afterwards)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 PRED = torch.tensor([[0.10, -0.02, 0.30, 0.90, 0.10, -0.20, 0.05],
                      [0.00, 0.05, -0.10, -0.70, 0.00, 0.10, 0.60]])

@@ -19,14 +19,7 @@ from vs_lightning.models.resnet import ResNet18Pose
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """The test machines have 2 shared cores: 2 OpenMP threads under contention spin and
-    run 10-50x slower than one, so these tests use one (restored afterwards)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _compose(overrides=()):
