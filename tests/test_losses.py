@@ -109,3 +109,20 @@ def test_bad_settings_raise():
         PoseNetLoss(norm="l1")
     with pytest.raises(VSLightningError, match="beta"):
         LearnedPoseLoss(beta=-1.0)
+
+
+def test_rigid_flow_matches_hand_computation():
+    from vs_lightning.models.losses import flow_epe, rigid_flow
+
+    depth = torch.full((2, 96, 128), 2.0)
+    K = torch.tensor([[83.1, 0, 63.5], [0, 83.1, 47.5], [0, 0, 1.0]]).expand(2, 3, 3)
+    T = torch.eye(4).repeat(2, 1, 1)
+    T[0, 0, 3] = 0.1  # desired camera 10 cm to the right: content moves left by f*t/Z pixels
+    flow, valid = rigid_flow(depth, K, T, (24, 32))
+    assert flow.shape == (2, 2, 24, 32) and bool(valid.all())
+    torch.testing.assert_close(flow[0, 0], torch.full((24, 32), -0.1 * 83.1 / 2.0 / 4.0), atol=1e-4, rtol=0)
+    assert float(flow[0, 1].abs().max()) < 1e-5 and float(flow[1].abs().max()) < 1e-5  # identity: no flow
+    assert float(flow_epe(flow, flow, valid)) == 0.0
+    depth[1] = 0.0  # no depth: nothing valid, EPE 0 rather than NaN
+    flow, valid = rigid_flow(depth, K, T, (24, 32))
+    assert not bool(valid[1].any()) and torch.isfinite(flow_epe(flow, torch.zeros_like(flow), valid))

@@ -26,6 +26,7 @@ data:
   batch_size: 32
   num_workers: 1
   val_pairs: 1000
+  return_depth: true   # for the flow supervision of flownet_small (model.flow_weight)
 
 optim:
   lr: 1.0e-3

@@ -210,3 +210,8 @@ class FlowNetSPose(nn.Module):
             )
         flow = self.flownet(torch.cat([current, desired], dim=1))
         return self.head(flow)
+
+    def forward_with_flow(self, current: torch.Tensor, desired: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(pose (B, 7), flow map (B, 2, H/4, W/4))``: the map the head reads, for flow supervision."""
+        flow = self.flownet(torch.cat([current, desired], dim=1))
+        return self.head(flow), flow

@@ -145,3 +145,51 @@ class LearnedPoseLoss(nn.Module):
             "s_x": self.s_x.detach(),
             "s_q": self.s_q.detach(),
         }
+
+
+def rigid_flow(depth: torch.Tensor, K: torch.Tensor, T_c_cs: torch.Tensor, out_hw: tuple[int, int]
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Ground-truth optical flow current → desired of a static scene, on a coarse grid.
+
+    Pixel ``p`` of the current image (depth ``Z``) sees ``X = Z K⁻¹ p`` (current camera frame);
+    the desired camera sees it at ``p* = π(K · T_cs_c · X)`` with ``T_cs_c = inv(T_c_cs)``.
+
+    Args:
+        depth: (B, H, W) current depth in metres (0 = invalid), at the network input size.
+        K: (B, 3, 3) intrinsics of that size (OpenCV pixel convention).
+        T_c_cs: (B, 4, 4) desired camera in the current camera frame.
+        out_hw: (h, w) of the flow map (H/4, W/4 for FlowNetS).
+
+    Returns:
+        flow (B, 2, h, w) in pixels of the coarse map, valid mask (B, h, w).
+    """
+    B, H, W = depth.shape
+    h, w = out_hw
+    sy, sx = H / h, W / w
+    # coarse cell centres in full-resolution pixel coordinates; nearest depth sample
+    v = (torch.arange(h, device=depth.device, dtype=depth.dtype) + 0.5) * sy - 0.5
+    u = (torch.arange(w, device=depth.device, dtype=depth.dtype) + 0.5) * sx - 0.5
+    vv, uu = torch.meshgrid(v, u, indexing="ij")
+    iv = vv.round().clamp(0, H - 1).long()
+    iu = uu.round().clamp(0, W - 1).long()
+    Z = depth[:, iv, iu]  # (B, h, w)
+    fx, fy, cx, cy = K[:, 0, 0, None, None], K[:, 1, 1, None, None], K[:, 0, 2, None, None], K[:, 1, 2, None, None]
+    X = torch.stack([(uu - cx) / fx * Z, (vv - cy) / fy * Z, Z], dim=-1)  # (B, h, w, 3)
+    R, t = T_c_cs[:, :3, :3], T_c_cs[:, :3, 3]
+    # X_cs = R^T (X - t)
+    Xs = torch.einsum("bji,bhwj->bhwi", R, X - t[:, None, None, :])
+    Zs = Xs[..., 2]
+    valid = (Z > 0) & (Zs > 1e-3)
+    Zs_safe = torch.where(valid, Zs, torch.ones_like(Zs))
+    us = fx * Xs[..., 0] / Zs_safe + cx
+    vs = fy * Xs[..., 1] / Zs_safe + cy
+    flow = torch.stack([(us - uu) / sx, (vs - vv) / sy], dim=1)
+    valid = valid & torch.isfinite(flow).all(dim=1) & (flow.abs().amax(dim=1) < max(h, w))
+    return torch.where(valid[:, None], flow, torch.zeros_like(flow)), valid
+
+
+def flow_epe(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Mean end-point error over valid cells (0 when none is valid)."""
+    err = torch.linalg.vector_norm(pred - gt, dim=1)
+    n = valid.sum().clamp(min=1)
+    return (err * valid).sum() / n

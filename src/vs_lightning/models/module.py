@@ -25,7 +25,7 @@ DEFAULT_LOSS = {"_target_": "vs_lightning.models.losses.PoseNetLoss", "beta": 1.
 DEFAULT_OPTIMIZER = {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 1e-4, "betas": [0.9, 0.99]}
 
 # Keys of a model config that are not constructor arguments of the network.
-NON_NET_KEYS = ("pretrained", "name")
+NON_NET_KEYS = ("pretrained", "name", "flow_weight")
 
 
 def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -133,6 +133,8 @@ class PoseRegressor(L.LightningModule):
             }
         )
         self.net = instantiate_target(net, drop=NON_NET_KEYS)
+        #: weight of the auxiliary flow loss (0: the paper's pose-only loss); needs depth in batches
+        self.flow_weight = float(net.get("flow_weight") or 0.0)
         self.loss_fn = instantiate_target(self.hparams.loss)
         self._val_t: list[torch.Tensor] = []
         self._val_r: list[torch.Tensor] = []
@@ -153,9 +155,24 @@ class PoseRegressor(L.LightningModule):
 
     # ------------------------------------------------------------------ training
     def _forward_loss(self, batch: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        pred = self.net(batch["current"], batch["desired"])
+        use_flow = (self.flow_weight > 0 and "current_depth" in batch and "K" in batch
+                    and hasattr(self.net, "forward_with_flow"))
+        if use_flow:
+            pred, flow = self.net.forward_with_flow(batch["current"], batch["desired"])
+        else:
+            pred = self.net(batch["current"], batch["desired"])
         target = batch["pose"].to(pred.dtype)
-        return pred, self.loss_fn(pred.float(), target.float())
+        out = self.loss_fn(pred.float(), target.float())
+        if use_flow:
+            from vs_lightning.models.losses import flow_epe, rigid_flow
+
+            gt, valid = rigid_flow(batch["current_depth"].float(), batch["K"].float(), batch["T_c_cs"].float(),
+                                   tuple(flow.shape[-2:]))
+            epe = flow_epe(flow.float(), gt, valid)
+            out = dict(out)
+            out["flow_epe"] = epe.detach()
+            out["loss"] = out["loss"] + self.flow_weight * epe
+        return pred, out
 
     def training_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> torch.Tensor | None:
         _, out = self._forward_loss(batch)
