@@ -78,6 +78,7 @@ def tiny_overrides(data_root: Path, out: Path, **extra) -> list[str]:
         "trainer.enable_progress_bar": "false", "trainer.enable_model_summary": "false",
         "trainer.num_sanity_val_steps": 0, "trainer.log_every_n_steps": 1,
         "max_minutes": "null", "callbacks.training_curves.every_n_steps": 1,
+        "data.return_depth": "false",  # fake trees here carry no depth: no flow supervision
     }
     ov.update(extra)
     out_list = [f"{k}={v}" for k, v in ov.items() if v is not None]

@@ -24,7 +24,7 @@ from vs_lightning.models.utils import instantiate_target
 
 __all__ = ["PoseEstimator", "load_checkpoint", "build_net_from_hparams"]
 
-_NON_NET_KEYS = ("pretrained", "name")
+_NON_NET_KEYS = ("pretrained", "name", "flow_weight")  # as module.NON_NET_KEYS
 
 
 def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> dict[str, Any]:
