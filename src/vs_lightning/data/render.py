@@ -79,10 +79,10 @@ def build_training_scene(renderer, index: int, seed: int, outdoor: bool):
     rng = np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index]))
     tex = TextureSource(TRAIN_DOMAIN, seed * 100_000 + index)
     targets, obstacles = [], []
-    weak = rng.random() < 0.25  # some weakly textured scenes
-    weights = None if not weak else [1 if f != "plain" else 6 for f in __import__(
-        "vs_lightning.sim.textures", fromlist=["FAMILIES"]).FAMILIES]
     from vs_lightning.sim.textures import FAMILIES
+
+    weak = rng.random() < 0.25  # some weakly textured scenes: mostly "plain" surfaces
+    weights = [6 if f == "plain" else 1 for f in FAMILIES] if weak else None
 
     if not outdoor:
         size = np.array([rng.uniform(4.0, 8.0), rng.uniform(4.0, 8.0), rng.uniform(2.6, 3.6)])

@@ -20,11 +20,10 @@ from torch import nn
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.models.head import normalize_pose
-from vs_lightning.models.utils import instantiate_target
+from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target
 
 __all__ = ["PoseEstimator", "load_checkpoint", "build_net_from_hparams"]
 
-_NON_NET_KEYS = ("pretrained", "name", "flow_weight")  # as module.NON_NET_KEYS
 
 
 def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> dict[str, Any]:
@@ -53,7 +52,7 @@ def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> dict[
 
 
 def build_net_from_hparams(hparams: Mapping[str, Any]) -> nn.Module:
-    return instantiate_target(dict(hparams["net"]), drop=_NON_NET_KEYS)
+    return instantiate_target(dict(hparams["net"]), drop=NON_NET_KEYS)
 
 
 class PoseEstimator:

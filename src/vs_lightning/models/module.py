@@ -16,7 +16,7 @@ import lightning as L
 import torch
 
 from vs_lightning.models.head import normalize_pose
-from vs_lightning.models.utils import instantiate_target, to_plain
+from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target, to_plain
 
 __all__ = ["PoseRegressor", "pose_errors", "resolve_scheduler_config", "DEFAULT_LOSS", "DEFAULT_OPTIMIZER"]
 
@@ -25,7 +25,6 @@ DEFAULT_LOSS = {"_target_": "vs_lightning.models.losses.PoseNetLoss", "beta": 1.
 DEFAULT_OPTIMIZER = {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 1e-4, "betas": [0.9, 0.99]}
 
 # Keys of a model config that are not constructor arguments of the network.
-NON_NET_KEYS = ("pretrained", "name", "flow_weight")
 
 
 def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
