@@ -12,7 +12,8 @@ from hydra.utils import instantiate
 from torch import nn
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.models.flownet import FlowNetS, FlowNetSPose, flow_map_size, scaled_channels
+from vs_lightning.models.flownet import (FlowNetC, FlowNetCPose, FlowNetS, FlowNetSPose, flow_map_size,
+                                         local_correlation, scaled_channels)
 from vs_lightning.models.head import normalize_pose
 from vs_lightning.models.resnet import ResNet18Pose
 
@@ -112,6 +113,76 @@ def test_pose_net_fc_size_and_shapes():
     assert torch.allclose(p[:, 3], torch.ones(3), atol=1e-2)
 
 
+def test_local_correlation_matches_explicit_products():
+    torch.manual_seed(0)
+    f1, f2 = torch.randn(2, 5, 6, 7), torch.randn(2, 5, 6, 7)
+    corr = local_correlation(f1, f2, 2)
+    assert corr.shape == (2, 25, 6, 7)
+    # channel 12 = (dy, dx) = (0, 0); channel 2*5+3 = (dy, dx) = (0, +1)
+    torch.testing.assert_close(corr[:, 12], (f1 * f2).mean(1))
+    torch.testing.assert_close(corr[:, 13, :, :-1], (f1[..., :-1] * f2[..., 1:]).mean(1))
+    assert float(corr[:, 13, :, -1].abs().max()) == 0.0  # beyond the border: zero padding
+    # a feature map shifted right by one cell peaks at dx = +1 everywhere inside
+    h = torch.randn(2, 64, 6, 7)
+    peak = local_correlation(h, torch.roll(h, shifts=1, dims=3), 2)[..., 2:-2].argmax(dim=1)
+    assert bool((peak == 13).all())
+
+
+def test_local_correlation_paths_agree(monkeypatch):
+    import vs_lightning.models.flownet as fn
+
+    torch.manual_seed(1)
+    f1, f2 = torch.randn(2, 8, 5, 9), torch.randn(2, 8, 5, 9)
+    all_pairs = local_correlation(f1, f2, 3)
+    monkeypatch.setattr(fn, "_BMM_MAX_ENTRIES", 0)  # force the per-displacement loop
+    torch.testing.assert_close(local_correlation(f1, f2, 3), all_pairs)
+
+
+def test_soft_argmax_prior_finds_a_shift():
+    # random (untrained) features already match: a one-cell shift at 1/8 gives a prior near +1
+    torch.manual_seed(0)
+    net = FlowNetC(width=0.25, max_displacement=2, soft_argmax=True)
+    x = torch.randn(2, 3, 64, 96)  # zero-mean texture (preprocessed images are mean-subtracted)
+    flows = net(torch.cat([x, torch.roll(x, shifts=8, dims=3)], dim=1), pyramid=True)
+    # flow3 in 1/8 cells, interior: x near +1, y near 0 (the untrained residuals add noise)
+    assert float(flows[1][:, 0, 1:-1, 2:-2].mean()) > 0.5
+    assert abs(float(flows[1][:, 1, 1:-1, 2:-2].mean())) < 0.6
+
+
+def test_flownetc_shapes_pyramid_and_port_keys():
+    net = FlowNetC(width=0.125, max_displacement=3)
+    keys = set(net.state_dict())
+    assert {"conv1.0.weight", "conv_redir.0.weight", "conv3_1.0.weight", "predict_flow2.weight"} <= keys
+    assert net.conv1[0].in_channels == 3 and net.conv3_1[0].in_channels == 49 + 4
+    flows = net(torch.zeros(2, 6, 24, 32), pyramid=True)
+    assert [tuple(f.shape[-2:]) for f in flows] == [(6, 8), (3, 4), (2, 2), (1, 1), (1, 1)]
+    m = FlowNetCPose(width=0.125, image_size=(24, 32), fc_dim=16)
+    x = torch.randn(3, 3, 24, 32)
+    pose, flows = m.forward_with_flow(x, x)
+    assert pose.shape == (3, 7) and flows[0].shape == (3, 2, 6, 8) and m(x, x).shape == (3, 7)
+    with pytest.raises(ValueError, match="max_displacement"):
+        FlowNetC(width=0.125, max_displacement=0)
+
+
+def test_flow_pyramid_loss_weights_and_logging():
+    from vs_lightning.models.module import PoseRegressor
+
+    net = {"_target_": "vs_lightning.models.flownet.FlowNetSPose", "width": 0.125, "image_size": [24, 32],
+           "fc_dim": 16, "dropout": 0.0, "flow_weight": 2.0, "flow_scale_weights": [1.0, 0.5]}
+    m = PoseRegressor(net=net, image_size=[24, 32])
+    T = torch.eye(4).repeat(2, 1, 1)
+    T[:, 0, 3] = 0.1
+    batch = {"current": torch.randn(2, 3, 24, 32), "desired": torch.randn(2, 3, 24, 32),
+             "pose": torch.tensor([[0.1, 0, 0, 1.0, 0, 0, 0]]).repeat(2, 1),
+             "current_depth": torch.full((2, 24, 32), 2.0), "T_c_cs": T,
+             "K": torch.tensor([[20.0, 0, 15.5], [0, 20.0, 11.5], [0, 0, 1]]).expand(2, 3, 3)}
+    _, out = m._forward_loss(batch)
+    pose_only = m.loss_fn(*(lambda p: (p.float(), batch["pose"]))(m(batch["current"], batch["desired"])))["loss"]
+    assert float(out["flow_epe"]) > 0 and float(out["loss"]) > float(pose_only) + 2.0 * float(out["flow_epe"]) - 1e-5
+    with pytest.raises(VSLightningError, match="flow_scale_weights"):
+        PoseRegressor(net={**net, "flow_scale_weights": [1, 1, 1, 1, 1, 1]}, image_size=[24, 32])
+
+
 def test_resnet18_six_channel_stem():
     m = ResNet18Pose(image_size=(32, 32), fc_dim=16).eval()
     assert m.backbone.conv1.in_channels == 6
@@ -131,7 +202,7 @@ def test_normalize_pose_unit_and_sign():
 
 
 GROUPS = {
-    "model": ["flownet", "flownet_small", "resnet18"],
+    "model": ["flownet", "flownet_small", "flownetc_small", "resnet18"],
     "loss": ["posenet", "learned"],
     "optim": ["adam", "adamw"],
     "scheduler": ["step", "cosine", "onecycle", "constant"],

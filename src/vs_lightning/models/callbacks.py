@@ -131,8 +131,10 @@ class TrainingCurves(Callback):
     on resume, rows of the earlier part (``step <=`` the resumed step) are kept.
     """
 
-    COLUMNS = ("step", "train/loss", "lr", "val/pose_err", "val/trans_err_median_cm",
-               "val/trans_err_mean_cm", "val/rot_err_median_deg", "val/rot_err_mean_deg", "val/loss")
+    VAL_COLUMNS = ("val/pose_err", "val/trans_err_median_cm", "val/trans_err_mean_cm",
+                   "val/rot_err_median_deg", "val/rot_err_mean_deg", "val/loss", "val/flow_epe")
+    # flow end-point errors stay empty for pose-only training (model.flow_weight=0)
+    COLUMNS = ("step", "train/loss", "lr", "train/flow_epe") + VAL_COLUMNS
 
     def __init__(self, path: str, every_n_steps: int = 20) -> None:
         self.path = str(path)
@@ -165,9 +167,10 @@ class TrainingCurves(Callback):
         if step % self.every_n_steps:
             return
         row = self.rows.setdefault(step, {})
-        loss = trainer.callback_metrics.get("train/loss")
-        if loss is not None:
-            row["train/loss"] = float(loss)
+        for key in ("train/loss", "train/flow_epe"):
+            value = trainer.callback_metrics.get(key)
+            if value is not None:
+                row[key] = float(value)
         if trainer.optimizers:
             row["lr"] = float(trainer.optimizers[0].param_groups[0]["lr"])
 
@@ -175,7 +178,7 @@ class TrainingCurves(Callback):
         if trainer.sanity_checking:
             return
         row = self.rows.setdefault(int(trainer.global_step), {})
-        for key in self.COLUMNS[3:]:
+        for key in self.VAL_COLUMNS:
             if key in trainer.callback_metrics:
                 row[key] = float(trainer.callback_metrics[key])
         self._write(trainer)

@@ -22,7 +22,8 @@ from torch import nn
 
 from vs_lightning.models.head import PoseHead
 
-__all__ = ["FlowNetS", "FlowNetSPose", "flow_map_size", "scaled_channels"]
+__all__ = ["FlowNetC", "FlowNetCPose", "FlowNetS", "FlowNetSPose", "flow_map_size", "local_correlation",
+           "scaled_channels"]
 
 # Channel counts of the paper's FlowNetS (width 1.0).
 _ENC = {
@@ -140,9 +141,18 @@ class FlowNetS(nn.Module):
                 if m.bias is not None:
                     nn.init.zeros_(m.bias)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, pyramid: bool = False) -> torch.Tensor | list[torch.Tensor]:
+        """``flow2``; with ``pyramid=True`` the list ``[flow2, flow3, flow4, flow5, flow6]``
+        (fine to coarse, each at 1/4 … 1/64 of the input) for multi-scale supervision."""
         out_conv2 = self.conv2(self.conv1(x))
         out_conv3 = self.conv3_1(self.conv3(out_conv2))
+        return self._decode(out_conv2, out_conv3, pyramid)
+
+    def _decode(self, out_conv2: torch.Tensor, out_conv3: torch.Tensor, pyramid: bool,
+                prior3: torch.Tensor | None = None) -> torch.Tensor | list[torch.Tensor]:
+        # conv4 … conv6 and the refinement decoder, shared by FlowNetS and FlowNetC.
+        # prior3 (B, 2, H/8, W/8): a flow estimate the 1/8 and 1/4 predictions refine as
+        # residuals (FlowNetC's matching); None keeps FlowNetS's decoder exactly.
         out_conv4 = self.conv4_1(self.conv4(out_conv3))
         out_conv5 = self.conv5_1(self.conv5(out_conv4))
         out_conv6 = self.conv6_1(self.conv6(out_conv5))
@@ -163,11 +173,126 @@ class FlowNetS(nn.Module):
         concat3 = torch.cat((out_conv3, out_deconv3, flow4_up), 1)
 
         flow3 = self.predict_flow3(concat3)
+        if prior3 is not None:
+            flow3 = flow3 + prior3
         flow3_up = _crop_like(self.upsampled_flow3_to_2(flow3), out_conv2)
         out_deconv2 = _crop_like(self.deconv2(concat3), out_conv2)
         concat2 = torch.cat((out_conv2, out_deconv2, flow3_up), 1)
 
-        return self.predict_flow2(concat2)
+        flow2 = self.predict_flow2(concat2)
+        if prior3 is not None:  # each level's flow is in its own pixels: x2 from 1/8 to 1/4
+            flow2 = flow2 + 2.0 * nn.functional.interpolate(flow3, size=flow2.shape[-2:], mode="bilinear",
+                                                            align_corners=False)
+        if pyramid:
+            return [flow2, flow3, flow4, flow5, flow6]
+        return flow2
+
+
+# the all-pairs path of local_correlation up to this many B·(HW)² entries (256 MB in float32)
+_BMM_MAX_ENTRIES = 2**26
+
+
+def _window_index(h: int, w: int, d: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """Flat index of ``p + (dy, dx)`` for every cell ``p`` and displacement (row-major dy, dx),
+    ``(h*w, (2d+1)²)``, and whether it lies inside the map."""
+    y, x = torch.meshgrid(torch.arange(h, device=device), torch.arange(w, device=device), indexing="ij")
+    dy, dx = torch.meshgrid(torch.arange(-d, d + 1, device=device), torch.arange(-d, d + 1, device=device),
+                            indexing="ij")
+    ty = y.reshape(-1, 1) + dy.reshape(1, -1)
+    tx = x.reshape(-1, 1) + dx.reshape(1, -1)
+    inside = (ty >= 0) & (ty < h) & (tx >= 0) & (tx < w)
+    return (ty.clamp(0, h - 1) * w + tx.clamp(0, w - 1)), inside
+
+
+def local_correlation(f1: torch.Tensor, f2: torch.Tensor, max_displacement: int) -> torch.Tensor:
+    """FlowNetC's correlation layer (kernel 1, stride 1): for every displacement
+    ``(dy, dx)`` in ``[−d, d]²`` the channel mean of ``f1(p) · f2(p + (dy, dx))``.
+
+    ``f1, f2: (B, C, H, W)`` → ``(B, (2d + 1)², H, W)``, displacements in row-major order
+    (dy outer, dx inner); ``f2`` is zero outside the image.
+
+    Small maps (``B·(HW)²`` ≤ 2²⁶, e.g. the CPU preset's 12×16) use one batched matrix
+    product of all cell pairs and a gather of the window — a few BLAS calls instead of
+    (2d+1)² elementwise passes (3x faster forward+backward at 32×64×12×16); larger maps
+    loop over the displacements so memory stays O(B·C·H·W).
+    """
+    d = int(max_displacement)
+    if d < 0:
+        raise ValueError(f"max_displacement must be >= 0, got {max_displacement}")
+    B, C, H, W = f1.shape
+    n = (2 * d + 1) ** 2
+    if B * (H * W) ** 2 <= _BMM_MAX_ENTRIES:
+        full = torch.bmm(f1.flatten(2).transpose(1, 2), f2.flatten(2)) / C  # (B, HW, HW)
+        idx, inside = _window_index(H, W, d, f1.device)
+        out = full.gather(2, idx.expand(B, -1, -1)) * inside.to(full.dtype)  # (B, HW, n)
+        return out.transpose(1, 2).reshape(B, n, H, W)
+    f2p = torch.nn.functional.pad(f2, (d, d, d, d))
+    # one (B, C, H, W) product per displacement: no (2d+1)² x C x H x W intermediate
+    return torch.stack([(f1 * f2p[:, :, dy:dy + H, dx:dx + W]).mean(dim=1)
+                        for dy in range(2 * d + 1) for dx in range(2 * d + 1)], dim=1)
+
+
+class FlowNetC(FlowNetS):
+    """FlowNetC (FlowNetCorr, Dosovitskiy et al. 2015): ``conv1``–``conv3`` run on each
+    image separately (shared weights), a correlation layer compares the two 1/8-resolution
+    feature maps over ±``max_displacement`` cells, and ``conv3_1`` reads the correlation
+    plus a 1×1 ``conv_redir`` of the current image's features; ``conv4`` … and the decoder
+    are FlowNetS's (the skip at 1/4 is the current image's ``conv2``).
+
+    With ``soft_argmax=True`` the correlation is taken between channel-normalised features
+    (cosine similarity), its soft-argmax over the displacements (learnable temperature) is a
+    flow estimate at 1/8 that ``conv3_1`` also reads and that ``flow3`` and ``flow2`` refine
+    as residuals — a matching prior that works before the decoder has learned anything.
+
+    The explicit matching makes flow much easier to learn from scratch than FlowNetS's
+    stacked input (see ``conf/model/flownetc_small.yaml``).
+    ``forward(x: (B, 6, H, W))`` as :class:`FlowNetS` (current RGB first).
+    """
+
+    def __init__(self, width: float = 1.0, batch_norm: bool = False, max_displacement: int = 4,
+                 redir_channels: int = 32, soft_argmax: bool = False) -> None:
+        super().__init__(width=width, batch_norm=batch_norm)
+        c = self.channels
+        self.max_displacement = int(max_displacement)
+        if self.max_displacement < 1:
+            raise ValueError(f"max_displacement must be >= 1, got {max_displacement}")
+        n_corr = (2 * self.max_displacement + 1) ** 2
+        n_redir = max(1, int(round(redir_channels * width)))
+        self.conv1 = _conv(3, c["conv1"], k=7, stride=2, batch_norm=batch_norm)
+        self.conv_redir = _conv(c["conv3"], n_redir, k=1, batch_norm=batch_norm)
+        self.soft_argmax = bool(soft_argmax)
+        self.conv3_1 = _conv(n_corr + n_redir + (2 if self.soft_argmax else 0), c["conv3_1"], batch_norm=batch_norm)
+        d = self.max_displacement
+        dy, dx = torch.meshgrid(torch.arange(-d, d + 1.0), torch.arange(-d, d + 1.0), indexing="ij")
+        # (1, (2d+1)², 2, 1, 1): (dx, dy) of every correlation channel, in 1/8 cells
+        self.register_buffer("displacements", torch.stack([dx.flatten(), dy.flatten()], 1)[None, :, :, None, None],
+                             persistent=False)
+        #: log of the softmax temperature over cosine similarities (e^3 ≈ 20)
+        self.log_temperature = nn.Parameter(torch.tensor(3.0)) if self.soft_argmax else None
+        for m in (*self.conv1.modules(), *self.conv_redir.modules(), *self.conv3_1.modules()):
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_normal_(m.weight, 0.1)
+                if m.bias is not None:
+                    nn.init.zeros_(m.bias)
+
+    def forward(self, x: torch.Tensor, pyramid: bool = False) -> torch.Tensor | list[torch.Tensor]:
+        B = x.shape[0]
+        # both images through conv1-conv3 in one batch (shared weights)
+        both = torch.cat([x[:, :3], x[:, 3:]], dim=0)
+        conv2 = self.conv2(self.conv1(both))
+        conv3 = self.conv3(conv2)
+        conv2a, conv3a, conv3b = conv2[:B], conv3[:B], conv3[B:]
+        if not self.soft_argmax:
+            corr = nn.functional.leaky_relu(local_correlation(conv3a, conv3b, self.max_displacement), 0.1)
+            out_conv3 = self.conv3_1(torch.cat([self.conv_redir(conv3a), corr], dim=1))
+            return self._decode(conv2a, out_conv3, pyramid)
+        na = nn.functional.normalize(conv3a, dim=1)
+        nb = nn.functional.normalize(conv3b, dim=1)
+        cos = local_correlation(na, nb, self.max_displacement) * na.shape[1]  # cosine similarity
+        weights = torch.softmax(cos * self.log_temperature.exp(), dim=1)  # (B, D, h, w)
+        prior = (weights[:, :, None] * self.displacements).sum(dim=1)  # (B, 2, h, w), 1/8 cells
+        out_conv3 = self.conv3_1(torch.cat([self.conv_redir(conv3a), cos, prior], dim=1))
+        return self._decode(conv2a, out_conv3, pyramid, prior3=prior)
 
 
 class FlowNetSPose(nn.Module):
@@ -211,7 +336,32 @@ class FlowNetSPose(nn.Module):
         flow = self.flownet(torch.cat([current, desired], dim=1))
         return self.head(flow)
 
-    def forward_with_flow(self, current: torch.Tensor, desired: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(pose (B, 7), flow map (B, 2, H/4, W/4))``: the map the head reads, for flow supervision."""
-        flow = self.flownet(torch.cat([current, desired], dim=1))
-        return self.head(flow), flow
+    def forward_with_flow(self, current: torch.Tensor, desired: torch.Tensor
+                          ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """``(pose (B, 7), [flow2, flow3, …, flow6])`` for flow supervision: ``flow2``
+        ``(B, 2, H/4, W/4)`` is the map the head reads, the others are the decoder's
+        coarser predictions (1/8 … 1/64)."""
+        flows = self.flownet(torch.cat([current, desired], dim=1), pyramid=True)
+        return self.head(flows[0]), flows
+
+
+class FlowNetCPose(FlowNetSPose):
+    """:class:`FlowNetSPose` with a :class:`FlowNetC` backbone: same head on the same
+    2-channel 1/4-resolution flow map, same ``forward(current, desired)`` contract.
+    ``max_displacement`` is in 1/8-resolution cells (4 cells = ±32 input pixels).
+    """
+
+    def __init__(
+        self,
+        width: float = 1.0,
+        image_size: Sequence[int] = (384, 512),
+        fc_dim: int = 1024,
+        dropout: float = 0.5,
+        batch_norm: bool = False,
+        max_displacement: int = 4,
+        soft_argmax: bool = False,
+    ) -> None:
+        super().__init__(width=width, image_size=image_size, fc_dim=fc_dim, dropout=dropout,
+                         batch_norm=batch_norm)
+        self.flownet = FlowNetC(width=width, batch_norm=batch_norm, max_displacement=max_displacement,
+                                soft_argmax=soft_argmax)

@@ -134,10 +134,20 @@ class PoseRegressor(L.LightningModule):
         self.net = instantiate_target(net, drop=NON_NET_KEYS)
         #: weight of the auxiliary flow loss (0: the paper's pose-only loss); needs depth in batches
         self.flow_weight = float(net.get("flow_weight") or 0.0)
+        #: relative weights of the flow pyramid levels [flow2, flow3, …, flow6]; each level's
+        #: end-point error is in that level's own pixels, so equal weights already favour flow2
+        self.flow_scale_weights = [float(w) for w in (net.get("flow_scale_weights") or [1.0])]
+        if not 1 <= len(self.flow_scale_weights) <= 5 or any(w < 0 for w in self.flow_scale_weights):
+            from vs_lightning.errors import VSLightningError
+
+            raise VSLightningError(
+                f"model.flow_scale_weights={list(self.flow_scale_weights)}: expected 1 to 5 weights ≥ 0 "
+                "for [flow2, flow3, flow4, flow5, flow6]")
         self.loss_fn = instantiate_target(self.hparams.loss)
         self._val_t: list[torch.Tensor] = []
         self._val_r: list[torch.Tensor] = []
         self._val_loss: list[torch.Tensor] = []
+        self._val_epe: list[torch.Tensor] = []
         #: (global_step, value) of the first non-finite training loss, else None
         self.nonfinite: tuple[int, float] | None = None
         #: global step of the last (non-sanity) validation, else None
@@ -157,7 +167,7 @@ class PoseRegressor(L.LightningModule):
         use_flow = (self.flow_weight > 0 and "current_depth" in batch and "K" in batch
                     and hasattr(self.net, "forward_with_flow"))
         if use_flow:
-            pred, flow = self.net.forward_with_flow(batch["current"], batch["desired"])
+            pred, flows = self.net.forward_with_flow(batch["current"], batch["desired"])
         else:
             pred = self.net(batch["current"], batch["desired"])
         target = batch["pose"].to(pred.dtype)
@@ -165,12 +175,18 @@ class PoseRegressor(L.LightningModule):
         if use_flow:
             from vs_lightning.models.losses import flow_epe, rigid_flow
 
-            gt, valid = rigid_flow(batch["current_depth"].float(), batch["K"].float(), batch["T_c_cs"].float(),
-                                   tuple(flow.shape[-2:]))
-            epe = flow_epe(flow.float(), gt, valid)
-            out = dict(out)
-            out["flow_epe"] = epe.detach()
-            out["loss"] = out["loss"] + self.flow_weight * epe
+            flow_loss = 0.0
+            for level, (w, flow) in enumerate(zip(self.flow_scale_weights, flows)):
+                if w == 0 and level > 0:
+                    continue
+                gt, valid = rigid_flow(batch["current_depth"].float(), batch["K"].float(),
+                                       batch["T_c_cs"].float(), tuple(flow.shape[-2:]))
+                epe = flow_epe(flow.float(), gt, valid)
+                if level == 0:
+                    out = dict(out)
+                    out["flow_epe"] = epe.detach()  # flow2, the map the head reads
+                flow_loss = flow_loss + w * epe
+            out["loss"] = out["loss"] + self.flow_weight * flow_loss
         return pred, out
 
     def training_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> torch.Tensor | None:
@@ -189,13 +205,13 @@ class PoseRegressor(L.LightningModule):
             return None
         bs = batch["current"].shape[0]
         self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=False, batch_size=bs)
-        for key in ("loss_t", "loss_q", "s_x", "s_q"):
+        for key in ("loss_t", "loss_q", "s_x", "s_q", "flow_epe"):
             if key in out:
                 self.log(f"train/{key}", out[key], on_step=True, on_epoch=False, batch_size=bs)
         return loss
 
     def on_validation_epoch_start(self) -> None:
-        self._val_t, self._val_r, self._val_loss = [], [], []
+        self._val_t, self._val_r, self._val_loss, self._val_epe = [], [], [], []
 
     def validation_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
         pred, out = self._forward_loss(batch)
@@ -203,6 +219,8 @@ class PoseRegressor(L.LightningModule):
         self._val_t.append(t_err)
         self._val_r.append(r_err)
         self._val_loss.append(out["loss"].detach().float().reshape(1).expand(t_err.shape[0]))
+        if "flow_epe" in out:
+            self._val_epe.append(out["flow_epe"].float().reshape(1).expand(t_err.shape[0]))
 
     def on_validation_epoch_end(self) -> None:
         if not self._val_t:
@@ -222,6 +240,11 @@ class PoseRegressor(L.LightningModule):
         }
         # One scalar for ModelCheckpoint/early stopping: 1 cm weighs as much as 1 degree.
         metrics["val/pose_err"] = metrics["val/trans_err_median_cm"] + metrics["val/rot_err_median_deg"]
+        if self._val_epe:
+            epe = torch.cat(self._val_epe)
+            if self.trainer.world_size > 1:
+                epe = self.all_gather(epe).reshape(-1)
+            metrics["val/flow_epe"] = epe.mean()
         if not torch.isfinite(metrics["val/pose_err"]):
             metrics["val/pose_err"] = torch.tensor(float("inf"), device=t.device)
         if not self.trainer.sanity_checking:
@@ -231,7 +254,7 @@ class PoseRegressor(L.LightningModule):
         sync = self.trainer.world_size > 1
         self.log_dict(metrics, prog_bar=False, sync_dist=sync)
         self.log("val/pose_err", pose_err, prog_bar=True, sync_dist=sync)
-        self._val_t, self._val_r, self._val_loss = [], [], []
+        self._val_t, self._val_r, self._val_loss, self._val_epe = [], [], [], []
 
     # ------------------------------------------------------------------ optimisers
     def configure_optimizers(self) -> Any:

@@ -261,14 +261,31 @@ def _grid(out: Path, rows: list[dict], max_rows: int) -> None:
         return
     from types import SimpleNamespace
 
-    picked, seen_scene = [], {}
-    for r in rows:  # spread rows across scenes and controllers
-        k = (r["scene"], r["controller"])
-        if seen_scene.get(k, 0) >= max(1, max_rows // 5):
-            continue
+    # Spread the rows over scenes and controllers: each scene in turn (round-robin) gives its
+    # next episode, the learned controller first, then the others rotated by scene so that
+    # every peer appears somewhere.
+    cached = {}
+    for r in rows:
         f = out / "cache" / f"{r['controller']}__{r['key'].replace('|', '_').replace(':', '_')}.npz"
-        if not f.is_file():
-            continue
+        if f.is_file():
+            cached.setdefault(r["scene"], {}).setdefault(r["controller"], []).append((r, f))
+    queues = []
+    for i, by_ctrl in enumerate(cached.values()):
+        names = list(by_ctrl)
+        lead = [n for n in names if n == "cnn"]
+        rest = [n for n in names if n != "cnn"]
+        rest = rest[i % len(rest):] + rest[: i % len(rest)] if rest else []
+        order, depth = [], max(len(v) for v in by_ctrl.values())
+        for k in range(depth):
+            order += [by_ctrl[n][k] for n in lead + rest if k < len(by_ctrl[n])]
+        queues.append(order)
+    chosen = []
+    while len(chosen) < max_rows and any(queues):
+        for q in queues:
+            if q and len(chosen) < max_rows:
+                chosen.append(q.pop(0))
+    picked = []
+    for r, f in chosen:
         z = np.load(f)
         picked.append(SimpleNamespace(
             scene=r["scene"], controller=r["controller"], index=int(r["index"]),
@@ -276,9 +293,6 @@ def _grid(out: Path, rows: list[dict], max_rows: int) -> None:
             final_translation_mm=float(r["final_translation_mm"]), final_rotation_deg=float(r["final_rotation_deg"]),
             iterations=int(r["iterations"]), failure=r["failure"],
             images={"initial": z["initial"], "desired": z["desired"], "final": z["final"]}))
-        seen_scene[k] = seen_scene.get(k, 0) + 1
-        if len(picked) >= max_rows:
-            break
     if picked:
         qualitative_grid(picked, out / "qualitative_grid.png", max_rows=max_rows)
 
