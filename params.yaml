@@ -9,7 +9,7 @@ render:                    # python -m vs_lightning.data.render (see RenderConfi
   seed: 0
 train:                     # python train.py experiment=cpu + these overrides
   experiment: cpu
-  max_steps: 1600         # = the preset; ~12-15 min on 2 cores
+  max_steps: 1400         # = the preset; ~15 min on 2 cores
   seed: 42
   # more train.py overrides; zero-motion pairs teach "same view -> zero motion" (end of a servo run)
   extra: 'data.zero_motion_fraction=0.1'

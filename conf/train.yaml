@@ -1,5 +1,5 @@
 # Training config (lightning-hydra-template layout). `python train.py` == the CPU preset
-# (experiment=cpu): synthetic pairs, flownet_small, CPU trainer, CSV logger.
+# (experiment=cpu): synthetic pairs, flownetc_small, CPU trainer, CSV logger.
 #
 #   python train.py                                   # CPU preset, ~12 min on 2 cores
 #   python train.py experiment=paper data.root=/data/7scenes   # the paper on a GPU
@@ -18,7 +18,7 @@ defaults:
   - _self_
   - paths: default
   - data: synthetic
-  - model: flownet_small
+  - model: flownetc_small
   - loss: posenet
   - optim: adam
   - scheduler: cosine

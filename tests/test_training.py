@@ -106,7 +106,7 @@ def _env() -> dict:
 # --------------------------------------------------------------------------- smoke
 
 
-@pytest.mark.parametrize("model", ["flownet_small", "resnet18"])
+@pytest.mark.parametrize("model", ["flownet_small", "flownetc_small", "resnet18"])
 def test_fast_dev_run_each_model(model, data_root, tmp_path):
     ov = tiny_overrides(data_root, tmp_path, model=model, **{"trainer.fast_dev_run": "true"})
     if model == "resnet18":

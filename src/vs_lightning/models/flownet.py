@@ -211,17 +211,17 @@ def local_correlation(f1: torch.Tensor, f2: torch.Tensor, max_displacement: int)
     ``f1, f2: (B, C, H, W)`` → ``(B, (2d + 1)², H, W)``, displacements in row-major order
     (dy outer, dx inner); ``f2`` is zero outside the image.
 
-    Small maps (``B·(HW)²`` ≤ 2²⁶, e.g. the CPU preset's 12×16) use one batched matrix
-    product of all cell pairs and a gather of the window — a few BLAS calls instead of
-    (2d+1)² elementwise passes (3x faster forward+backward at 32×64×12×16); larger maps
-    loop over the displacements so memory stays O(B·C·H·W).
+    Small maps (``HW`` ≤ 4·(2d+1)² and ``B·(HW)²`` ≤ 2²⁶, e.g. the CPU preset's 12×16 with
+    d = 4) use one batched matrix product of all cell pairs and a gather of the window — a
+    few BLAS calls instead of (2d+1)² elementwise passes (13x faster forward+backward at
+    32×64×12×16); otherwise a loop over the displacements, memory O(B·C·H·W).
     """
     d = int(max_displacement)
     if d < 0:
         raise ValueError(f"max_displacement must be >= 0, got {max_displacement}")
     B, C, H, W = f1.shape
     n = (2 * d + 1) ** 2
-    if B * (H * W) ** 2 <= _BMM_MAX_ENTRIES:
+    if H * W <= 4 * n and B * (H * W) ** 2 <= _BMM_MAX_ENTRIES:
         full = torch.bmm(f1.flatten(2).transpose(1, 2), f2.flatten(2)) / C  # (B, HW, HW)
         idx, inside = _window_index(H, W, d, f1.device)
         out = full.gather(2, idx.expand(B, -1, -1)) * inside.to(full.dtype)  # (B, HW, n)

@@ -490,14 +490,18 @@ def training_curves(metrics_csv, path, dpi: int = 100) -> Path:
     """Loss and validation errors vs step from a Lightning CSVLogger ``metrics.csv``.
 
     Panels: every column containing "loss" (log axis when it spans ≥ 2 decades); translation
-    errors (columns with "trans"); rotation errors (columns with "rot"); and, only if present,
-    any other numeric columns (lr, accuracy, …). Empty cells / NaN rows are skipped per column
+    errors (columns with "trans"); rotation errors (columns with "rot"); flow end-point errors
+    (columns with "epe", only if present); and, only if present, any other numeric columns
+    (lr, accuracy, …). Empty cells / NaN rows are skipped per column
     and missing columns just leave a panel with "no data"."""
     series, xname = _read_metrics_csv(metrics_csv)
-    groups = {"loss": [], "translation error": [], "rotation error": [], "other": []}
+    groups = {"loss": [], "translation error": [], "rotation error": [], "flow end-point error (px)": [],
+              "other": []}
     for c in series:
         low = c.lower()
-        if "loss" in low:
+        if "epe" in low:
+            groups["flow end-point error (px)"].append(c)
+        elif "loss" in low:
             groups["loss"].append(c)
         elif "trans" in low:
             groups["translation error"].append(c)
@@ -505,7 +509,8 @@ def training_curves(metrics_csv, path, dpi: int = 100) -> Path:
             groups["rotation error"].append(c)
         else:
             groups["other"].append(c)
-    panels = [g for g in groups if groups[g] or g != "other"]
+    # the flow panel only for flow-supervised runs, "other" only when there is something in it
+    panels = [g for g in groups if groups[g] or g in ("loss", "translation error", "rotation error")]
     fig = _figure((5.0 * len(panels), 4.0), dpi)
     for k, g in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1)
