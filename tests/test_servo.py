@@ -152,3 +152,22 @@ def test_cli_missing_checkpoint_is_a_clear_error(tmp_path):
                  f"out_dir={tmp_path}/o", timeout=120)
     assert p.returncode == 2
     assert "checkpoint not found" in p.stderr and "train.py" in p.stderr
+
+
+def test_grid_rows_spread_over_scenes_and_controllers(tmp_path):
+    from vs_lightning.servo.evaluate import grid_rows
+
+    rows = []
+    for scene in ("house", "kitchen", "office"):
+        for ctrl in ("cnn", "oracle", "pnp"):
+            for i in range(3):
+                key = f"{scene}|{i}"
+                rows.append({"scene": scene, "controller": ctrl, "key": key, "index": i})
+                if not (scene == "office" and ctrl == "cnn"):  # one combination without images
+                    np.savez(tmp_path / f"{ctrl}__{key.replace('|', '_')}.npz", x=np.zeros(1))
+    chosen = [r for r, _ in grid_rows(rows, tmp_path, 6)]
+    assert [r["scene"] for r in chosen] == ["house", "kitchen", "office"] * 2
+    # the CNN leads where it has images; the peers rotate across scenes
+    assert [r["controller"] for r in chosen] == ["cnn", "cnn", "oracle", "oracle", "pnp", "pnp"]
+    assert {r["controller"] for r in chosen} == {"cnn", "oracle", "pnp"}
+    assert grid_rows(rows, tmp_path / "none", 6) == []

@@ -253,6 +253,35 @@ def _video(out: Path, res) -> None:
     episode_video(res.images["frames"], res.images["desired"], out / "episode.mp4")
 
 
+def grid_rows(rows: list[dict], cache_dir: Path, max_rows: int) -> list[tuple[dict, Path]]:
+    """Episodes for the qualitative grid, spread over scenes and controllers: each scene in
+    turn (round-robin) gives its next episode, the learned controller (``cnn``) first, then
+    the others rotated by scene so that every peer appears somewhere. ``rows`` are
+    ``episodes.csv`` rows; only episodes with cached images in ``cache_dir`` are used.
+    Returns ``(row, cache file)`` pairs."""
+    cached: dict[str, dict[str, list]] = {}
+    for r in rows:
+        f = cache_dir / f"{r['controller']}__{r['key'].replace('|', '_').replace(':', '_')}.npz"
+        if f.is_file():
+            cached.setdefault(r["scene"], {}).setdefault(r["controller"], []).append((r, f))
+    queues = []
+    for i, by_ctrl in enumerate(cached.values()):
+        lead = [n for n in by_ctrl if n == "cnn"]
+        rest = [n for n in by_ctrl if n != "cnn"]
+        if rest:
+            rest = rest[i % len(rest):] + rest[: i % len(rest)]
+        order = []
+        for k in range(max(len(v) for v in by_ctrl.values())):
+            order += [by_ctrl[n][k] for n in lead + rest if k < len(by_ctrl[n])]
+        queues.append(order)
+    chosen: list[tuple[dict, Path]] = []
+    while len(chosen) < max_rows and any(queues):
+        for q in queues:
+            if q and len(chosen) < max_rows:
+                chosen.append(q.pop(0))
+    return chosen
+
+
 def _grid(out: Path, rows: list[dict], max_rows: int) -> None:
     """Qualitative grid from cached episode images (works after a resume too)."""
     try:
@@ -261,29 +290,7 @@ def _grid(out: Path, rows: list[dict], max_rows: int) -> None:
         return
     from types import SimpleNamespace
 
-    # Spread the rows over scenes and controllers: each scene in turn (round-robin) gives its
-    # next episode, the learned controller first, then the others rotated by scene so that
-    # every peer appears somewhere.
-    cached = {}
-    for r in rows:
-        f = out / "cache" / f"{r['controller']}__{r['key'].replace('|', '_').replace(':', '_')}.npz"
-        if f.is_file():
-            cached.setdefault(r["scene"], {}).setdefault(r["controller"], []).append((r, f))
-    queues = []
-    for i, by_ctrl in enumerate(cached.values()):
-        names = list(by_ctrl)
-        lead = [n for n in names if n == "cnn"]
-        rest = [n for n in names if n != "cnn"]
-        rest = rest[i % len(rest):] + rest[: i % len(rest)] if rest else []
-        order, depth = [], max(len(v) for v in by_ctrl.values())
-        for k in range(depth):
-            order += [by_ctrl[n][k] for n in lead + rest if k < len(by_ctrl[n])]
-        queues.append(order)
-    chosen = []
-    while len(chosen) < max_rows and any(queues):
-        for q in queues:
-            if q and len(chosen) < max_rows:
-                chosen.append(q.pop(0))
+    chosen = grid_rows(rows, out / "cache", max_rows)
     picked = []
     for r, f in chosen:
         z = np.load(f)
