@@ -61,9 +61,9 @@ def _median_ms(fn, reps: int, warmup: int = 2) -> float:
 def bench_inference(net_cfg: dict, image_size, reps: int) -> dict:
     import torch
 
-    from vs_lightning.models.utils import instantiate_target
+    from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target
 
-    net = instantiate_target(net_cfg, drop=("pretrained", "name")).eval()
+    net = instantiate_target(net_cfg, drop=NON_NET_KEYS).eval()
     h, w = image_size
     x = torch.randn(1, 3, h, w)
     with torch.no_grad():

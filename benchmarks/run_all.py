@@ -47,8 +47,45 @@ def main() -> int:
         merged[name] = json.loads(js.read_text()) if js.is_file() else {}
         merged[name]["_seconds"] = round(time.time() - t0, 1)
     out.write_text(json.dumps(merged, indent=2))
-    print(f"\nwrote {out}" + (f"; FAILED: {failed}" if failed else ""))
+    table = summary_table(merged)
+    out.with_suffix(".md").write_text(table)
+    print("\n" + table)
+    print(f"wrote {out} and {out.with_suffix('.md')}" + (f"; FAILED: {failed}" if failed else ""))
     return 1 if failed else 0
+
+
+def summary_table(merged: dict) -> str:
+    """One markdown table of the headline numbers of every benchmark that ran."""
+    rows = []
+    m = merged.get("model", {})
+    if m:
+        ip, ic, tr, st = (m.get(k, {}) for k in ("inference_paper", "inference_cpu_preset",
+                                                 "training_cpu_preset", "startup_cpu_preset"))
+        rows += [
+            (f"network inference, paper {ip.get('model')} {ip.get('image_size', ['?', '?'])[1]}x"
+             f"{ip.get('image_size', ['?', '?'])[0]}, batch 1", f"{ip.get('ms_per_pair', float('nan')):.1f} ms/pair"),
+            (f"network inference, CPU preset {ic.get('model')} {ic.get('image_size', ['?', '?'])[1]}x"
+             f"{ic.get('image_size', ['?', '?'])[0]}, batch 1", f"{ic.get('ms_per_pair', float('nan')):.1f} ms/pair"),
+            (f"training, CPU preset, batch {tr.get('batch')}",
+             f"{tr.get('pairs_per_s', float('nan')):.0f} pairs/s ({tr.get('ms_per_step', float('nan')):.0f} ms/step)"),
+            ("start-up to the first CNN prediction", f"{st.get('wall_s', float('nan')):.2f} s"),
+        ]
+    for r in merged.get("data", {}).get("rows", []):
+        rows.append((f"data loader {r['width_x_height']}, workers {r['num_workers']}, jitter {r['jitter']}",
+                     f"{r['pairs_per_s']:.0f} pairs/s"))
+    rd = merged.get("render", {})
+    for r in rd.get("render", []):
+        rows.append((f"render {r['size']} (SAPIEN, CPU)", f"{r['ms_per_frame']:.1f} ms/frame"))
+    if "first_scene_and_render_s" in rd:
+        rows.append(("render start-up (first scene + frame)", f"{rd['first_scene_and_render_s']:.1f} s"))
+    c = merged.get("controllers", {})
+    for r in c.get("rows", []):
+        rows.append((f"servo {r['controller']} ({c.get('scene')}, {c.get('tier')}), ms/iteration",
+                     f"{r['ms_total']:.1f} (render {r['ms_render']:.1f} / estimate {r['ms_estimate']:.1f} / "
+                     f"control {r['ms_control']:.1f})"))
+    lines = [f"# make bench — {merged.get('date')}, {merged.get('machine')}", "",
+             "| measure | result |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -1,0 +1,49 @@
+"""The benchmark scripts' building blocks (fast; the timings themselves are `make bench`)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (REPO / "conf" / "model").glob("*.yaml")))
+def test_bench_inference_builds_every_model_config(name):
+    # the model configs carry training-only keys (flow_weight, …) the network must not see
+    import bench_model
+
+    cfg = yaml.safe_load((REPO / "conf" / "model" / f"{name}.yaml").read_text())
+    cfg["image_size"] = [24, 32]
+    if "width" in cfg:
+        cfg["width"] = 0.125
+    res = bench_model.bench_inference(cfg, [24, 32], reps=1)
+    assert res["ms_per_pair"] > 0 and res["params_M"] > 0
+
+
+def test_summary_table_lists_every_benchmark():
+    from run_all import summary_table
+
+    merged = {
+        "date": "2026-12-13", "machine": "linux, 2 cores",
+        "model": {"inference_paper": {"model": "FlowNetSPose(width=1.0)", "image_size": [384, 512], "ms_per_pair": 1500.0},
+                  "inference_cpu_preset": {"model": "FlowNetCPose(width=0.25)", "image_size": [96, 128], "ms_per_pair": 9.0},
+                  "training_cpu_preset": {"batch": 32, "pairs_per_s": 50.0, "ms_per_step": 640.0},
+                  "startup_cpu_preset": {"wall_s": 2.5}},
+        "data": {"rows": [{"width_x_height": "128x96", "num_workers": 1, "jitter": True, "pairs_per_s": 200.0}]},
+        "render": {"render": [{"size": "160x120", "ms_per_frame": 6.6}], "first_scene_and_render_s": 12.0},
+        "controllers": {"scene": "vssd/house", "tier": "easy",
+                        "rows": [{"controller": "cnn", "ms_total": 24.0, "ms_render": 8.0, "ms_estimate": 15.5,
+                                  "ms_control": 0.5}]},
+    }
+    table = summary_table(merged)
+    for text in ("1500.0 ms/pair", "FlowNetCPose(width=0.25) 128x96", "50 pairs/s (640 ms/step)", "2.50 s",
+                 "200 pairs/s", "6.6 ms/frame", "12.0 s", "servo cnn (vssd/house, easy)", "render 8.0 / estimate 15.5"):
+        assert text in table, text
+    assert summary_table({"date": "d", "machine": "m"}).count("\n") == 4  # nothing ran: header only
