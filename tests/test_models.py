@@ -366,14 +366,25 @@ def test_transfer_errors(tmp_path):
 @pytest.fixture(scope="module")
 def tiny_ckpt(tmp_path_factory) -> Path:
     """A real Lightning checkpoint of a tiny model after one training step."""
+    return _tiny_checkpoint(tmp_path_factory, {"_target_": "vs_lightning.models.flownet.FlowNetSPose"})
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt_flownetc(tmp_path_factory) -> Path:
+    """The same for the CPU preset's network (FlowNetC, soft-argmax prior, flow keys in its config)."""
+    return _tiny_checkpoint(tmp_path_factory, {"_target_": "vs_lightning.models.flownet.FlowNetCPose",
+                                               "soft_argmax": True, "flow_weight": 1.0,
+                                               "flow_scale_weights": [1.0, 1.0]})
+
+
+def _tiny_checkpoint(tmp_path_factory, net: dict) -> Path:
     import lightning as L
 
     from vs_lightning.models.module import PoseRegressor
 
     torch.manual_seed(0)
     model = PoseRegressor(
-        net={"_target_": "vs_lightning.models.flownet.FlowNetSPose", "width": 0.125,
-             "image_size": [24, 32], "fc_dim": 16, "dropout": 0.0, "pretrained": None},
+        net={"width": 0.125, "image_size": [24, 32], "fc_dim": 16, "dropout": 0.0, "pretrained": None, **net},
     )
     batch = {"current": torch.randn(2, 3, 24, 32), "desired": torch.randn(2, 3, 24, 32),
              "pose": torch.tensor([[0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]] * 2)}
@@ -424,12 +435,14 @@ def test_estimator_errors(tmp_path, tiny_ckpt):
         est.predict(np.zeros((10, 10), np.uint8), np.zeros((10, 10, 3), np.uint8))
 
 
-def test_onnx_export_parity(tiny_ckpt, tmp_path, capsys):
+@pytest.mark.parametrize("which", ["tiny_ckpt", "tiny_ckpt_flownetc"])
+def test_onnx_export_parity(which, request, tmp_path, capsys):
     import onnxruntime as ort
 
     from vs_lightning.export import main
     from vs_lightning.models.estimator import PoseEstimator
 
+    tiny_ckpt = request.getfixturevalue(which)
     out = tmp_path / "model.onnx"
     assert main([f"ckpt={tiny_ckpt}", f"out={out}"]) == 0
     assert out.is_file() and '"max_abs_diff"' in capsys.readouterr().out
