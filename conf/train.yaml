@@ -1,7 +1,7 @@
 # Training config (lightning-hydra-template layout). `python train.py` == the CPU preset
 # (experiment=cpu): synthetic pairs, flownetc_small, CPU trainer, CSV logger.
 #
-#   python train.py                                   # CPU preset, ~12 min on 2 cores
+#   python train.py                                   # CPU preset, ~16 min on 2 cores
 #   python train.py experiment=paper data.root=/data/7scenes   # the paper on a GPU
 #   python train.py model=flownet loss.beta=5e5       # any group/value from the CLI
 #   python train.py ckpt_path=last hydra.run.dir=outputs/train # resume a run in place
