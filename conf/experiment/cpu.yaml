@@ -14,7 +14,7 @@
 #   0.92 px / 9.0 cm / 2.4 deg at 800. A second matching stage at 1/4 (coarse to fine) was
 #   worse (1.03 px / 9.5 cm at 800) and slower, and was dropped.
 # - With ground-truth flow as its input, the paper's head reaches 5.6 cm / 1.1 deg in the same
-#   800 x 32 pairs: translation is limited by the learned flow, not by the head.
+#   800 x 32 pairs (benchmarks/diag_gt_flow_head.py): translation is limited by the learned flow.
 # Cost: ~0.65 s/step with threads 1 + 1 loader worker (FlowNetS: ~0.5 s/step), so 1,400
 # steps ~ 15 min. Two torch threads beside the worker make OpenMP spin under any other load.
 # - max_minutes: a safety net (clean stop, last.ckpt, metrics.json status "time_limit"),
