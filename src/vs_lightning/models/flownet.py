@@ -69,6 +69,15 @@ def _up_flow() -> nn.ConvTranspose2d:
     return nn.ConvTranspose2d(2, 2, 4, 2, 1, bias=False)
 
 
+def _init_port_weights(module: nn.Module) -> None:
+    # Initialisation of the public port: kaiming for convs, zero biases.
+    for m in module.modules():
+        if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+            nn.init.kaiming_normal_(m.weight, 0.1)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+
+
 def _crop_like(x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     if x.shape[2:] == target.shape[2:]:
         return x
@@ -134,12 +143,7 @@ class FlowNetS(nn.Module):
         self.upsampled_flow4_to_3 = _up_flow()
         self.upsampled_flow3_to_2 = _up_flow()
 
-        # Initialisation of the public port: kaiming for convs, zero biases.
-        for m in self.modules():
-            if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
-                nn.init.kaiming_normal_(m.weight, 0.1)
-                if m.bias is not None:
-                    nn.init.zeros_(m.bias)
+        _init_port_weights(self)
 
     def forward(self, x: torch.Tensor, pyramid: bool = False) -> torch.Tensor | list[torch.Tensor]:
         """``flow2``; with ``pyramid=True`` the list ``[flow2, flow3, flow4, flow5, flow6]``
@@ -269,11 +273,8 @@ class FlowNetC(FlowNetS):
                              persistent=False)
         #: log of the softmax temperature over cosine similarities (e^3 ≈ 20)
         self.log_temperature = nn.Parameter(torch.tensor(3.0)) if self.soft_argmax else None
-        for m in (*self.conv1.modules(), *self.conv_redir.modules(), *self.conv3_1.modules()):
-            if isinstance(m, nn.Conv2d):
-                nn.init.kaiming_normal_(m.weight, 0.1)
-                if m.bias is not None:
-                    nn.init.zeros_(m.bias)
+        for replaced in (self.conv1, self.conv_redir, self.conv3_1):
+            _init_port_weights(replaced)
 
     def forward(self, x: torch.Tensor, pyramid: bool = False) -> torch.Tensor | list[torch.Tensor]:
         B = x.shape[0]
@@ -318,8 +319,12 @@ class FlowNetSPose(nn.Module):
         batch_norm: bool = False,
     ) -> None:
         super().__init__()
+        self._init_pose(FlowNetS(width=width, batch_norm=batch_norm), image_size, fc_dim, dropout)
+
+    def _init_pose(self, flownet: nn.Module, image_size: Sequence[int], fc_dim: int, dropout: float) -> None:
+        # shared by the FlowNetS and FlowNetC variants: the backbone, then the paper's head
         self.image_size = (int(image_size[0]), int(image_size[1]))
-        self.flownet = FlowNetS(width=width, batch_norm=batch_norm)
+        self.flownet = flownet
         h, w = flow_map_size(self.image_size)
         self.head = PoseHead(2 * h * w, fc_dim=fc_dim, dropout=dropout)
 
@@ -361,7 +366,6 @@ class FlowNetCPose(FlowNetSPose):
         max_displacement: int = 4,
         soft_argmax: bool = False,
     ) -> None:
-        super().__init__(width=width, image_size=image_size, fc_dim=fc_dim, dropout=dropout,
-                         batch_norm=batch_norm)
-        self.flownet = FlowNetC(width=width, batch_norm=batch_norm, max_displacement=max_displacement,
-                                soft_argmax=soft_argmax)
+        nn.Module.__init__(self)  # not FlowNetSPose.__init__: it would build a FlowNetS to discard
+        self._init_pose(FlowNetC(width=width, batch_norm=batch_norm, max_displacement=max_displacement,
+                                 soft_argmax=soft_argmax), image_size, fc_dim, dropout)
