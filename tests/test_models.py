@@ -164,6 +164,80 @@ def test_flownetc_shapes_pyramid_and_port_keys():
         FlowNetC(width=0.125, max_displacement=0)
 
 
+def _rigid_scene(B=3, H=48, W=64, seed=0):
+    """Depth, intrinsics (60° fovy) and relative poses of a piecewise-planar random scene."""
+    import math
+
+    from vs_lightning.geometry import axis_angle_to_matrix
+
+    g = torch.Generator().manual_seed(seed)
+    depth = 1.5 + 2.5 * torch.rand(B, 1, H // 8, W // 8, generator=g)
+    depth = torch.nn.functional.interpolate(depth, (H, W), mode="nearest")[:, 0]
+    f = 0.5 * H / math.tan(math.radians(30.0))
+    K = torch.tensor([[f, 0, (W - 1) / 2], [0, f, (H - 1) / 2], [0, 0, 1.0]]).expand(B, 3, 3)
+    return depth, K, g, axis_angle_to_matrix
+
+
+@pytest.mark.parametrize("t_size,r_deg", [(0.005, 0.0), (0.1, 0.0), (0.0, 2.0), (0.15, 10.0)])
+def test_rigid_head_solves_exact_flow(t_size, r_deg):
+    """Given the true flow and inverse depth, the least-squares head returns the true motion
+    (ratio ≪ 1 at every size: the head itself does not limit contraction)."""
+    import math
+
+    from vs_lightning.models.losses import coarse_inverse_depth, rigid_flow
+    from vs_lightning.models.rigid import FlowNetCRigidPose
+
+    net = FlowNetCRigidPose(width=0.125, image_size=(48, 64))
+    depth, K, g, aa = _rigid_scene()
+    B = depth.shape[0]
+    d = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1)
+    a = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1)
+    t, w = d * t_size, a * math.radians(r_deg)
+    T = torch.eye(4).repeat(B, 1, 1)
+    T[:, :3, :3] = torch.as_tensor(aa(w))
+    T[:, :3, 3] = t
+    flow, valid = rigid_flow(depth, K, T, (12, 16))
+    inv, _ = coarse_inverse_depth(depth, (12, 16))
+    with torch.no_grad():
+        xi = net.solve(flow, inv[:, None], valid[:, None].float())
+    size = (t_size ** 2 + math.radians(r_deg) ** 2) ** 0.5
+    assert float((xi - torch.cat([t, w], 1)).norm(dim=1).max()) < 0.05 * size  # linearisation + GN: a few %
+
+
+def test_rigid_net_outputs_aux_loss_and_onnx_solver():
+    from vs_lightning.models.module import PoseRegressor
+    from vs_lightning.models.rigid import FlowNetCRigidPose, solve_spd
+
+    A = torch.randn(4, 6, 6, dtype=torch.float64)
+    A = A @ A.transpose(1, 2) + torch.eye(6, dtype=torch.float64)
+    b = torch.randn(4, 6, dtype=torch.float64)
+    # the unrolled Cholesky path (used while exporting) agrees with torch.linalg
+    from unittest import mock
+
+    with mock.patch("torch.onnx.is_in_onnx_export", return_value=True):
+        assert torch.allclose(solve_spd(A, b), torch.linalg.solve(A, b), atol=1e-9)
+    m = FlowNetCRigidPose(width=0.125, image_size=(24, 32))
+    x = torch.randn(2, 3, 24, 32)
+    pose, aux = m.forward_with_aux(x, x)
+    assert pose.shape == (2, 7) and torch.allclose(pose[:, 3:].norm(dim=1), torch.ones(2), atol=1e-5)
+    assert aux["inv_depth"].shape == (2, 1, 6, 8) and (aux["inv_depth"] > 0).all()
+    assert aux["confidence"].shape == (2, 1, 6, 8) and len(aux["flows"]) == 5
+    with pytest.raises(ValueError, match="image_size"):
+        m(torch.randn(1, 3, 48, 64), torch.randn(1, 3, 48, 64))
+    net = {"_target_": "vs_lightning.models.rigid.FlowNetCRigidPose", "width": 0.125, "image_size": [24, 32],
+           "flow_weight": 1.0, "depth_weight": 2.0}
+    reg = PoseRegressor(net=net, image_size=[24, 32])
+    T = torch.eye(4).repeat(2, 1, 1)
+    T[:, 0, 3] = 0.1
+    batch = {"current": x, "desired": x, "pose": torch.tensor([[0.1, 0, 0, 1.0, 0, 0, 0]]).repeat(2, 1),
+             "current_depth": torch.full((2, 24, 32), 2.0), "T_c_cs": T,
+             "K": torch.tensor([[20.0, 0, 15.5], [0, 20.0, 11.5], [0, 0, 1]]).expand(2, 3, 3)}
+    _, out = reg._forward_loss(batch)
+    assert float(out["depth_err"]) > 0 and float(out["flow_epe"]) > 0
+    out["loss"].backward()
+    assert reg.net.log_focal.grad is not None and torch.isfinite(reg.net.log_focal.grad)
+
+
 def test_flow_pyramid_loss_weights_and_logging():
     from vs_lightning.models.module import PoseRegressor
 
@@ -202,7 +276,7 @@ def test_normalize_pose_unit_and_sign():
 
 
 GROUPS = {
-    "model": ["flownet", "flownet_small", "flownetc_small", "resnet18"],
+    "model": ["flownet", "flownet_small", "flownetc_small", "flownetc_rigid", "resnet18"],
     "loss": ["posenet", "learned"],
     "optim": ["adam", "adamw"],
     "scheduler": ["step", "cosine", "onecycle", "constant"],
@@ -377,15 +451,16 @@ def tiny_ckpt_flownetc(tmp_path_factory) -> Path:
                                                "flow_scale_weights": [1.0, 1.0]})
 
 
-def _tiny_checkpoint(tmp_path_factory, net: dict) -> Path:
+def _tiny_checkpoint(tmp_path_factory, net: dict, head_keys: bool = True) -> Path:
     import lightning as L
 
     from vs_lightning.models.module import PoseRegressor
 
     torch.manual_seed(0)
-    model = PoseRegressor(
-        net={"width": 0.125, "image_size": [24, 32], "fc_dim": 16, "dropout": 0.0, "pretrained": None, **net},
-    )
+    base = {"width": 0.125, "image_size": [24, 32], "pretrained": None}
+    if head_keys:  # the paper's FC head
+        base.update(fc_dim=16, dropout=0.0)
+    model = PoseRegressor(net={**base, **net})
     batch = {"current": torch.randn(2, 3, 24, 32), "desired": torch.randn(2, 3, 24, 32),
              "pose": torch.tensor([[0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]] * 2)}
     loader = torch.utils.data.DataLoader([batch], batch_size=None)
@@ -435,7 +510,14 @@ def test_estimator_errors(tmp_path, tiny_ckpt):
         est.predict(np.zeros((10, 10), np.uint8), np.zeros((10, 10, 3), np.uint8))
 
 
-@pytest.mark.parametrize("which", ["tiny_ckpt", "tiny_ckpt_flownetc"])
+@pytest.fixture(scope="module")
+def tiny_ckpt_rigid(tmp_path_factory) -> Path:
+    """The same for the least-squares rigid-flow network (flownetc_rigid)."""
+    return _tiny_checkpoint(tmp_path_factory, {"_target_": "vs_lightning.models.rigid.FlowNetCRigidPose",
+                                               "flow_weight": 1.0, "depth_weight": 1.0}, head_keys=False)
+
+
+@pytest.mark.parametrize("which", ["tiny_ckpt", "tiny_ckpt_flownetc", "tiny_ckpt_rigid"])
 def test_onnx_export_parity(which, request, tmp_path, capsys):
     import onnxruntime as ort
 

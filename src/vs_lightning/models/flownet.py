@@ -145,15 +145,17 @@ class FlowNetS(nn.Module):
 
         _init_port_weights(self)
 
-    def forward(self, x: torch.Tensor, pyramid: bool = False) -> torch.Tensor | list[torch.Tensor]:
+    def forward(self, x: torch.Tensor, pyramid: bool = False, features: bool = False):
         """``flow2``; with ``pyramid=True`` the list ``[flow2, flow3, flow4, flow5, flow6]``
-        (fine to coarse, each at 1/4 … 1/64 of the input) for multi-scale supervision."""
+        (fine to coarse, each at 1/4 … 1/64 of the input) for multi-scale supervision; with
+        ``features=True`` the pair ``(that, concat2)``: the decoder's 1/4-resolution features
+        ``(B, conv2 + deconv2 + 2, H/4, W/4)`` that ``flow2`` is predicted from."""
         out_conv2 = self.conv2(self.conv1(x))
         out_conv3 = self.conv3_1(self.conv3(out_conv2))
-        return self._decode(out_conv2, out_conv3, pyramid)
+        return self._decode(out_conv2, out_conv3, pyramid, features=features)
 
     def _decode(self, out_conv2: torch.Tensor, out_conv3: torch.Tensor, pyramid: bool,
-                prior3: torch.Tensor | None = None) -> torch.Tensor | list[torch.Tensor]:
+                prior3: torch.Tensor | None = None, features: bool = False):
         # conv4 … conv6 and the refinement decoder, shared by FlowNetS and FlowNetC.
         # prior3 (B, 2, H/8, W/8): a flow estimate the 1/8 and 1/4 predictions refine as
         # residuals (FlowNetC's matching); None keeps FlowNetS's decoder exactly.
@@ -187,9 +189,8 @@ class FlowNetS(nn.Module):
         if prior3 is not None:  # each level's flow is in its own pixels: x2 from 1/8 to 1/4
             flow2 = flow2 + 2.0 * nn.functional.interpolate(flow3, size=flow2.shape[-2:], mode="bilinear",
                                                             align_corners=False)
-        if pyramid:
-            return [flow2, flow3, flow4, flow5, flow6]
-        return flow2
+        out = [flow2, flow3, flow4, flow5, flow6] if pyramid else flow2
+        return (out, concat2) if features else out
 
 
 # the all-pairs path of local_correlation up to this many B·(HW)² entries (256 MB in float32)
@@ -276,7 +277,7 @@ class FlowNetC(FlowNetS):
         for replaced in (self.conv1, self.conv_redir, self.conv3_1):
             _init_port_weights(replaced)
 
-    def forward(self, x: torch.Tensor, pyramid: bool = False) -> torch.Tensor | list[torch.Tensor]:
+    def forward(self, x: torch.Tensor, pyramid: bool = False, features: bool = False):
         B = x.shape[0]
         # both images through conv1-conv3 in one batch (shared weights)
         both = torch.cat([x[:, :3], x[:, 3:]], dim=0)
@@ -286,14 +287,14 @@ class FlowNetC(FlowNetS):
         if not self.soft_argmax:
             corr = nn.functional.leaky_relu(local_correlation(conv3a, conv3b, self.max_displacement), 0.1)
             out_conv3 = self.conv3_1(torch.cat([self.conv_redir(conv3a), corr], dim=1))
-            return self._decode(conv2a, out_conv3, pyramid)
+            return self._decode(conv2a, out_conv3, pyramid, features=features)
         na = nn.functional.normalize(conv3a, dim=1)
         nb = nn.functional.normalize(conv3b, dim=1)
         cos = local_correlation(na, nb, self.max_displacement) * na.shape[1]  # cosine similarity
         weights = torch.softmax(cos * self.log_temperature.exp(), dim=1)  # (B, D, h, w)
         prior = (weights[:, :, None] * self.displacements).sum(dim=1)  # (B, 2, h, w), 1/8 cells
         out_conv3 = self.conv3_1(torch.cat([self.conv_redir(conv3a), cos, prior], dim=1))
-        return self._decode(conv2a, out_conv3, pyramid, prior3=prior)
+        return self._decode(conv2a, out_conv3, pyramid, prior3=prior, features=features)
 
 
 class FlowNetSPose(nn.Module):

@@ -31,7 +31,7 @@ import math
 import torch
 from torch import nn
 
-__all__ = ["PoseNetLoss", "LearnedPoseLoss", "pose_loss_terms"]
+__all__ = ["PoseNetLoss", "LearnedPoseLoss", "pose_loss_terms", "rigid_flow", "flow_epe", "coarse_inverse_depth"]
 
 _UNITS = {"m": 1.0, "mm": 1000.0}
 _NORMS = ("l2", "squared")
@@ -186,6 +186,21 @@ def rigid_flow(depth: torch.Tensor, K: torch.Tensor, T_c_cs: torch.Tensor, out_h
     flow = torch.stack([(us - uu) / sx, (vs - vv) / sy], dim=1)
     valid = valid & torch.isfinite(flow).all(dim=1) & (flow.abs().amax(dim=1) < max(h, w))
     return torch.where(valid[:, None], flow, torch.zeros_like(flow)), valid
+
+
+def coarse_inverse_depth(depth: torch.Tensor, out_hw: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Inverse depth (1/m) ``(B, h, w)`` of a ``(B, H, W)`` depth map (m, 0 = invalid) at the
+    cell centres of an ``(h, w)`` grid — the same nearest samples as :func:`rigid_flow` — and
+    its valid mask."""
+    B, H, W = depth.shape
+    h, w = out_hw
+    v = (torch.arange(h, device=depth.device, dtype=depth.dtype) + 0.5) * (H / h) - 0.5
+    u = (torch.arange(w, device=depth.device, dtype=depth.dtype) + 0.5) * (W / w) - 0.5
+    iv = v.round().clamp(0, H - 1).long()
+    iu = u.round().clamp(0, W - 1).long()
+    Z = depth[:, iv][:, :, iu]
+    valid = Z > 1e-3
+    return torch.where(valid, 1.0 / Z.clamp_min(1e-3), torch.zeros_like(Z)), valid
 
 
 def flow_epe(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:

@@ -134,6 +134,8 @@ class PoseRegressor(L.LightningModule):
         self.net = instantiate_target(net, drop=NON_NET_KEYS)
         #: weight of the auxiliary flow loss (0: the paper's pose-only loss); needs depth in batches
         self.flow_weight = float(net.get("flow_weight") or 0.0)
+        #: weight of the auxiliary inverse-depth loss of networks that predict depth (forward_with_aux)
+        self.depth_weight = float(net.get("depth_weight") or 0.0)
         #: relative weights of the flow pyramid levels [flow2, flow3, …, flow6]; each level's
         #: end-point error is in that level's own pixels, so equal weights already favour flow2
         self.flow_scale_weights = [float(w) for w in (net.get("flow_scale_weights") or [1.0])]
@@ -164,9 +166,14 @@ class PoseRegressor(L.LightningModule):
 
     # ------------------------------------------------------------------ training
     def _forward_loss(self, batch: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        use_flow = (self.flow_weight > 0 and "current_depth" in batch and "K" in batch
-                    and hasattr(self.net, "forward_with_flow"))
-        if use_flow:
+        has_depth = "current_depth" in batch and "K" in batch
+        use_flow = self.flow_weight > 0 and has_depth and hasattr(self.net, "forward_with_flow")
+        use_depth = self.depth_weight > 0 and "current_depth" in batch and hasattr(self.net, "forward_with_aux")
+        aux: dict[str, Any] = {}
+        if use_depth:
+            pred, aux = self.net.forward_with_aux(batch["current"], batch["desired"])
+            flows = aux["flows"]
+        elif use_flow:
             pred, flows = self.net.forward_with_flow(batch["current"], batch["desired"])
         else:
             pred = self.net(batch["current"], batch["desired"])
@@ -187,6 +194,16 @@ class PoseRegressor(L.LightningModule):
                     out["flow_epe"] = epe.detach()  # flow2, the map the head reads
                 flow_loss = flow_loss + w * epe
             out["loss"] = out["loss"] + self.flow_weight * flow_loss
+        if use_depth:
+            from vs_lightning.models.losses import coarse_inverse_depth
+
+            inv = aux["inv_depth"][:, 0].float()
+            gt, valid = coarse_inverse_depth(batch["current_depth"].float(), tuple(inv.shape[-2:]))
+            # L1 on inverse depth (1/m): bounded for far points, weights the near ones that carry parallax
+            depth_err = ((inv - gt).abs() * valid).sum() / valid.sum().clamp(min=1)
+            out = dict(out)
+            out["depth_err"] = depth_err.detach()
+            out["loss"] = out["loss"] + self.depth_weight * depth_err
         return pred, out
 
     def training_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> torch.Tensor | None:
@@ -205,7 +222,7 @@ class PoseRegressor(L.LightningModule):
             return None
         bs = batch["current"].shape[0]
         self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=False, batch_size=bs)
-        for key in ("loss_t", "loss_q", "s_x", "s_q", "flow_epe"):
+        for key in ("loss_t", "loss_q", "s_x", "s_q", "flow_epe", "depth_err"):
             if key in out:
                 self.log(f"train/{key}", out[key], on_step=True, on_epoch=False, batch_size=bs)
         return loss

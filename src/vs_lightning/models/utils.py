@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from typing import Any
 
 #: model-config keys that configure training, not the network constructor (module and estimator share it)
-NON_NET_KEYS = ("pretrained", "name", "flow_weight", "flow_scale_weights")
+NON_NET_KEYS = ("pretrained", "name", "flow_weight", "flow_scale_weights", "depth_weight")
 
 __all__ = ["instantiate_target", "to_plain", "locate"]
 
