@@ -78,10 +78,42 @@ stages:
     outs:
       - outputs/evaluate
 
+  diagnose:
+    # estimator contraction: error ratio per displacement size on held-out views (a fast proxy
+    # for servo success); the benchmark's scenes and camera, its own seeds
+    cmd: >-
+      python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose progress=false
+      'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+      views_per_scene=${diagnose.views_per_scene} seed=${diagnose.seed}
+    deps:
+      - outputs/train/checkpoints/best.ckpt
+      - diagnose.py
+      - conf/diagnose.yaml
+      - src/vs_lightning/servo/contraction.py
+      - src/vs_lightning/sim
+      - src/vs_lightning/models/estimator.py
+    params:
+      - diagnose
+      - evaluate.scenes
+      - evaluate.camera_width
+      - evaluate.camera_height
+    outs:
+      - outputs/diagnose/samples.csv:
+          cache: false
+    metrics:
+      - outputs/diagnose/contraction.json:
+          cache: false
+    plots:
+      - outputs/diagnose/contraction.png:
+          cache: false
+
   report:
-    cmd: python -m vs_lightning.report eval_dir=outputs/evaluate train_dir=outputs/train out_dir=outputs/report
+    cmd: >-
+      python -m vs_lightning.report eval_dir=outputs/evaluate train_dir=outputs/train diag_dir=outputs/diagnose
+      out_dir=outputs/report
     deps:
       - outputs/evaluate
+      - outputs/diagnose
       - outputs/train/metrics.json
       - src/vs_lightning/report.py
       - src/vs_lightning/viz

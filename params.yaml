@@ -13,6 +13,9 @@ train:                     # python train.py experiment=cpu + these overrides
   seed: 42
   # more train.py overrides; zero-motion pairs teach "same view -> zero motion" (end of a servo run)
   extra: 'data.zero_motion_fraction=0.1'
+diagnose:                  # python diagnose.py (estimator contraction; scenes and camera: evaluate's)
+  views_per_scene: 6
+  seed: 1
 evaluate:                  # python evaluate.py scene=all controller=all
   tier: medium
   episodes: 8              # per scene, identical for every controller

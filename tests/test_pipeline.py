@@ -19,6 +19,7 @@ TINY = {
               "extra": "data.batch_size=4 data.num_workers=0 data.val_pairs=8 'data.image_size=[48,64]' "
                        "trainer.val_check_interval=2 trainer.num_sanity_val_steps=0 "
                        "callbacks.last_checkpoint.every_n_train_steps=2 max_minutes=null"},
+    "diagnose": {"views_per_scene": 1, "seed": 1},
     "evaluate": {"tier": "easy", "episodes": 1, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,pnp]",
                  "camera_width": 96, "camera_height": 72,
                  "extra": "max_iterations=12 outputs.video=false outputs.plot_episodes=1"},
@@ -36,7 +37,7 @@ def _dvc(cwd: Path, *args: str, timeout: int = 900) -> subprocess.CompletedProce
 def test_pipeline_all_stages_tiny(tmp_path):
     work = tmp_path / "repo"
     work.mkdir()
-    for name in ("dvc.yaml", "train.py", "evaluate.py"):
+    for name in ("dvc.yaml", "train.py", "evaluate.py", "diagnose.py"):
         shutil.copy(ROOT / name, work / name)
     for name in ("conf", "src"):
         shutil.copytree(ROOT / name, work / name, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
@@ -50,6 +51,10 @@ def test_pipeline_all_stages_tiny(tmp_path):
         assert "success_rate" in m and "per_scene" in m and "paper_house" in m
     assert (work / "outputs/report/report.md").read_text().startswith("# vs_lightning benchmark report")
     assert (work / "outputs/train/checkpoints/best.ckpt").is_file()
+    contraction = json.loads((work / "outputs/diagnose/contraction.json").read_text())
+    assert contraction["estimator"] == "cnn" and contraction["meta"]["scenes"] == ["objects"]
+    assert "| pure translation | 5 mm |" in (work / "outputs/report/report.md").read_text()
+    assert (work / "outputs/report/figures/contraction.png").is_file()
     # nothing changed: every stage is up to date
     p = _dvc(work, "repro")
     assert p.returncode == 0

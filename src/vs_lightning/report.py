@@ -1,11 +1,14 @@
 """Pipeline report: gather the benchmark runs into ``outputs/report/``.
 
-    python -m vs_lightning.report [eval_dir=outputs/evaluate] [train_dir=outputs/train] [out_dir=outputs/report]
+    python -m vs_lightning.report [eval_dir=outputs/evaluate] [train_dir=outputs/train]
+                                  [diag_dir=outputs/diagnose] [out_dir=outputs/report]
 
 Writes ``metrics.json`` keyed by controller (aggregated over the scenes, with per-scene
 entries and the paper_house case), ``report.md`` (tables), ``success_by_scene.csv`` (for
 ``dvc plots``) and the figures (``figures/``): qualitative grid, a trajectory plot, the comparison bar chart,
-success per scene and training curves.
+success per scene and training curves. When ``diag_dir`` holds the estimator contraction
+diagnostic (``contraction.json``, from ``diagnose.py``), report.md gets its tables and
+``figures/contraction.png``; without it the report is written without them.
 """
 from __future__ import annotations
 
@@ -33,7 +36,18 @@ def _metrics_file(d: Path) -> Path:
     return f if f.is_file() else d / "metrics.json"
 
 
-def build_report(eval_dir: Path, train_dir: Path, out_dir: Path) -> dict:
+def _contraction(diag_dir: Path | None) -> dict | None:
+    """The contraction diagnostic's result (``diag_dir/contraction.json``), or None if absent."""
+    f = diag_dir / "contraction.json" if diag_dir is not None else None
+    if f is None or not f.is_file():
+        return None
+    try:
+        return json.loads(f.read_text())
+    except ValueError as exc:
+        raise VSLightningError(f"report: {f} is not valid JSON ({exc}); rerun the diagnose stage") from exc
+
+
+def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path | None = None) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     medium, meta = _load(_metrics_file(eval_dir / "medium"))
     paper = {}
@@ -90,6 +104,16 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path) -> dict:
         ph = next(m["paper_house"] for m in report.values() if "paper_house" in m)
         lines.append(f"| paper (ICRA 2017) | [{', '.join(f'{v:.2f}' for v in ph['paper_final_delta'])}] | ≈ 4 % |")
         lines.append(f"\nInitial Δr = [{', '.join(f'{v:.1f}' for v in ph['initial_delta'])}].")
+    contraction = _contraction(diag_dir)
+    if contraction is not None:
+        from vs_lightning.servo.contraction import format_tables
+
+        lines += ["", "## Estimator contraction (single estimates, no servo loop)", "",
+                  "Error ratio |estimate − truth| / |truth| per displacement size on held-out views "
+                  "(`python diagnose.py`; its own seeds, not the benchmark's episodes).", "",
+                  format_tables(contraction)]
+        if (diag_dir / "contraction.png").is_file():
+            lines += ["", "![estimator contraction](figures/contraction.png)"]
     if train_metrics:
         lines += ["", "## Training (CPU preset)", "", "```", json.dumps(train_metrics, indent=2), "```"]
     (out_dir / "report.md").write_text("\n".join(lines) + "\n")
@@ -102,6 +126,8 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path) -> dict:
                      (med / "success_by_scene.png", "success_by_scene.png")):
         if src.is_file():
             shutil.copyfile(src, fig_dir / dst)
+    if contraction is not None and (diag_dir / "contraction.png").is_file():
+        shutil.copyfile(diag_dir / "contraction.png", fig_dir / "contraction.png")
     traj = sorted((med / "plots").glob("*_cnn_*.png")) or sorted((med / "plots").glob("*.png"))
     if traj:
         shutil.copyfile(traj[0], fig_dir / "trajectory.png")
@@ -118,7 +144,8 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    opts = {"eval_dir": "outputs/evaluate", "train_dir": "outputs/train", "out_dir": "outputs/report"}
+    opts = {"eval_dir": "outputs/evaluate", "train_dir": "outputs/train", "diag_dir": "outputs/diagnose",
+            "out_dir": "outputs/report"}
     for a in argv:
         k, _, v = a.partition("=")
         if k not in opts or not v:
@@ -126,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         opts[k] = v
     try:
-        build_report(Path(opts["eval_dir"]), Path(opts["train_dir"]), Path(opts["out_dir"]))
+        build_report(Path(opts["eval_dir"]), Path(opts["train_dir"]), Path(opts["out_dir"]), Path(opts["diag_dir"]))
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

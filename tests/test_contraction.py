@@ -1,0 +1,163 @@
+"""The estimator contraction diagnostic: reference estimators on real renders, outputs, the CLI."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vs_lightning.errors import VSLightningError
+from vs_lightning.servo.contraction import (ROTATION_SIZES_DEG, TRANSLATION_SIZES_MM, NoMotionEstimator,
+                                            OracleEstimator, contraction_diagnostic, format_tables, write_outputs)
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = dict(scenes=("objects", "outdoor"), views_per_scene=1, camera_width=96, camera_height=72, progress=False)
+
+
+@pytest.fixture(scope="module")
+def oracle_result():
+    return contraction_diagnostic(OracleEstimator(), **SMALL)
+
+
+@pytest.fixture(scope="module")
+def zero_result():
+    return contraction_diagnostic(NoMotionEstimator(), **SMALL)
+
+
+def _all_stats(result, key):
+    return [v[key] for v in result.values()]
+
+
+def test_oracle_ratio_zero_at_every_size(oracle_result):
+    r = oracle_result
+    assert len(r["samples"]) == 2 * (len(TRANSLATION_SIZES_MM) + len(ROTATION_SIZES_DEG) + 1)
+    assert [v["size_mm"] for v in r["translation"].values()] == list(TRANSLATION_SIZES_MM)
+    assert [v["size_deg"] for v in r["rotation"].values()] == list(ROTATION_SIZES_DEG)
+    for part in (r, *r["per_scene"].values()):
+        for k in ("ratio_median", "ratio_p90"):
+            assert max(_all_stats(part["translation"], k)) < 1e-6
+            assert max(_all_stats(part["rotation"], k)) < 1e-6
+        np.testing.assert_allclose(_all_stats(part["translation"], "gain_median"), 1.0, atol=1e-6)
+        assert max(_all_stats(part["translation"], "spurious_rotation_deg_median")) < 1e-6
+        assert max(_all_stats(part["rotation"], "spurious_translation_mm_median")) < 1e-6
+        for k in ("translation_ratio_median", "translation_ratio_p90", "rotation_ratio_median", "rotation_ratio_p90"):
+            assert part["mixed"][k] < 1e-6
+    assert r["summary"]["contracts_p90"] is True
+
+
+def test_truth_has_the_requested_sizes(oracle_result):
+    for s in oracle_result["samples"]:
+        if s["kind"] == "translation":
+            assert s["true_translation_mm"] == pytest.approx(s["size"], rel=1e-9) and s["true_rotation_deg"] < 1e-9
+        elif s["kind"] == "rotation":
+            assert s["true_rotation_deg"] == pytest.approx(s["size"], rel=1e-9) and s["true_translation_mm"] < 1e-9
+        else:  # the benchmark's medium tier
+            assert 100 - 1e-6 <= s["true_translation_mm"] <= 200 + 1e-6 and 5 - 1e-6 <= s["true_rotation_deg"] <= 15 + 1e-6
+
+
+def test_no_motion_ratio_one_gain_zero(zero_result):
+    r = zero_result
+    for part in (r, *r["per_scene"].values()):
+        for k in ("ratio_median", "ratio_p90"):
+            assert _all_stats(part["translation"], k) == [1.0] * len(TRANSLATION_SIZES_MM)
+            assert _all_stats(part["rotation"], k) == [1.0] * len(ROTATION_SIZES_DEG)
+        assert _all_stats(part["translation"], "gain_median") == [0.0] * len(TRANSLATION_SIZES_MM)
+        assert _all_stats(part["rotation"], "gain_median") == [0.0] * len(ROTATION_SIZES_DEG)
+        assert part["mixed"]["translation_ratio_median"] == 1.0 and part["mixed"]["rotation_ratio_median"] == 1.0
+        assert part["mixed"]["translation_gain_median"] == 0.0
+    assert r["summary"]["contracts_p90"] is False
+
+
+def test_views_fixed_by_seed_and_same_for_every_estimator(oracle_result, zero_result):
+    a = [(s["scene"], s["kind"], s["size"], s["true_translation_mm"]) for s in oracle_result["samples"]]
+    b = [(s["scene"], s["kind"], s["size"], s["true_translation_mm"]) for s in zero_result["samples"]]
+    assert a == b
+
+
+def test_image_only_estimator_gets_images_not_truth():
+    seen = []
+
+    class ImagesOnly:  # no truth= parameter: passing it would raise TypeError
+        def predict_batch(self, currents, desireds):
+            seen.append((len(currents), {c.shape for c in currents + desireds}, {c.dtype for c in currents}))
+            return np.tile(np.eye(4), (len(currents), 1, 1))
+
+    r = contraction_diagnostic(ImagesOnly(), scenes=["objects"], views_per_scene=1, camera_width=64, camera_height=48,
+                               progress=False)
+    assert seen == [(13, {(48, 64, 3)}, {np.dtype(np.uint8)})]
+    assert r["estimator"] == "ImagesOnly"
+
+    class Wrong:
+        def predict_batch(self, currents, desireds):
+            return np.eye(4)
+
+    with pytest.raises(VSLightningError, match="shape"):
+        contraction_diagnostic(Wrong(), scenes=["objects"], views_per_scene=1, camera_width=64, camera_height=48,
+                               progress=False)
+    with pytest.raises(VSLightningError, match="scenes"):
+        contraction_diagnostic(NoMotionEstimator(), scenes=["moon"], progress=False)
+
+
+def test_tables_and_outputs(zero_result, tmp_path):
+    md = format_tables(zero_result)
+    assert "| pure translation | 5 mm | 10 mm | 20 mm | 50 mm | 100 mm | 200 mm |" in md
+    assert "| pure rotation | 0.25° | 0.5° | 1° | 2° | 5° | 10° |" in md
+    assert "| translation error ratio (median) | 1.000 |" in md and "| rotation error ratio (median) | 1.000 |" in md
+    assert "| objects |" in md and "| outdoor |" in md
+    paths = write_outputs(zero_result, tmp_path)
+    data = json.loads(paths["json"].read_text())
+    assert data["translation"]["5mm"]["ratio_median"] == 1.0 and "samples" not in data
+    assert paths["png"].stat().st_size > 10_000
+    assert len(paths["csv"].read_text().splitlines()) == 1 + len(zero_result["samples"])
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def _tiny_ckpt(path: Path) -> Path:
+    """A checkpoint PoseEstimator loads (hyper_parameters.net + state_dict), without Lightning."""
+    import torch
+
+    from vs_lightning.models.estimator import build_net_from_hparams
+
+    torch.manual_seed(0)
+    hp = {"net": {"_target_": "vs_lightning.models.flownet.FlowNetSPose", "width": 0.125, "image_size": [24, 32],
+                  "fc_dim": 16, "dropout": 0.0, "pretrained": None}, "image_size": [24, 32]}
+    net = build_net_from_hparams(hp)
+    torch.save({"hyper_parameters": hp, "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}}, path)
+    return path
+
+
+def _run_cli(*args, timeout=300):
+    return subprocess.run([sys.executable, str(ROOT / "diagnose.py"), *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_cli_cnn_end_to_end(tmp_path):
+    ckpt = _tiny_ckpt(tmp_path / "tiny.ckpt")
+    out = tmp_path / "diag"
+    p = _run_cli(f"ckpt={ckpt}", "estimator=cnn", "scenes=[objects]", "views_per_scene=1", "camera.width=96",
+                 "camera.height=72", f"out_dir={out}", "progress=false")
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "| pure translation | 5 mm |" in p.stdout and "| pure rotation | 0.25° |" in p.stdout
+    data = json.loads((out / "contraction.json").read_text())
+    assert data["estimator"] == "cnn" and data["meta"]["ckpt"] == str(ckpt)
+    assert data["meta"]["camera"]["width"] == 96 and data["translation"]["5mm"]["n"] == 1
+    assert (out / "contraction.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("bad", ["missing", "junk"])
+def test_cli_bad_checkpoint_is_a_one_line_error(tmp_path, bad):
+    ckpt = tmp_path / f"{bad}.ckpt"
+    if bad == "junk":
+        ckpt.write_bytes(b"not a checkpoint")
+    p = _run_cli(f"ckpt={ckpt}", f"out_dir={tmp_path}/o", timeout=120)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and str(ckpt) in lines[0], p.stderr
+    if bad == "missing":
+        assert "checkpoint not found" in lines[0] and "train.py" in lines[0]
+    assert not (tmp_path / "o" / "contraction.json").exists()
