@@ -164,6 +164,31 @@ def test_flownetc_shapes_pyramid_and_port_keys():
         FlowNetC(width=0.125, max_displacement=0)
 
 
+def test_flownetc_fine_matching_stage():
+    """fine_displacement > 0: a second, warped correlation at 1/4 refines flow2; its features
+    (decoder + correlation) come back with features=True; the other levels are unchanged."""
+    torch.manual_seed(0)
+    net = FlowNetC(width=0.125, soft_argmax=True, fine_displacement=2).eval()
+    x = torch.randn(2, 6, 48, 64)
+    flows, feats = net(x, pyramid=True, features=True)
+    assert flows[0].shape == (2, 2, 12, 16) and feats.shape[1] == net.feature_channels
+    assert net.feature_channels == net.channels["conv2"] + net.channels["deconv2"] + 2 + 25
+    # the warp follows the flow: shifting the desired features by a whole cell and giving that
+    # shift as the initial flow gives the same correlation as no shift with zero flow
+    fa = torch.randn(1, net.channels["conv2"], 12, 16)
+    fb = torch.roll(fa, shifts=1, dims=3)
+    init = torch.zeros(1, 2, 12, 16)
+    init[:, 0] = 1.0
+    _, cos_shift = net._fine_match(fa, fb, init)
+    _, cos_same = net._fine_match(fa, fa, torch.zeros_like(init))
+    # (away from the right border, where the warp samples outside the image)
+    assert torch.allclose(cos_shift[..., :-3], cos_same[..., :-3], atol=1e-5)
+    m = FlowNetCPose(width=0.125, image_size=(48, 64), fc_dim=16, soft_argmax=True, fine_displacement=2)
+    assert m(torch.randn(1, 3, 48, 64), torch.randn(1, 3, 48, 64)).shape == (1, 7)
+    with pytest.raises(ValueError, match="soft_argmax"):
+        FlowNetC(width=0.125, fine_displacement=2)
+
+
 def _rigid_scene(B=3, H=48, W=64, seed=0):
     """Depth, intrinsics (60° fovy) and relative poses of a piecewise-planar random scene."""
     import math

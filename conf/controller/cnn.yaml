@@ -1,7 +1,10 @@
 # The paper's controller: PBVS driven by the network's T_c_cs (images only).
 _target_: vs_lightning.servo.controllers.CNNController
 name: cnn
-ckpt: ${paths.root_dir}/outputs/train/checkpoints/best.ckpt   # the checkpoint `dvc repro` trains
+# auto: the checkpoint `dvc repro` trains (pipeline_ckpt) when it exists, else the model shipped in
+# vs_lightning/weights (cpu_long; MODEL_CARD.md); shipped: always that one; or any .ckpt path
+ckpt: auto
+pipeline_ckpt: ${paths.root_dir}/outputs/train/checkpoints/best.ckpt
 gain: 0.25
 device: cpu
 stop_translation_m: 0.004

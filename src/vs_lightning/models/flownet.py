@@ -142,6 +142,8 @@ class FlowNetS(nn.Module):
         self.upsampled_flow5_to_4 = _up_flow()
         self.upsampled_flow4_to_3 = _up_flow()
         self.upsampled_flow3_to_2 = _up_flow()
+        #: channels of the 1/4-resolution features returned with ``features=True``
+        self.feature_channels = cat2
 
         _init_port_weights(self)
 
@@ -255,7 +257,7 @@ class FlowNetC(FlowNetS):
     """
 
     def __init__(self, width: float = 1.0, batch_norm: bool = False, max_displacement: int = 4,
-                 redir_channels: int = 32, soft_argmax: bool = False) -> None:
+                 redir_channels: int = 32, soft_argmax: bool = False, fine_displacement: int = 0) -> None:
         super().__init__(width=width, batch_norm=batch_norm)
         c = self.channels
         self.max_displacement = int(max_displacement)
@@ -276,6 +278,25 @@ class FlowNetC(FlowNetS):
         self.log_temperature = nn.Parameter(torch.tensor(3.0)) if self.soft_argmax else None
         for replaced in (self.conv1, self.conv_redir, self.conv3_1):
             _init_port_weights(replaced)
+        #: radius (1/4-resolution cells) of the second matching stage; 0: off (FlowNetC as before)
+        self.fine_displacement = int(fine_displacement)
+        if self.fine_displacement < 0:
+            raise ValueError(f"fine_displacement must be >= 0, got {fine_displacement}")
+        if self.fine_displacement:
+            if not self.soft_argmax:
+                raise ValueError("fine_displacement needs soft_argmax=True (it refines the soft-argmax flow)")
+            d2 = self.fine_displacement
+            n2 = (2 * d2 + 1) ** 2
+            dy2, dx2 = torch.meshgrid(torch.arange(-d2, d2 + 1.0), torch.arange(-d2, d2 + 1.0), indexing="ij")
+            self.register_buffer("fine_displacements", torch.stack([dx2.flatten(), dy2.flatten()], 1)[None, :, :, None, None],
+                                 persistent=False)
+            self.log_temperature_fine = nn.Parameter(torch.tensor(3.0))
+            k = max(8, int(round(64 * width)))
+            self.refine2 = nn.Sequential(_conv(c["conv2"] + n2 + 2, k), _conv(k, k), _predict_flow(k))
+            _init_port_weights(self.refine2)
+            with torch.no_grad():
+                self.refine2[-1].weight.mul_(0.1)
+            self.feature_channels = c["conv2"] + c["deconv2"] + 2 + n2
 
     def forward(self, x: torch.Tensor, pyramid: bool = False, features: bool = False):
         B = x.shape[0]
@@ -294,7 +315,34 @@ class FlowNetC(FlowNetS):
         weights = torch.softmax(cos * self.log_temperature.exp(), dim=1)  # (B, D, h, w)
         prior = (weights[:, :, None] * self.displacements).sum(dim=1)  # (B, 2, h, w), 1/8 cells
         out_conv3 = self.conv3_1(torch.cat([self.conv_redir(conv3a), cos, prior], dim=1))
-        return self._decode(conv2a, out_conv3, pyramid, prior3=prior, features=features)
+        if not self.fine_displacement:
+            return self._decode(conv2a, out_conv3, pyramid, prior3=prior, features=features)
+        flows, concat2 = self._decode(conv2a, out_conv3, True, prior3=prior, features=True)
+        flow2, corr2 = self._fine_match(conv2a, conv2[B:], flows[0])
+        flows = [flow2] + list(flows[1:])
+        out = flows if pyramid else flow2
+        return (out, torch.cat([concat2, corr2], dim=1)) if features else out
+
+    def _fine_match(self, fa: torch.Tensor, fb: torch.Tensor, init: torch.Tensor
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Second matching stage at 1/4: warp the desired image's ``conv2`` features by the
+        decoder's flow ``init (B, 2, h, w)`` (1/4 cells), correlate with the current image's over
+        ±``fine_displacement`` cells, and add the soft-argmax residual plus a learned refinement.
+        Returns the refined flow and the cosine correlation ``(B, (2d+1)², h, w)``."""
+        B, _, h, w = fa.shape
+        ys, xs = torch.meshgrid(torch.arange(h, dtype=fa.dtype, device=fa.device),
+                                torch.arange(w, dtype=fa.dtype, device=fa.device), indexing="ij")
+        gx = (xs[None] + init[:, 0] + 0.5) * (2.0 / w) - 1.0
+        gy = (ys[None] + init[:, 1] + 0.5) * (2.0 / h) - 1.0
+        warped = nn.functional.grid_sample(fb, torch.stack([gx, gy], dim=-1), mode="bilinear",
+                                           padding_mode="zeros", align_corners=False)
+        na = nn.functional.normalize(fa, dim=1)
+        nb = nn.functional.normalize(warped, dim=1)
+        cos = local_correlation(na, nb, self.fine_displacement) * na.shape[1]
+        weights = torch.softmax(cos * self.log_temperature_fine.exp(), dim=1)
+        delta = (weights[:, :, None] * self.fine_displacements).sum(dim=1)
+        flow = init + delta + self.refine2(torch.cat([fa, cos, delta], dim=1))
+        return flow, cos
 
 
 class FlowNetSPose(nn.Module):
@@ -366,7 +414,9 @@ class FlowNetCPose(FlowNetSPose):
         batch_norm: bool = False,
         max_displacement: int = 4,
         soft_argmax: bool = False,
+        fine_displacement: int = 0,
     ) -> None:
         nn.Module.__init__(self)  # not FlowNetSPose.__init__: it would build a FlowNetS to discard
         self._init_pose(FlowNetC(width=width, batch_norm=batch_norm, max_displacement=max_displacement,
-                                 soft_argmax=soft_argmax), image_size, fc_dim, dropout)
+                                 soft_argmax=soft_argmax, fine_displacement=fine_displacement),
+                        image_size, fc_dim, dropout)

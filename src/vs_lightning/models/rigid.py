@@ -128,7 +128,8 @@ class FlowNetCRigidPose(nn.Module):
     auxiliary losses.
 
     Args:
-        width, batch_norm, max_displacement, soft_argmax: the FlowNetC backbone's.
+        width, batch_norm, max_displacement, soft_argmax, fine_displacement: the FlowNetC
+            backbone's (``fine_displacement > 0``: a second matching stage at 1/4 after warping).
         image_size: (H, W) of the input.
         fovy_deg: initial vertical field of view of the learnable focal length (the renders'
             60°; a user camera's field of view need not be known: the focal is learned).
@@ -148,6 +149,7 @@ class FlowNetCRigidPose(nn.Module):
         batch_norm: bool = False,
         max_displacement: int = 4,
         soft_argmax: bool = True,
+        fine_displacement: int = 0,
         fovy_deg: float = 60.0,
         head_channels: int = 32,
         gn_iterations: int = 2,
@@ -163,7 +165,7 @@ class FlowNetCRigidPose(nn.Module):
         if not float(damping) >= 0:
             raise ValueError(f"damping must be >= 0, got {damping}")
         self.flownet = FlowNetC(width=width, batch_norm=batch_norm, max_displacement=max_displacement,
-                                soft_argmax=soft_argmax)
+                                soft_argmax=soft_argmax, fine_displacement=fine_displacement)
         self.gn_iterations = int(gn_iterations)
         self.damping = float(damping)
         H, W = self.image_size
@@ -177,8 +179,7 @@ class FlowNetCRigidPose(nn.Module):
         u = (torch.arange(w, dtype=torch.float32) + 0.5) * self.cell[1] - 0.5 - (W - 1) / 2.0
         vv, uu = torch.meshgrid(v, u, indexing="ij")
         self.register_buffer("grid_uv", torch.stack([uu, vv])[None], persistent=False)  # (1, 2, h, w)
-        c = self.flownet.channels
-        cin = c["conv2"] + c["deconv2"] + 2 + 2 + 2  # decoder features at 1/4, flow2, pixel coordinates
+        cin = self.flownet.feature_channels + 2 + 2  # features at 1/4, flow2, pixel coordinates
         k = int(head_channels)
         self.head = nn.Sequential(
             nn.Conv2d(cin, k, 3, padding=1), nn.LeakyReLU(0.1, inplace=True),

@@ -102,14 +102,16 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu"):
         return OracleEstimator()
     if kind != "cnn":
         raise VSLightningError(f"estimator={kind!r}: expected one of {list(ESTIMATORS)}")
-    if not ckpt or not Path(str(ckpt)).expanduser().is_file():
+    if str(ckpt) != "shipped" and (not ckpt or not Path(str(ckpt)).expanduser().is_file()):
         raise VSLightningError(
             f"ckpt={ckpt!r}: checkpoint not found. Train one with `python train.py` (or `dvc repro train`; "
-            "the pipeline writes outputs/train/checkpoints/best.ckpt), or pass ckpt=PATH "
+            "the pipeline writes outputs/train/checkpoints/best.ckpt), or pass ckpt=PATH or ckpt=shipped "
             "(estimator=oracle or estimator=zero need none)")
     from vs_lightning.models.estimator import PoseEstimator
+    from vs_lightning.models.release import resolve_checkpoint
 
-    return PoseEstimator.from_checkpoint(str(ckpt), device=device)
+    path, _ = resolve_checkpoint(str(ckpt), announce=False)
+    return PoseEstimator.from_checkpoint(str(path), device=device)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -132,28 +132,32 @@ class OracleController(PBVSController):
 
 
 class CNNController(PBVSController):
-    """The paper's controller: the network's ``T_c_cs`` from the two images only."""
+    """The paper's controller: the network's ``T_c_cs`` from the two images only.
+
+    ``ckpt``: a checkpoint path, ``"shipped"`` (the model in ``vs_lightning/weights``) or
+    ``"auto"`` (``pipeline_ckpt`` when it exists, else the shipped model); see
+    :func:`vs_lightning.models.release.resolve_checkpoint`."""
 
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
 
-    def __init__(self, ckpt: str, gain: float = 0.2, device: str = "cpu", threads: int | None = 1, **kw):
+    def __init__(self, ckpt: str | None = "auto", gain: float = 0.2, device: str = "cpu", threads: int | None = 1,
+                 pipeline_ckpt: str | None = None, **kw):
         super().__init__(gain, **kw)
-        from pathlib import Path
-
         if threads:  # one thread: the render and the network alternate; 2 threads spin under load
             import torch
 
             torch.set_num_threads(int(threads))
 
-        if not ckpt or not Path(ckpt).is_file():
-            raise VSLightningError(
-                f"controller.ckpt={ckpt!r}: checkpoint not found. Train one with `python train.py` "
-                "(or `dvc repro train`; the pipeline writes outputs/train/checkpoints/best.ckpt), "
-                "or pass controller.ckpt=PATH")
         from vs_lightning.models import PoseEstimator
+        from vs_lightning.models.release import resolve_checkpoint
 
-        self.estimator = PoseEstimator.from_checkpoint(ckpt, device=device)
+        try:  # ckpt=auto: the pipeline's checkpoint, else the shipped model (and say which)
+            path, self.checkpoint_source = resolve_checkpoint(ckpt, default=pipeline_ckpt)
+        except VSLightningError as exc:
+            raise VSLightningError(f"controller.ckpt: {exc}") from None
+        self.checkpoint = str(path)
+        self.estimator = PoseEstimator.from_checkpoint(path, device=device)
         self._desired_rgb = None
 
     def reset(self, desired: Observation) -> None:
