@@ -48,7 +48,8 @@ def resolve_checkpoint(ckpt: str | os.PathLike | None, default: str | os.PathLik
 
     def shipped(reason: str) -> tuple[Path, str]:
         if not SHIPPED_WEIGHTS.is_file():
-            raise VSLightningError(f"{reason}, and the shipped model {SHIPPED_WEIGHTS} is not installed. {hint}")
+            raise VSLightningError(f"{reason}, and the shipped model {SHIPPED_WEIGHTS} is not installed: "
+                                   f"checkpoint not found. {hint}")
         if announce:
             print(f"cnn: {reason}; using the shipped model {SHIPPED_WEIGHTS} "
                   f"(model card: {SHIPPED_WEIGHTS.parent / 'MODEL_CARD.md'})", file=sys.stderr)
@@ -66,7 +67,7 @@ def resolve_checkpoint(ckpt: str | os.PathLike | None, default: str | os.PathLik
         return shipped(f"no pipeline checkpoint at {default}")
     p = Path(key).expanduser()
     if not p.is_file():
-        raise VSLightningError(f"checkpoint {key!r} not found. {hint} (or ckpt=shipped / ckpt=auto)")
+        raise VSLightningError(f"{key!r}: checkpoint not found. {hint} (or ckpt=shipped / ckpt=auto)")
     if announce:
         print(f"cnn: checkpoint {p}", file=sys.stderr)
     return p, "checkpoint"
