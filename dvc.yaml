@@ -5,7 +5,7 @@ stages:
       python -m vs_lightning.data.render out_dir=data/synthetic
       num_scenes=${render.num_scenes} frames_per_sequence=${render.frames_per_sequence}
       test_frames_per_sequence=${render.test_frames_per_sequence} train_sequences=1 test_sequences=1
-      width=${render.width} height=${render.height} seed=${render.seed} overwrite=true
+      width=${render.width} height=${render.height} seed=${render.seed} trajectory=${render.trajectory} overwrite=true
       stats_out=outputs/prepare/motion_stats.json
     deps:
       - src/vs_lightning/data/render.py
@@ -72,7 +72,7 @@ stages:
       - conf/scene
       - src/vs_lightning/servo
       - src/vs_lightning/sim
-      - src/vs_lightning/models/estimator.py
+      - src/vs_lightning/models
     params:
       - evaluate
     outs:
@@ -91,7 +91,7 @@ stages:
       - conf/diagnose.yaml
       - src/vs_lightning/servo/contraction.py
       - src/vs_lightning/sim
-      - src/vs_lightning/models/estimator.py
+      - src/vs_lightning/models
     params:
       - diagnose
       - evaluate.scenes

@@ -7,12 +7,12 @@ render:                    # python -m vs_lightning.data.render (see RenderConfi
   width: 128
   height: 96
   seed: 0
+  trajectory: mixed        # half handheld walks, half servo-shaped convergence paths (docs/model.md)
 train:                     # python train.py experiment=cpu + these overrides
   experiment: cpu
-  max_steps: 1400         # = the preset; ~15 min on 2 cores
+  max_steps: 1200         # = the preset; ~13 min on 2 cores
   seed: 42
-  # more train.py overrides; zero-motion pairs teach "same view -> zero motion" (end of a servo run)
-  extra: 'data.zero_motion_fraction=0.1'
+  extra: ''                # more train.py overrides, e.g. 'loss.beta=10' 
 diagnose:                  # python diagnose.py (estimator contraction; scenes and camera: evaluate's)
   views_per_scene: 6
   seed: 1

@@ -1,7 +1,7 @@
 # Training config (lightning-hydra-template layout). `python train.py` == the CPU preset
-# (experiment=cpu): synthetic pairs, flownetc_small, CPU trainer, CSV logger.
+# (experiment=cpu): synthetic pairs, flownetc_rigid, CPU trainer, CSV logger.
 #
-#   python train.py                                   # CPU preset, ~16 min on 2 cores
+#   python train.py                                   # CPU preset, ~13 min on 2 cores
 #   python train.py experiment=paper data.root=/data/7scenes   # the paper on a GPU
 #   python train.py model=flownet loss.beta=5e5       # any group/value from the CLI
 #   python train.py ckpt_path=last hydra.run.dir=outputs/train # resume a run in place
@@ -18,7 +18,7 @@ defaults:
   - _self_
   - paths: default
   - data: synthetic
-  - model: flownetc_small
+  - model: flownetc_rigid
   - loss: posenet
   - optim: adam
   - scheduler: cosine

@@ -84,3 +84,25 @@ def test_bad_settings(tiny_dataset, capsys):
         load_config(["no_such_key=3"])
     assert main(["num_scenes=0", f"out_dir={out}_x"]) == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_servo_trajectory_converges_and_orbits():
+    """trajectory=servo: each sequence converges onto its last frame (the desired view) with
+    shrinking, log-spread motions."""
+    from vs_lightning.data.render import build_training_scene, servo_trajectory
+    from vs_lightning.geometry import relative_pose, rotation_angle
+    from vs_lightning.sim.camera import PinholeCamera
+    from vs_lightning.sim.render import Renderer
+
+    cam = PinholeCamera(64, 48, 60.0, near=0.05, far=60.0)
+    info = build_training_scene(Renderer(cam), 0, 0, False)
+    rng = np.random.default_rng(0)
+    for orbit in (0.0, 1.0):
+        P = servo_trajectory(info, rng, 24, orbit_fraction=orbit)
+        rel = relative_pose(P, np.repeat(P[-1:], len(P), 0))
+        t = np.linalg.norm(rel[:, :3, 3], axis=1)
+        r = np.degrees(rotation_angle(rel[:, :3, :3]))
+        assert t[-1] == 0 and r[-1] == 0 and 0.02 < t[0] < 0.6
+        assert t[-2] < 0.2 * t[0] and t[0] / max(t[-2], 1e-9) > 10  # sizes spread over a decade or more
+        if orbit:  # an orbit turns with its translation: rotation without a rotation draw of its own
+            assert r[0] > 0.1

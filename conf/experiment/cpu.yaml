@@ -1,36 +1,40 @@
 # @package _global_
-# CPU preset — the default (`python train.py`): the synthetic renders at their native
-# 128x96, flownetc_small (FlowNetC at width 0.25 with a soft-argmax matching prior; the
-# paper's FlowNetS is `model=flownet_small`), batch 32, 1,400 Adam steps (lr 1e-3, cosine to
-# 1e-6), pose loss + flow end-point-error loss on the whole flow pyramid, validation on 1,000
-# fixed test pairs every 400 steps, last.ckpt every 200 steps.
+# CPU preset — the default (`python train.py`) and `make demo`'s: the synthetic renders at their
+# native 128x96 (the pipeline renders them with trajectory=mixed: half handheld walks, half
+# servo-shaped convergence paths), flownetc_rigid (FlowNetC matching at 1/8 and again at 1/4,
+# a least-squares rigid-flow pose head on predicted flow, inverse depth and confidence; see
+# docs/model.md), batch 32, 1,200 Adam steps (lr 1e-3, cosine to 1e-6, gradient norm clipped at 1),
+# pose loss (beta 10) +
+# flow end-point error on the whole pyramid + inverse-depth L1, 10 % zero-motion pairs,
+# validation on 500 fixed test pairs every 400 steps, last.ckpt every 200 steps.
 #
-# Why this model (400/800-step probes, 300 validation pairs, 2026-12-13, 2-core machine;
-# "no motion" scores 9.7 cm / 5.7 deg there, a zero flow map 2.3 px end-point error):
-# - flownet_small (stacked input) with the flow loss on flow2 only, on all five levels, with
-#   BatchNorm, or with lr 3e-3: flow EPE 2.20-2.23 px after 400 steps = the zero-flow
-#   error, 9.6-10.0 cm, 4.5-5.6 deg. FlowNetC with a plain correlation: the same (2.22 px).
-# - flownetc_small with the soft-argmax prior: 1.13 px / 9.5 cm / 2.6 deg at 400 steps,
-#   0.92 px / 9.0 cm / 2.4 deg at 800. A second matching stage at 1/4 (coarse to fine) was
-#   worse (1.03 px / 9.5 cm at 800) and slower, and was dropped.
-# - With ground-truth flow as its input, the paper's head reaches 5.6 cm / 1.1 deg in the same
-#   800 x 32 pairs (benchmarks/diag_gt_flow_head.py): translation is limited by the learned flow.
-# Cost: ~0.65 s/step with threads 1 + 1 loader worker (FlowNetS: ~0.5 s/step), so 1,400
-# steps ~ 15 min. Two torch threads beside the worker make OpenMP spin under any other load.
+# How it was chosen: `python diagnose.py` (estimator contraction on held-out VSSD views) of
+# 600-step probes, 2026-12-15, 2-core machine — translation error ratio at 5 / 50 / 200 mm,
+# gain at 50 mm, rotation ratio at 0.25 / 2 deg (ratio 1 = "no motion"):
+#   flownetc_small (the former preset), handheld data   1.09 / 0.97 / 0.98, gain 0.04; 1.17 / 0.43
+#   + rigid LS head                                      3.46 / 0.82 / 0.84, gain 0.26; 1.39 / 0.47
+#   + rigid LS head + 1/4 matching (fine_displacement 3) 4.42 / 0.76 / 0.72, gain 0.42; 1.76 / 0.46
+#   the same on servo-only data                          1.98 / 0.92 / 0.93, gain 0.13; 1.01 / 0.64
+#   the same on mixed data                               3.30 / 0.74 / 0.77, gain 0.37; 1.59 / 0.47
+#   the same + symmetric inference (both directions)     0.85 / 0.73 / 0.72, gain 0.32; 0.64 / 0.34
+# The README's ablation table has the full rows. Cost: ~0.63 s/step with fine_displacement 2
+# (threads 1 + 1 loader worker), so 1,200 steps ~ 13 min.
 # - max_minutes: a safety net (clean stop, last.ckpt, metrics.json status "time_limit"),
 #   not the schedule; raise it (or null) with a larger trainer.max_steps.
 data:
   image_size: [96, 128]
   batch_size: 32
   num_workers: 1
-  val_pairs: 1000
-  return_depth: true   # for the flow supervision (model.flow_weight)
+  val_pairs: 500
+  return_depth: true   # labels of the flow and inverse-depth losses (model.flow_weight, depth_weight)
+  zero_motion_fraction: 0.1   # "same view -> zero motion", the end of every servo run
 
 optim:
   lr: 1.0e-3
 
 trainer:
-  max_steps: 1400
+  max_steps: 1200
+  gradient_clip_val: 1.0   # a probe with loss.beta=1 diverged at step 170 (flow error 0.6 -> 456 px): clip spikes
   val_check_interval: 400
   log_every_n_steps: 20
 

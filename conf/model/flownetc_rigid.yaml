@@ -10,11 +10,14 @@ image_size: ${data.image_size}
 batch_norm: false
 max_displacement: 4   # 1/8-resolution cells: ±32 px at 128x96
 soft_argmax: true
+fine_displacement: 2  # second matching stage at 1/4 after warping, ±2 cells (±8 px at 128x96)
 fovy_deg: 60.0        # initial value of the learnable focal length
 head_channels: 32
 gn_iterations: 2
 damping: 1.0e-3
 init_inverse_depth: 0.5
+robust_px: 0.0        # Cauchy re-weighting of flow residuals (measured: no gain on the diagnostic)
+symmetric: true       # inference averages (current, desired) with the inverse of (desired, current)
 # Auxiliary losses (need data.return_depth=true): flow end-point error on the pyramid (as
 # flownetc_small) and L1 on the predicted inverse depth (1/m) against the rendered depth.
 flow_weight: 1.0

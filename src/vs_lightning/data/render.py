@@ -57,6 +57,18 @@ class RenderConfig:
     speed_m_per_frame: float = 0.02
     jitter_deg: float = 8.0
     max_gap: int = 10  # used for the motion statistics (the loader has its own setting)
+    #: camera paths: "handheld" (smooth random walks, see handheld_trajectory), "servo" (each
+    #: sequence converges from a random displacement onto a desired view, as PBVS does; sizes
+    #: log-uniform, orbit paths included; see servo_trajectory) or "mixed" (a servo path for a
+    #: fraction servo_fraction of the sequences, handheld otherwise)
+    trajectory: str = "handheld"
+    servo_fraction: float = 0.5
+    #: servo paths: initial translation / rotation sizes, log-uniform, drawn independently
+    servo_translation_m: list = field(default_factory=lambda: [0.03, 0.45])
+    servo_rotation_deg: list = field(default_factory=lambda: [1.0, 30.0])
+    #: servo paths: fraction whose camera keeps the desired view's centre point at the image
+    #: centre (translation + the compensating rotation: the CNN's former failure state)
+    orbit_fraction: float = 0.3
     outdoor_fraction: float = 0.3
     texture_size: int = 256
     seed: int = 0
@@ -210,6 +222,73 @@ def _trajectory_once(info, rng: np.random.Generator, n_frames: int, speed: float
     return poses
 
 
+def servo_trajectory(info, rng: np.random.Generator, n_frames: int, t_range=(0.03, 0.45),
+                     r_range_deg=(1.0, 30.0), orbit_fraction: float = 0.3, tries: int = 50) -> np.ndarray:
+    """Camera poses ``T_w_c (n, 4, 4)`` of a servo-shaped sequence: the path a position-based
+    servo takes from a displaced start onto a desired view, which is the last frame.
+
+    The desired view looks at a scene target from a good distance. The start is displaced by a
+    translation and a rotation of independent uniform directions and log-uniform sizes in
+    ``t_range`` (m) and ``r_range_deg``; with probability ``orbit_fraction`` the rotation is
+    instead the one that keeps the desired view's centre point at the image centre (an orbit).
+    Frame ``k`` lies at the fraction ``(1 − g)^k`` of the start's displacement (``g`` a PBVS-like
+    gain drawn in [0.05, 0.2]) plus a perturbation of up to 25 % of that size, so pairs ``(i, j)``
+    within a gap cover sizes log-uniformly from the start's down to a few millimetres (the end
+    of a servo run); the last frame is the desired view itself.
+    """
+    from vs_lightning.geometry import axis_angle_to_matrix, make_transform
+    from vs_lightning.sim.camera import look_at
+
+    lo, hi = info.camera_min, info.camera_max
+    dmin, dmax = info.distance_range
+    loguni = lambda r: float(np.exp(rng.uniform(np.log(r[0]), np.log(r[1]))))  # noqa: E731
+
+    def unit():
+        v = rng.normal(size=3)
+        return v / np.linalg.norm(v)
+
+    for _ in range(tries):
+        for _ in range(200):
+            p = rng.uniform(lo, hi)
+            d = np.linalg.norm(info.targets - p, axis=1)
+            ok = np.nonzero((d > dmin) & (d < dmax))[0]
+            if len(ok) and not info.inside_obstacle(p[None])[0]:
+                break
+        else:  # pragma: no cover - generators guarantee reachable targets
+            raise VSLightningError(f"{info.name}: no target within {info.distance_range} m of the camera box")
+        target = info.targets[rng.choice(ok)] + rng.normal(size=3) * 0.05
+        T_w_cs = look_at(p, target)
+        T_w_cs[:3, :3] = T_w_cs[:3, :3] @ axis_angle_to_matrix(np.array([0.0, 0.0, rng.normal() * 0.1]))
+        t0 = unit() * loguni(t_range)  # in the desired camera frame
+        w0 = unit() * np.radians(loguni(r_range_deg))
+        orbit = rng.random() < orbit_fraction
+        gain = rng.uniform(0.05, 0.2)
+        centre = T_w_cs[:3, :3] @ np.array([0.0, 0.0, np.linalg.norm(target - p)]) + p
+        poses = np.empty((n_frames, 4, 4))
+        for k in range(n_frames):
+            lam = (1.0 - gain) ** k if k < n_frames - 1 else 0.0
+            noise_t = unit() * 0.25 * lam * np.linalg.norm(t0) * rng.uniform(0, 1)
+            noise_w = unit() * 0.25 * lam * np.linalg.norm(w0) * rng.uniform(0, 1)
+            if orbit:
+                # the camera moves, and turns to keep the desired view's centre point centred
+                eye = p + T_w_cs[:3, :3] @ (lam * t0 + noise_t)
+                T = look_at(eye, centre)
+                roll = T[:3, :3].T @ T_w_cs[:3, :3]  # keep the desired roll about the optical axis
+                T[:3, :3] = T[:3, :3] @ axis_angle_to_matrix(np.array([0.0, 0.0, _roll_angle(roll)]))
+                T = T @ make_transform(axis_angle_to_matrix(noise_w), np.zeros(3))
+            else:
+                T = T_w_cs @ make_transform(axis_angle_to_matrix(lam * w0 + noise_w), lam * t0 + noise_t)
+            poses[k] = T
+        if not info.inside_obstacle(poses[:, :3, 3]).any():
+            break
+    return poses
+
+
+def _roll_angle(R: np.ndarray) -> float:
+    """Rotation about the optical axis (z) of a near-identity rotation matrix (rad)."""
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
 # ----------------------------------------------------------------------------- writing
 
 
@@ -239,7 +318,12 @@ def _render_scene(args) -> dict:
     n_seq = cfg.train_sequences + cfg.test_sequences
     for s in range(1, n_seq + 1):
         n = cfg.frames_per_sequence if s <= cfg.train_sequences else cfg.test_frames_per_sequence
-        poses = handheld_trajectory(info, rng, n, cfg.speed_m_per_frame, cfg.jitter_deg)
+        servo = cfg.trajectory == "servo" or (cfg.trajectory == "mixed" and rng.random() < cfg.servo_fraction)
+        if servo:
+            poses = servo_trajectory(info, rng, n, tuple(cfg.servo_translation_m), tuple(cfg.servo_rotation_deg),
+                                     cfg.orbit_fraction)
+        else:
+            poses = handheld_trajectory(info, rng, n, cfg.speed_m_per_frame, cfg.jitter_deg)
         seq = tmp / sequence_dir_name(s)
         seq.mkdir()
         for i, T in enumerate(poses):
@@ -322,6 +406,14 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
     if cfg.num_scenes < 1 or cfg.frames_per_sequence < 2 or cfg.train_sequences < 1:
         raise VSLightningError(f"render: need num_scenes >= 1, frames_per_sequence >= 2, train_sequences >= 1; got "
                                f"{cfg.num_scenes}, {cfg.frames_per_sequence}, {cfg.train_sequences}")
+    if cfg.trajectory not in ("handheld", "servo", "mixed"):
+        raise VSLightningError(f"render: trajectory={cfg.trajectory!r}: expected handheld, servo or mixed")
+    if not 0.0 <= cfg.servo_fraction <= 1.0 or not 0.0 <= cfg.orbit_fraction <= 1.0:
+        raise VSLightningError(f"render: servo_fraction={cfg.servo_fraction} and orbit_fraction={cfg.orbit_fraction} "
+                               "must lie in [0, 1]")
+    for name, (a, b) in (("servo_translation_m", cfg.servo_translation_m), ("servo_rotation_deg", cfg.servo_rotation_deg)):
+        if not 0 < float(a) <= float(b):
+            raise VSLightningError(f"render: {name}={[a, b]}: expected 0 < min <= max")
     settings_path = out / "generator.json"
     settings = {k: v for k, v in asdict(cfg).items() if k not in ("out_dir", "workers", "overwrite", "stats_out")}
     if out.exists() and any(out.iterdir()):

@@ -140,6 +140,12 @@ class FlowNetCRigidPose(nn.Module):
             matrix: keeps the solve well-posed on blank or low-parallax views.
         init_inverse_depth: the inverse depth (1/m) the head starts from (≈ 1 / the median
             scene distance of the renders).
+        symmetric: ``forward`` (inference) estimates both directions, (current, desired) and
+            (desired, current), and averages the first with the inverse of the second: the
+            estimator's bias cancels and identical images give exactly zero motion, at twice the
+            network cost. Training (``forward_with_aux``) runs one direction.
+        robust_px: scale (input pixels) of Cauchy re-weighting of the flow residuals in the
+            Gauss–Newton steps (0: plain least squares): occluded or blank cells count less.
     """
 
     def __init__(
@@ -155,6 +161,8 @@ class FlowNetCRigidPose(nn.Module):
         gn_iterations: int = 2,
         damping: float = 1e-3,
         init_inverse_depth: float = 0.5,
+        robust_px: float = 0.0,
+        symmetric: bool = True,
     ) -> None:
         super().__init__()
         self.image_size = (int(image_size[0]), int(image_size[1]))
@@ -167,6 +175,10 @@ class FlowNetCRigidPose(nn.Module):
         self.flownet = FlowNetC(width=width, batch_norm=batch_norm, max_displacement=max_displacement,
                                 soft_argmax=soft_argmax, fine_displacement=fine_displacement)
         self.gn_iterations = int(gn_iterations)
+        if not float(robust_px) >= 0:
+            raise ValueError(f"robust_px must be >= 0, got {robust_px}")
+        self.robust_px = float(robust_px)
+        self.symmetric = bool(symmetric)
         self.damping = float(damping)
         H, W = self.image_size
         h, w = flow_map_size(self.image_size)
@@ -232,7 +244,15 @@ class FlowNetCRigidPose(nn.Module):
         xi = solve_spd(A, torch.einsum("bn,bnki,bnk->bi", wgt, Lm, obs))
         for _ in range(self.gn_iterations):
             r = obs - rigid_point_flow(x, y, rho, xi)
-            xi = xi + solve_spd(A, torch.einsum("bn,bnki,bnk->bi", wgt, Lm, r))
+            if self.robust_px > 0:  # Cauchy re-weighting: flow outliers (occlusions, blank areas) count less
+                s2 = (self.robust_px / f) ** 2
+                wr = wgt / (1.0 + (r * r).sum(-1) / s2)
+                A = torch.einsum("bn,bnki,bnkj->bij", wr, Lm, Lm)
+                diag = torch.diagonal(A, dim1=1, dim2=2)
+                A = A + (self.damping * diag.mean(dim=1) + 1e-9)[:, None, None] * eye
+                xi = xi + solve_spd(A, torch.einsum("bn,bnki,bnk->bi", wr, Lm, r))
+            else:
+                xi = xi + solve_spd(A, torch.einsum("bn,bnki,bnk->bi", wgt, Lm, r))
         return xi
 
     def _pose(self, flows, inv_depth, confidence) -> torch.Tensor:
@@ -241,8 +261,20 @@ class FlowNetCRigidPose(nn.Module):
         return torch.cat([xi[:, :3], q], dim=1)
 
     def forward(self, current: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
-        flows, inv_depth, confidence = self._maps(current, desired)
-        return self._pose(flows, inv_depth, confidence)
+        if not self.symmetric:
+            flows, inv_depth, confidence = self._maps(current, desired)
+            return self._pose(flows, inv_depth, confidence)
+        # both directions in one batch: (current, desired) gives T_c_cs, (desired, current) its
+        # inverse; their mean cancels the estimator's content-dependent bias, and two identical
+        # images give zero rotation and a second-order-small translation (the end of a servo run)
+        B = current.shape[0]
+        flows, inv_depth, confidence = self._maps(torch.cat([current, desired]), torch.cat([desired, current]))
+        xi = self.solve(flows[0], inv_depth, confidence)
+        fwd, bwd = xi[:B], xi[B:]
+        R_b = quaternion_to_rotmat(rotvec_to_quaternion(bwd[:, 3:]))
+        t = 0.5 * (fwd[:, :3] - torch.einsum("bji,bj->bi", R_b, bwd[:, :3]))  # inv(T): t' = −Rᵀt
+        w = 0.5 * (fwd[:, 3:] - bwd[:, 3:])  # inv(T): θu' = −θu
+        return torch.cat([t, rotvec_to_quaternion(w)], dim=1)
 
     def forward_with_flow(self, current: torch.Tensor, desired: torch.Tensor
                           ) -> tuple[torch.Tensor, list[torch.Tensor]]:
