@@ -263,6 +263,28 @@ def test_rigid_net_outputs_aux_loss_and_onnx_solver():
     assert reg.net.log_focal.grad is not None and torch.isfinite(reg.net.log_focal.grad)
 
 
+def test_rigid_symmetric_inference_is_inverse_consistent():
+    """symmetric=True: swapping the two images inverts the estimate, and identical images give
+    zero rotation (the translation is second order: ½(I − Rᵀ)t of a near-identity R)."""
+    from vs_lightning.geometry import invert_transform, pose_to_matrix
+    from vs_lightning.models.rigid import FlowNetCRigidPose
+
+    torch.manual_seed(0)
+    net = FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=1, symmetric=True).eval()
+    a, b = torch.randn(2, 3, 24, 32), torch.randn(2, 3, 24, 32)
+    with torch.no_grad():
+        ab = pose_to_matrix(net(a, b).double())
+        ba = pose_to_matrix(net(b, a).double())
+        aa = net(a, a)
+    # rotations are exact inverses; translations agree up to the second-order term
+    assert torch.allclose(ab[:, :3, :3], invert_transform(ba)[:, :3, :3], atol=1e-5)
+    assert torch.allclose(aa[:, 4:], torch.zeros(2, 3), atol=1e-6)
+    one_way = FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=1, symmetric=False)
+    one_way.load_state_dict(net.state_dict())
+    with torch.no_grad():
+        assert not torch.allclose(one_way.eval()(a, a)[:, 4:], torch.zeros(2, 3), atol=1e-6)
+
+
 def test_flow_pyramid_loss_weights_and_logging():
     from vs_lightning.models.module import PoseRegressor
 
@@ -308,7 +330,7 @@ GROUPS = {
     "trainer": ["cpu", "gpu", "ddp"],
     "logger": ["csv", "wandb", "none"],
     "callbacks": ["default"],
-    "experiment": ["cpu", "paper"],
+    "experiment": ["cpu", "cpu_long", "paper"],
 }
 
 

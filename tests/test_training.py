@@ -81,6 +81,8 @@ def tiny_overrides(data_root: Path, out: Path, **extra) -> list[str]:
         "data.return_depth": "false",  # fake trees here carry no depth: no flow supervision
     }
     ov.update(extra)
+    if ov.get("model", "flownetc_rigid") == "flownetc_rigid":  # the default network has no FC head
+        ov.pop("model.fc_dim")
     out_list = [f"{k}={v}" for k, v in ov.items() if v is not None]
     out_list.append("~callbacks.progress_bar")
     return out_list
@@ -106,7 +108,7 @@ def _env() -> dict:
 # --------------------------------------------------------------------------- smoke
 
 
-@pytest.mark.parametrize("model", ["flownet_small", "flownetc_small", "resnet18"])
+@pytest.mark.parametrize("model", ["flownet_small", "flownetc_small", "flownetc_rigid", "resnet18"])
 def test_fast_dev_run_each_model(model, data_root, tmp_path):
     ov = tiny_overrides(data_root, tmp_path, model=model, **{"trainer.fast_dev_run": "true"})
     if model == "resnet18":
@@ -315,9 +317,10 @@ def test_short_training_lowers_val_pose_error(data_root, tmp_path):
 
     torch.manual_seed(0)
     ov = tiny_overrides(data_root, tmp_path, **{
-        "model.width": 0.25, "model.fc_dim": 64, "model.dropout": 0.0, "data.batch_size": 16,
+        "model": "flownetc_small", "model.width": 0.25, "model.fc_dim": 64, "model.dropout": 0.0, "data.batch_size": 16,
         "optim.lr": 1e-3, "trainer.max_steps": 100, "trainer.val_check_interval": 100, "logger": "none",
-        "loss.beta": 1.0})  # this tree has no rotation: weigh the terms evenly
+        "loss.beta": 1.0,  # this tree has no rotation: weigh the terms evenly
+        "trainer.gradient_clip_val": "null", "data.zero_motion_fraction": 0.0})  # the plain FC-head setting
     cfg = compose_cfg(ov)
     L.seed_everything(cfg.seed)
     dm = instantiate(cfg.data)
