@@ -166,6 +166,21 @@ def handheld_trajectory(info, rng: np.random.Generator, n_frames: int, speed: fl
     return poses  # a very cluttered scene: keep the last try rather than fail the dataset
 
 
+def _start_view(info, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A camera position in the camera box, outside obstacles, and a scene target it sees at a
+    distance within ``info.distance_range``."""
+    lo, hi = info.camera_min, info.camera_max
+    dmin, dmax = info.distance_range
+    for _ in range(200):
+        p = rng.uniform(lo, hi)
+        d = np.linalg.norm(info.targets - p, axis=1)
+        ok = np.nonzero((d > dmin) & (d < dmax))[0]
+        if len(ok) and not info.inside_obstacle(p[None])[0]:
+            return p, info.targets[rng.choice(ok)]
+    # pragma: no cover - generators guarantee reachable targets
+    raise VSLightningError(f"{info.name}: no target within {info.distance_range} m of the camera box")
+
+
 def _trajectory_once(info, rng: np.random.Generator, n_frames: int, speed: float, jitter_deg: float,
                      knot_every: int = 12) -> np.ndarray:
     """Smooth handheld-like camera poses ``T_w_c`` (n, 4, 4) that keep looking at scene content.
@@ -184,15 +199,7 @@ def _trajectory_once(info, rng: np.random.Generator, n_frames: int, speed: float
     k = max(2, n_frames // knot_every + 2)
     dmin, dmax = info.distance_range
     # start: a camera position that sees a target at a good distance
-    for _ in range(200):
-        p = rng.uniform(lo, hi)
-        d = np.linalg.norm(info.targets - p, axis=1)
-        ok = np.nonzero((d > dmin) & (d < dmax))[0]
-        if len(ok) and not info.inside_obstacle(p[None])[0]:
-            break
-    else:  # pragma: no cover - generators guarantee reachable targets
-        raise VSLightningError(f"{info.name}: no target within {info.distance_range} m of the camera box")
-    t = info.targets[rng.choice(ok)]
+    p, t = _start_view(info, rng)
     P, Tg = [p], [t]
     step = speed * knot_every
     for _ in range(k - 1):
@@ -239,8 +246,6 @@ def servo_trajectory(info, rng: np.random.Generator, n_frames: int, t_range=(0.0
     from vs_lightning.geometry import axis_angle_to_matrix, make_transform
     from vs_lightning.sim.camera import look_at
 
-    lo, hi = info.camera_min, info.camera_max
-    dmin, dmax = info.distance_range
     loguni = lambda r: float(np.exp(rng.uniform(np.log(r[0]), np.log(r[1]))))  # noqa: E731
 
     def unit():
@@ -248,15 +253,8 @@ def servo_trajectory(info, rng: np.random.Generator, n_frames: int, t_range=(0.0
         return v / np.linalg.norm(v)
 
     for _ in range(tries):
-        for _ in range(200):
-            p = rng.uniform(lo, hi)
-            d = np.linalg.norm(info.targets - p, axis=1)
-            ok = np.nonzero((d > dmin) & (d < dmax))[0]
-            if len(ok) and not info.inside_obstacle(p[None])[0]:
-                break
-        else:  # pragma: no cover - generators guarantee reachable targets
-            raise VSLightningError(f"{info.name}: no target within {info.distance_range} m of the camera box")
-        target = info.targets[rng.choice(ok)] + rng.normal(size=3) * 0.05
+        p, target = _start_view(info, rng)
+        target = target + rng.normal(size=3) * 0.05
         T_w_cs = look_at(p, target)
         T_w_cs[:3, :3] = T_w_cs[:3, :3] @ axis_angle_to_matrix(np.array([0.0, 0.0, rng.normal() * 0.1]))
         t0 = unit() * loguni(t_range)  # in the desired camera frame
