@@ -109,6 +109,23 @@ def test_mesh_file_render(tmp_path):
     assert int(rgb[24, 32, 0]) > int(rgb[24, 32, 1]) + 80  # red surface (sRGB output)
 
 
+def test_mesh_scene_builds_and_frames_the_mesh(tmp_path):
+    """scene=mesh's builder (it used to pass the ground's material where add_box takes the
+    rotation): a cube OBJ is framed from its bounds and seen from the scene's camera box."""
+    from vs_lightning.sim.camera import look_at
+    from vs_lightning.sim.vssd import build_mesh_scene
+
+    obj = tmp_path / "cube.obj"
+    v = [(x, y, z) for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (0.0, 1.0)]
+    faces = [(1, 2, 4, 3), (5, 7, 8, 6), (1, 5, 6, 2), (3, 4, 8, 7), (1, 3, 7, 5), (2, 6, 8, 4)]
+    obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in v) + "".join(f"f {a} {b} {c} {d}\n" for a, b, c, d in faces))
+    r = Renderer(PinholeCamera(64, 48, 60.0))
+    info = build_mesh_scene(obj, r)
+    eye = np.array([info.camera_max[0], info.camera_min[1], info.camera_max[2]])
+    rgb, depth = r.render(look_at(eye, info.targets[0]))
+    assert 0 < depth[24, 32] < np.linalg.norm(eye - info.targets[0])  # the cube, in front of its centre
+
+
 def test_bad_inputs(tmp_path):
     from vs_lightning.errors import VSLightningError
 

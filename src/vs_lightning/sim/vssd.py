@@ -177,7 +177,7 @@ def build_mesh_scene(path: str | Path, renderer: Renderer, scale: float = 1.0, f
     renderer.add_mesh(path, scale=scale)
     g = 4 * dist
     renderer.add_box((centre[0], centre[1], lo[2] - 0.01 * radius), (g, g, 0.005 * radius),
-                     Material(color=(0.55, 0.55, 0.5)))
+                     material=Material(color=(0.55, 0.55, 0.5)))
     renderer.add_ambient_light((0.45, 0.45, 0.45))
     renderer.add_directional_light((0.4, 0.6, -1.0), (0.8, 0.8, 0.75))
     renderer.add_point_light(tuple(centre + [dist, -dist, dist]), tuple([0.6 * dist**2] * 3))
