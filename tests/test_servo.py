@@ -147,6 +147,21 @@ def test_cli_writes_everything_and_resumes(tmp_path):
     assert len(new_lines) == 1 + 4
 
 
+def test_cli_cnn_falls_back_to_the_shipped_model_and_says_so(tmp_path):
+    """A fresh clone has no pipeline checkpoint: `python evaluate.py scene=vssd/house` servos with
+    the shipped model (controller.ckpt=auto) and says which network it loaded."""
+    from vs_lightning.models.release import SHIPPED_WEIGHTS
+
+    if not SHIPPED_WEIGHTS.is_file():
+        pytest.skip("no shipped model in this checkout")
+    p = _run_cli("scene=vssd/house", "controller=cnn", f"controller.pipeline_ckpt={tmp_path}/none.ckpt",
+                 "episodes=1", "max_iterations=3", "camera.width=96", "camera.height=72", "outputs.video=false",
+                 "outputs.plot_episodes=0", "progress=false", f"out_dir={tmp_path}/o", timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "using the shipped model" in p.stderr and "MODEL_CARD.md" in p.stderr
+    assert json.loads((tmp_path / "o" / "metrics.json").read_text())["episodes"] == 1
+
+
 def test_cli_missing_checkpoint_is_a_clear_error(tmp_path):
     p = _run_cli("scene=vssd/house", "controller=cnn", f"controller.ckpt={tmp_path}/none.ckpt",
                  f"out_dir={tmp_path}/o", timeout=120)
