@@ -298,13 +298,21 @@ class FlowNetC(FlowNetS):
                 self.refine2[-1].weight.mul_(0.1)
             self.feature_channels = c["conv2"] + c["deconv2"] + 2 + n2
 
+    def encode(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The per-image layers shared by both images: ``(N, 3, H, W) -> (conv2, conv3)``."""
+        conv2 = self.conv2(self.conv1(images))
+        return conv2, self.conv3(conv2)
+
     def forward(self, x: torch.Tensor, pyramid: bool = False, features: bool = False):
         B = x.shape[0]
         # both images through conv1-conv3 in one batch (shared weights)
-        both = torch.cat([x[:, :3], x[:, 3:]], dim=0)
-        conv2 = self.conv2(self.conv1(both))
-        conv3 = self.conv3(conv2)
-        conv2a, conv3a, conv3b = conv2[:B], conv3[:B], conv3[B:]
+        conv2, conv3 = self.encode(torch.cat([x[:, :3], x[:, 3:]], dim=0))
+        return self.match(conv2[:B], conv3[:B], conv2[B:], conv3[B:], pyramid, features)
+
+    def match(self, conv2a: torch.Tensor, conv3a: torch.Tensor, conv2b: torch.Tensor, conv3b: torch.Tensor,
+              pyramid: bool = False, features: bool = False):
+        """Everything after :meth:`encode`: the current image's (``a``) and the desired image's
+        (``b``) features → the flow (pyramid, features) as :meth:`forward` returns them."""
         if not self.soft_argmax:
             corr = nn.functional.leaky_relu(local_correlation(conv3a, conv3b, self.max_displacement), 0.1)
             out_conv3 = self.conv3_1(torch.cat([self.conv_redir(conv3a), corr], dim=1))
@@ -318,7 +326,7 @@ class FlowNetC(FlowNetS):
         if not self.fine_displacement:
             return self._decode(conv2a, out_conv3, pyramid, prior3=prior, features=features)
         flows, concat2 = self._decode(conv2a, out_conv3, True, prior3=prior, features=True)
-        flow2, corr2 = self._fine_match(conv2a, conv2[B:], flows[0])
+        flow2, corr2 = self._fine_match(conv2a, conv2b, flows[0])
         flows = [flow2] + list(flows[1:])
         out = flows if pyramid else flow2
         return (out, torch.cat([concat2, corr2], dim=1)) if features else out

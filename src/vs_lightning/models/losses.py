@@ -147,6 +147,18 @@ class LearnedPoseLoss(nn.Module):
         }
 
 
+def _cell_samples(depth: torch.Tensor, out_hw: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Centres ``(vv, uu)`` (h, w) of an ``out_hw`` grid's cells in full-resolution pixel
+    coordinates, and the nearest depth sample there ``(B, h, w)``."""
+    _, H, W = depth.shape
+    h, w = out_hw
+    v = (torch.arange(h, device=depth.device, dtype=depth.dtype) + 0.5) * (H / h) - 0.5
+    u = (torch.arange(w, device=depth.device, dtype=depth.dtype) + 0.5) * (W / w) - 0.5
+    vv, uu = torch.meshgrid(v, u, indexing="ij")
+    Z = depth[:, vv.round().clamp(0, H - 1).long(), uu.round().clamp(0, W - 1).long()]
+    return vv, uu, Z
+
+
 def rigid_flow(depth: torch.Tensor, K: torch.Tensor, T_c_cs: torch.Tensor, out_hw: tuple[int, int]
                ) -> tuple[torch.Tensor, torch.Tensor]:
     """Ground-truth optical flow current → desired of a static scene, on a coarse grid.
@@ -166,13 +178,7 @@ def rigid_flow(depth: torch.Tensor, K: torch.Tensor, T_c_cs: torch.Tensor, out_h
     B, H, W = depth.shape
     h, w = out_hw
     sy, sx = H / h, W / w
-    # coarse cell centres in full-resolution pixel coordinates; nearest depth sample
-    v = (torch.arange(h, device=depth.device, dtype=depth.dtype) + 0.5) * sy - 0.5
-    u = (torch.arange(w, device=depth.device, dtype=depth.dtype) + 0.5) * sx - 0.5
-    vv, uu = torch.meshgrid(v, u, indexing="ij")
-    iv = vv.round().clamp(0, H - 1).long()
-    iu = uu.round().clamp(0, W - 1).long()
-    Z = depth[:, iv, iu]  # (B, h, w)
+    vv, uu, Z = _cell_samples(depth, out_hw)
     fx, fy, cx, cy = K[:, 0, 0, None, None], K[:, 1, 1, None, None], K[:, 0, 2, None, None], K[:, 1, 2, None, None]
     X = torch.stack([(uu - cx) / fx * Z, (vv - cy) / fy * Z, Z], dim=-1)  # (B, h, w, 3)
     R, t = T_c_cs[:, :3, :3], T_c_cs[:, :3, 3]
@@ -192,13 +198,7 @@ def coarse_inverse_depth(depth: torch.Tensor, out_hw: tuple[int, int]) -> tuple[
     """Inverse depth (1/m) ``(B, h, w)`` of a ``(B, H, W)`` depth map (m, 0 = invalid) at the
     cell centres of an ``(h, w)`` grid — the same nearest samples as :func:`rigid_flow` — and
     its valid mask."""
-    B, H, W = depth.shape
-    h, w = out_hw
-    v = (torch.arange(h, device=depth.device, dtype=depth.dtype) + 0.5) * (H / h) - 0.5
-    u = (torch.arange(w, device=depth.device, dtype=depth.dtype) + 0.5) * (W / w) - 0.5
-    iv = v.round().clamp(0, H - 1).long()
-    iu = u.round().clamp(0, W - 1).long()
-    Z = depth[:, iv][:, :, iu]
+    _, _, Z = _cell_samples(depth, out_hw)
     valid = Z > 1e-3
     return torch.where(valid, 1.0 / Z.clamp_min(1e-3), torch.zeros_like(Z)), valid
 

@@ -211,11 +211,20 @@ class FlowNetCRigidPose(nn.Module):
         """The learned focal length in input pixels."""
         return self.log_focal.exp()
 
-    def _maps(self, current: torch.Tensor, desired: torch.Tensor):
+    def _maps(self, current: torch.Tensor, desired: torch.Tensor, both_orders: bool = False):
+        """Flow pyramid, inverse depth and confidence of (current, desired); with ``both_orders``
+        of the batch (current, desired) + (desired, current), each image encoded once."""
         if not torch.jit.is_tracing() and tuple(current.shape[-2:]) != self.image_size:
             raise ValueError(f"input is {tuple(current.shape[-2:])} (H, W) but the network was built for "
                              f"image_size={self.image_size}")
-        flows, feats = self.flownet(torch.cat([current, desired], dim=1), pyramid=True, features=True)
+        B = current.shape[0]
+        conv2, conv3 = self.flownet.encode(torch.cat([current, desired]))
+        if both_orders:  # rows [current, desired] matched against [desired, current]
+            swap = torch.cat([torch.arange(B, 2 * B), torch.arange(B)]).to(conv2.device)
+            a2, a3, b2, b3 = conv2, conv3, conv2[swap], conv3[swap]
+        else:
+            a2, a3, b2, b3 = conv2[:B], conv3[:B], conv2[B:], conv3[B:]
+        flows, feats = self.flownet.match(a2, a3, b2, b3, pyramid=True, features=True)
         flow2 = flows[0]
         B = flow2.shape[0]
         coords = (self.grid_uv / (0.5 * self.image_size[1])).expand(B, -1, -1, -1)
@@ -237,22 +246,22 @@ class FlowNetCRigidPose(nn.Module):
         wgt = confidence.flatten(1)
         wgt = wgt / wgt.mean(dim=1, keepdim=True).clamp_min(1e-6)
         Lm = interaction_matrix(x, y, rho)  # (B, N, 2, 6)
-        A = torch.einsum("bn,bnki,bnkj->bij", wgt, Lm, Lm)
-        diag = torch.diagonal(A, dim1=1, dim2=2)
-        eye = torch.eye(6, dtype=A.dtype, device=A.device)
-        A = A + (self.damping * diag.mean(dim=1) + 1e-9)[:, None, None] * eye
+        eye = torch.eye(6, dtype=Lm.dtype, device=Lm.device)
+
+        def damped_normal(w: torch.Tensor) -> torch.Tensor:  # Σ w LᵀL + μ·mean(diag)·I
+            A = torch.einsum("bn,bnki,bnkj->bij", w, Lm, Lm)
+            mu = self.damping * torch.diagonal(A, dim1=1, dim2=2).mean(dim=1) + 1e-9
+            return A + mu[:, None, None] * eye
+
+        A = damped_normal(wgt)
         xi = solve_spd(A, torch.einsum("bn,bnki,bnk->bi", wgt, Lm, obs))
         for _ in range(self.gn_iterations):
             r = obs - rigid_point_flow(x, y, rho, xi)
+            w = wgt
             if self.robust_px > 0:  # Cauchy re-weighting: flow outliers (occlusions, blank areas) count less
-                s2 = (self.robust_px / f) ** 2
-                wr = wgt / (1.0 + (r * r).sum(-1) / s2)
-                A = torch.einsum("bn,bnki,bnkj->bij", wr, Lm, Lm)
-                diag = torch.diagonal(A, dim1=1, dim2=2)
-                A = A + (self.damping * diag.mean(dim=1) + 1e-9)[:, None, None] * eye
-                xi = xi + solve_spd(A, torch.einsum("bn,bnki,bnk->bi", wr, Lm, r))
-            else:
-                xi = xi + solve_spd(A, torch.einsum("bn,bnki,bnk->bi", wgt, Lm, r))
+                w = wgt / (1.0 + (r * r).sum(-1) / (self.robust_px / f) ** 2)
+                A = damped_normal(w)
+            xi = xi + solve_spd(A, torch.einsum("bn,bnki,bnk->bi", w, Lm, r))
         return xi
 
     def _pose(self, flows, inv_depth, confidence) -> torch.Tensor:
@@ -268,7 +277,7 @@ class FlowNetCRigidPose(nn.Module):
         # inverse; their mean cancels the estimator's content-dependent bias, and two identical
         # images give zero rotation and a second-order-small translation (the end of a servo run)
         B = current.shape[0]
-        flows, inv_depth, confidence = self._maps(torch.cat([current, desired]), torch.cat([desired, current]))
+        flows, inv_depth, confidence = self._maps(current, desired, both_orders=True)
         xi = self.solve(flows[0], inv_depth, confidence)
         fwd, bwd = xi[:B], xi[B:]
         R_b = quaternion_to_rotmat(rotvec_to_quaternion(bwd[:, 3:]))
