@@ -113,7 +113,7 @@ def test_mesh_scene_builds_and_frames_the_mesh(tmp_path):
     """scene=mesh's builder (it used to pass the ground's material where add_box takes the
     rotation): a cube OBJ is framed from its bounds and seen from the scene's camera box."""
     from vs_lightning.sim.camera import look_at
-    from vs_lightning.sim.vssd import build_mesh_scene
+    from vs_lightning.sim.mesh_scene import build_mesh_scene
 
     obj = tmp_path / "cube.obj"
     v = [(x, y, z) for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (0.0, 1.0)]

@@ -1,7 +1,11 @@
-# Servo around any mesh file (obj / glb / gltf), framed from its bounding box:
+# Servo in or around any mesh file (OBJ + MTL textures, GLB / glTF, PLY, STL, OFF):
 #   python evaluate.py scene=mesh scene.path=/path/to/model.glb
-# Tier translations scale with the framing distance (scene.tier_scale in metrics).
+#   python evaluate.py scene=mesh scene.path=yard.obj scene.framing=environment
+# See vs_lightning/sim/mesh_scene.py: object framing scales tier translations with the framing
+# distance (tier_scale in metrics); environment framing keeps metric tiers at eye height.
 kind: mesh
 name: mesh
 path: ???
-scale: 1.0
+scale: 1.0            # file units → metres
+framing: auto         # auto | object | environment (auto: environment when wider than 8 m)
+up: auto              # auto | y | z  (auto: y for glTF/GLB, as the glTF spec says; z otherwise)

@@ -77,12 +77,17 @@ def build_scene(kind: str, name: str, cfg):
     """Renderer + SceneInfo for a VSSD scene or a user mesh."""
     from vs_lightning.sim.camera import PinholeCamera
     from vs_lightning.sim.render import Renderer
-    from vs_lightning.sim.vssd import BACKGROUND, build_mesh_scene, build_vssd_scene
+    from vs_lightning.sim.vssd import BACKGROUND, build_vssd_scene
 
     cam = PinholeCamera(int(cfg.camera.width), int(cfg.camera.height), float(cfg.camera.fovy_deg), 0.02, 80.0)
     if kind == "mesh":
+        from vs_lightning.sim.mesh_scene import build_mesh_scene, load_mesh_geometry
+
+        sc = cfg.scene
+        mesh = load_mesh_geometry(name)  # a bad file fails here, before the renderer starts
         r = Renderer(cam, background=(0.45, 0.5, 0.6))
-        return r, build_mesh_scene(name, r, float(cfg.scene.get("scale", 1.0)), cam.fovy_deg)
+        return r, build_mesh_scene(name, r, float(sc.get("scale", 1.0)), cam.fovy_deg, str(sc.get("framing", "auto")),
+                                   str(sc.get("up", "auto")), int(cfg.get("seed", 0)), mesh=mesh)
     r = Renderer(cam, background=BACKGROUND.get(name))
     return r, build_vssd_scene(name, r)
 
@@ -150,6 +155,11 @@ def evaluate(cfg) -> dict[str, Any]:
     if n_eps < 1:
         raise VSLightningError(f"episodes={cfg.episodes}: expected a positive number of episodes per scene")
     robot = make_robot(str(cfg.robot.name))
+    for kind, name in _scenes(cfg):
+        if kind == "mesh":  # fail on a bad path before the controllers load
+            from vs_lightning.sim.mesh_scene import check_mesh_path
+
+            check_mesh_path(name)
     ccfgs = _controller_cfgs(cfg)
     controllers, startup = [], {}
     for cc in ccfgs:

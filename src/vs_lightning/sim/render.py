@@ -9,6 +9,7 @@ SAPIEN renders through Vulkan; on CPU-only machines that is Mesa's lavapipe driv
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -120,7 +121,10 @@ class Renderer:
         _keep_pipelines_alive(sapien)
         self._cam = self.scene.add_camera("camera", camera.width, camera.height, camera.fovy,
                                           camera.near, camera.far)
-        self._textures: dict[int, object] = {}
+        # keyed by content, not id(): a texture array freed after its box was added can hand its
+        # id to the next array, which would then silently get the old texture — a scene's look
+        # (and every result in it) depended on what the process had allocated before
+        self._textures: dict[tuple, object] = {}
         self.n_objects = 0
         if background is not None:
             self.add_box((0, 0, 0), (0.45 * camera.far,) * 3,
@@ -145,7 +149,7 @@ class Renderer:
                 raise VSLightningError(f"texture must be an (H, W, 3|4) uint8 image, got {tex.dtype} {tex.shape}")
             if tex.shape[2] == 3:
                 tex = np.concatenate([tex, np.full(tex.shape[:2] + (1,), 255, np.uint8)], axis=2)
-            key = id(m.texture)
+            key = (tex.shape, hashlib.blake2b(tex.tobytes(), digest_size=16).digest())
             if key not in self._textures:
                 # mipmaps: without them minified textures alias (shimmer) when the camera moves
                 # by a fraction of a pixel, which caps the precision of every controller

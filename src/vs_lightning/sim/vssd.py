@@ -1,4 +1,4 @@
-"""The five held-out evaluation scenes (VSSD after the paper) and user-mesh scenes.
+"""The five held-out evaluation scenes (VSSD after the paper); user meshes: :mod:`vs_lightning.sim.mesh_scene`.
 
 Criteria (the paper's): indoor, outdoor and object-centric scenes; large enough for large
 motions; non-homogeneous lighting; varied texture, with ``kitchen`` largely textureless.
@@ -9,8 +9,6 @@ every texture comes from the ``EVAL_DOMAIN`` seed space, disjoint from ``TRAIN_D
 (see :mod:`vs_lightning.sim.textures`). No mesh files are shared (training uses none).
 """
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 
@@ -157,78 +155,3 @@ def build_vssd_scene(name: str, renderer: Renderer) -> SceneInfo:
     if name not in BUILDERS:
         raise VSLightningError(f"scene vssd/{name!r} does not exist; expected one of {list(SCENES)}")
     return BUILDERS[name](renderer)
-
-
-def build_mesh_scene(path: str | Path, renderer: Renderer, scale: float = 1.0, fovy_deg: float = 60.0) -> SceneInfo:
-    """Servo around a user mesh (obj/glb/gltf), framed from its bounding box.
-
-    The mesh (z up; glTF node transforms are not applied to the bounds) is placed on a neutral
-    ground under even, slightly directional light. Desired cameras look at it from outside at
-    a distance where its bounding sphere fills most of the view; ``meta["tier_scale"]`` is that
-    distance over the 1.5 m the tiers are defined for, so episode translations scale with it.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise VSLightningError(f"scene.path={path}: mesh file not found (expected an .obj, .glb or .gltf file)")
-    lo, hi = _mesh_bounds(path)
-    lo, hi = lo * scale, hi * scale
-    centre, radius = (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)) / 2, 1e-3)
-    dist = 1.1 * radius / np.tan(np.radians(fovy_deg) / 2)
-    renderer.add_mesh(path, scale=scale)
-    g = 4 * dist
-    renderer.add_box((centre[0], centre[1], lo[2] - 0.01 * radius), (g, g, 0.005 * radius),
-                     material=Material(color=(0.55, 0.55, 0.5)))
-    renderer.add_ambient_light((0.45, 0.45, 0.45))
-    renderer.add_directional_light((0.4, 0.6, -1.0), (0.8, 0.8, 0.75))
-    renderer.add_point_light(tuple(centre + [dist, -dist, dist]), tuple([0.6 * dist**2] * 3))
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    targets = np.concatenate([centre[None], 0.5 * (corners + centre)])
-    cam_lo = np.array([centre[0] - dist, centre[1] - dist, centre[2]])
-    cam_hi = np.array([centre[0] + dist, centre[1] + dist, centre[2] + dist])
-    obstacles = np.stack([lo - 0.1 * radius, hi + 0.1 * radius])[None]
-    return SceneInfo(f"mesh:{path.name}", cam_lo, cam_hi, targets, centre - 5 * dist, centre + 5 * dist,
-                     (0.85 * dist, 1.25 * dist), {"kind": "mesh", "tier_scale": float(dist / 1.5)}, obstacles)
-
-
-def mesh_bounds(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Axis-aligned bounds of the vertices of an OBJ / PLY / glTF / GLB file."""
-    return _mesh_bounds(Path(path))
-
-
-def _mesh_bounds(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    suffix = path.suffix.lower()
-    if suffix == ".obj":
-        verts = [list(map(float, line.split()[1:4])) for line in path.read_text(errors="replace").splitlines()
-                 if line.startswith("v ")]
-        if not verts:
-            raise VSLightningError(f"{path}: no vertices found in OBJ file")
-        v = np.asarray(verts)
-    elif suffix in (".glb", ".gltf"):
-        v = _gltf_positions(path)
-    else:
-        raise VSLightningError(f"scene.path={path}: unsupported mesh type {suffix!r}; expected .obj, .glb or .gltf")
-    return v.min(axis=0), v.max(axis=0)
-
-
-def _gltf_positions(path: Path) -> np.ndarray:
-    """Vertex positions' bounds from a glTF/GLB file's accessor min/max (glTF requires them)."""
-    import json
-    import struct
-
-    data = path.read_bytes()
-    if path.suffix.lower() == ".glb":
-        if data[:4] != b"glTF":
-            raise VSLightningError(f"{path}: not a GLB file (bad magic)")
-        length = struct.unpack_from("<I", data, 12)[0]
-        doc = json.loads(data[20:20 + length])
-    else:
-        doc = json.loads(data)
-    pts = []
-    for mesh in doc.get("meshes", []):
-        for prim in mesh.get("primitives", []):
-            acc = doc["accessors"][prim["attributes"]["POSITION"]]
-            if "min" in acc and "max" in acc:
-                pts += [acc["min"], acc["max"]]
-    if not pts:
-        raise VSLightningError(f"{path}: no POSITION accessor bounds in glTF")
-    return np.asarray(pts, float)
