@@ -15,17 +15,15 @@ try:  # an installed package (pip install -e .) is preferred; a plain checkout w
 except ImportError:  # pragma: no cover
     sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
 
+from vs_lightning.cli import exits_on_user_error  # noqa: E402
+
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="diagnose")
-def main(cfg: DictConfig) -> None:
-    from vs_lightning.errors import VSLightningError
+@exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
+def main(cfg: DictConfig):
     from vs_lightning.servo.contraction import diagnose
 
-    try:
-        diagnose(cfg)
-    except VSLightningError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    diagnose(cfg)
 
 
 if __name__ == "__main__":

@@ -1,20 +1,27 @@
-"""Servo benchmark entry point: `python evaluate.py scene=vssd/house` (see conf/evaluate.yaml)."""
+"""Servo benchmark entry point: `python evaluate.py scene=vssd/house` (see conf/evaluate.yaml).
+
+Thin entry point: everything happens in :func:`vs_lightning.servo.evaluate.evaluate`.
+"""
 import sys
+from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
 
+try:  # an installed package (pip install -e .) is preferred; a plain checkout works too
+    import vs_lightning  # noqa: F401
+except ImportError:  # pragma: no cover
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
+
+from vs_lightning.cli import exits_on_user_error  # noqa: E402
+
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
-def main(cfg: DictConfig) -> None:
-    from vs_lightning.errors import VSLightningError
+@exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
+def main(cfg: DictConfig):
     from vs_lightning.servo.evaluate import evaluate
 
-    try:
-        evaluate(cfg)
-    except VSLightningError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    evaluate(cfg)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,6 @@
 Thin entry point: Hydra composes conf/train.yaml, everything else happens in
 :func:`vs_lightning.models.training.train`.
 """
-
 from __future__ import annotations
 
 import sys
@@ -17,8 +16,11 @@ try:  # an installed package (pip install -e .) is preferred; a plain checkout w
 except ImportError:  # pragma: no cover
     sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
 
+from vs_lightning.cli import exits_on_user_error  # noqa: E402
+
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
+@exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
 def main(cfg: DictConfig) -> float | None:
     from vs_lightning.models.training import train
 

@@ -24,6 +24,8 @@ device: cpu
 threads: 1              # torch.set_num_threads
 out_dir: ${paths.root_dir}/outputs/diagnose
 progress: true
+# true: our errors show their full traceback too (same as VS_LIGHTNING_DEBUG=1)
+debug: false
 
 hydra:
   run:

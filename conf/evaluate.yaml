@@ -30,6 +30,8 @@ outputs:
   grid_rows: 10         # rows of the qualitative grid (Fig. 3)
   video: true           # MP4 (GIF fallback) of the first episode
 progress: true
+# true: our errors show their full traceback too (same as VS_LIGHTNING_DEBUG=1)
+debug: false
 
 hydra:
   run:

@@ -39,3 +39,5 @@ threads: null
 max_minutes: null
 # metric returned to Hydra sweepers (e.g. Optuna) and copied into metrics.json
 optimized_metric: val/pose_err
+# true: our errors show their full traceback too (same as VS_LIGHTNING_DEBUG=1)
+debug: false

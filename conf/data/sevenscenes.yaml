@@ -29,3 +29,4 @@ intrinsics:                     # 7-Scenes' Kinect (used by the classical baseli
 drop_last: true
 pin_memory: null                # null: when CUDA is available
 return_depth: false
+validate: false                 # true: decode every frame once first, one report of every bad file

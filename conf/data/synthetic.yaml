@@ -22,3 +22,6 @@ intrinsics: null                # each scene's intrinsics.json is used; null: 7-
 drop_last: true
 pin_memory: null
 return_depth: false
+validate: false                 # true: decode every frame once first, one report of every bad file
+# a missing root is rendered first with params.yaml's render settings (what `dvc repro` renders)
+render_if_missing: true

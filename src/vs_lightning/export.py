@@ -113,9 +113,13 @@ def main(argv: list[str] | None = None) -> int:
             check=args.get("check", "true").lower() not in ("0", "false", "no"),
             atol=float(args.get("atol", 1e-4)),
         )
-    except VSLightningError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
+        from vs_lightning.cli import report_user_error
+
+        status = report_user_error(exc)
+        if status is None:
+            raise
+        return status
     print(json.dumps(info))
     return 0
 

@@ -154,9 +154,13 @@ def main(argv: list[str] | None = None) -> int:
         opts[k] = v
     try:
         build_report(Path(opts["eval_dir"]), Path(opts["train_dir"]), Path(opts["out_dir"]), Path(opts["diag_dir"]))
-    except VSLightningError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
+        from vs_lightning.cli import report_user_error
+
+        status = report_user_error(exc)
+        if status is None:
+            raise
+        return status
     print((Path(opts["out_dir"]) / "report.md").read_text())
     return 0
 

@@ -161,7 +161,12 @@ class PairDataModule(L.LightningDataModule):
             without ``intrinsics.json`` (default: 7-Scenes' 585/585/320/240, 640×480).
         drop_last: drop incomplete training batches.
         pin_memory: default: when CUDA is available.
-        return_depth: also return depth maps (classical baselines).
+        return_depth: also return depth maps (classical baselines, auxiliary losses); each
+            sequence's first depth frame is checked for type and scale when the data set opens.
+        validate: decode every frame once before training and report every bad file
+            (:mod:`vs_lightning.data.check`).
+        render_if_missing: read by ``train.py`` before the module is built (a missing root is
+            rendered with the pipeline's settings); stored here only so configs instantiate.
     """
 
     def __init__(
@@ -182,6 +187,8 @@ class PairDataModule(L.LightningDataModule):
         drop_last: bool = True,
         pin_memory: bool | None = None,
         return_depth: bool = False,
+        validate: bool = False,
+        render_if_missing: bool = False,
     ) -> None:
         super().__init__()
         self.root = str(root)
@@ -207,6 +214,8 @@ class PairDataModule(L.LightningDataModule):
         self.drop_last = bool(drop_last)
         self.pin_memory = torch.cuda.is_available() if pin_memory is None else bool(pin_memory)
         self.return_depth = bool(return_depth)
+        self.validate = bool(validate)
+        self.render_if_missing = bool(render_if_missing)
         self.save_hyperparameters({
             "root": self.root, "scenes": self.scenes, "max_gap": self.max_gap,
             "image_size": list(self.image_size), "batch_size": self.batch_size,
@@ -229,6 +238,8 @@ class PairDataModule(L.LightningDataModule):
             intrinsics=self.intrinsics, return_depth=self.return_depth)
 
     def setup(self, stage: str | None = None) -> None:
+        if self.validate and self.train_set is None and self.val_set is None:
+            self.check_frames()
         if stage in (None, "fit") and self.train_set is None:
             self.train_set = self._dataset("train", train=True)
         if stage in (None, "fit", "validate") and self.val_set is None:
@@ -239,6 +250,16 @@ class PairDataModule(L.LightningDataModule):
                 self.val_indices = np.sort(rng.choice(n, size=self.val_pairs, replace=False))
             else:
                 self.val_indices = np.arange(n, dtype=np.int64)
+
+    def check_frames(self) -> None:
+        """Decode every frame of both splits once (:func:`vs_lightning.data.check.check_tree`);
+        raise one error listing every bad file."""
+        from vs_lightning.data.check import check_tree
+
+        report = check_tree(self.root, self.scenes, ("train", "test"),
+                            depth=self.return_depth)
+        if not report.ok:
+            raise VSLightningError(f"data.validate: {len(report.bad)} bad file(s):\n{report.text()}")
 
     # ------------------------------------------------------------------ loaders
 

@@ -457,6 +457,31 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
     return summary
 
 
+#: settings dvc.yaml's ``prepare`` stage passes besides params.yaml's ``render:`` section
+#: (tests/test_render_dataset.py checks that the two agree)
+PIPELINE_FIXED = {"train_sequences": 1, "test_sequences": 1}
+
+
+def pipeline_config(params: str | Path = "params.yaml", out_dir: str | Path = "data/synthetic") -> RenderConfig:
+    """The settings ``dvc repro`` renders ``data/synthetic`` with: params.yaml's ``render:``
+    section (the :class:`RenderConfig` defaults where the file is missing) plus
+    :data:`PIPELINE_FIXED`. ``train.py`` renders with these when its default data is missing,
+    so both paths give the same data set."""
+    import yaml
+
+    values: dict = {}
+    path = Path(params)
+    if path.is_file():
+        try:
+            values = dict((yaml.safe_load(path.read_text()) or {}).get("render") or {})
+        except yaml.YAMLError as exc:
+            raise VSLightningError(f"{path}: not valid YAML ({exc})") from None
+    unknown = set(values) - set(asdict(RenderConfig()))
+    if unknown:
+        raise VSLightningError(f"{path}: unknown render settings {sorted(unknown)}")
+    return RenderConfig(**{**values, **PIPELINE_FIXED, "out_dir": str(out_dir)})
+
+
 def load_config(argv: list[str]) -> RenderConfig:
     """``key=value`` overrides (and optional ``preset=FILE.yaml``) on top of :class:`RenderConfig`."""
     from omegaconf import OmegaConf
@@ -488,9 +513,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = load_config(argv)
         summary = render_dataset(cfg)
-    except VSLightningError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
+        from vs_lightning.cli import report_user_error
+
+        status = report_user_error(exc)
+        if status is None:
+            raise
+        return status
     stats = json.loads((Path(cfg.out_dir) / "motion_stats.json").read_text())
     print(f"wrote {summary['frames']} frames of {cfg.num_scenes} scenes to {cfg.out_dir} "
           f"({summary['bytes'] / 1e6:.1f} MB) in {summary['seconds']} s")

@@ -670,6 +670,8 @@ class SevenScenesPairs(Dataset):
             for n in split_sequences(scene_dir, self.split):
                 self.sequences.append(load_sequence(scene_dir, n, scene=scene))
 
+        if self.return_depth:  # refuse wrong depth formats now, not when a batch first reaches them
+            self._probe_depth()
         lengths = np.array([len(s) for s in self.sequences], dtype=np.int64)
         self._seq_offsets = np.concatenate([[0], np.cumsum(lengths)])  # global frame → sequence
         self._poses = np.concatenate([s.poses for s in self.sequences])  # (F, 4, 4) float64
@@ -683,6 +685,24 @@ class SevenScenesPairs(Dataset):
             raise VSLightningError(
                 f"{self.root}: scenes {self.scenes} split {self.split!r} give no pairs with "
                 f"max_gap={self.max_gap}; expected sequences with at least 2 frames")
+
+    def _probe_depth(self) -> None:
+        """Decode each sequence's first depth frame and check its type and scale
+        (:func:`vs_lightning.data.check.check_depth_image`); ``python -m vs_lightning.data.check``
+        checks every frame."""
+        from vs_lightning.data.check import check_depth_image
+
+        for seq in self.sequences:
+            path = frame_path(seq.path, int(seq.frames[0]), "depth")
+            if not path.is_file():
+                raise VSLightningError(f"{path}: depth image not found, but data.return_depth=true needs depth "
+                                       "for every frame (uint16 PNG, millimetres)")
+            raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            if raw is None:
+                raise VSLightningError(f"{path}: could not decode depth image (unreadable or corrupt)")
+            why = check_depth_image(path, raw)
+            if why:
+                raise VSLightningError(f"{path}: {why}")
 
     # ----------------------------------------------------------------- indexing
 

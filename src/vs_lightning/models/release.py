@@ -140,9 +140,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         out = export_weights(args["ckpt"], args.get("out", SHIPPED_WEIGHTS))
-    except VSLightningError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
+        from vs_lightning.cli import report_user_error
+
+        status = report_user_error(exc)
+        if status is None:
+            raise
+        return status
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return 0
 

@@ -159,20 +159,27 @@ def train(cfg: DictConfig, callbacks: list[Any] | None = None) -> float | None:
 
     from vs_lightning.models.callbacks import NonFiniteLossError
 
-    t0 = time.time()
-    run_dir = output_dir(cfg)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    hparams = resolved_container(cfg)
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(hparams)))
+    from vs_lightning.models.config_check import check_train_config
 
+    t0 = time.time()
+    # bad settings and bad data fail here, before the run dir (a resumed run's config.yaml,
+    # checkpoints, metrics) is touched
+    check_train_config(cfg)
+    run_dir = output_dir(cfg)
+    ensure_training_data(cfg)
     if cfg.get("threads"):
         import torch
 
         torch.set_num_threads(int(cfg.threads))
     if cfg.get("seed") is not None:
         L.seed_everything(int(cfg.seed), workers=True)
-
     datamodule = instantiate(cfg.data)
+    if hasattr(datamodule, "setup"):
+        datamodule.setup("fit")  # opens (and checks) the data sets now; Lightning's call is then a no-op
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    hparams = resolved_container(cfg)
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(hparams)))
     model = build_model(cfg)
     callbacks = build_callbacks(cfg) + list(callbacks or [])
     loggers = build_loggers(cfg, run_dir)
@@ -235,6 +242,29 @@ def train(cfg: DictConfig, callbacks: list[Any] | None = None) -> float | None:
     if name and metrics["metrics"].get(name) is not None:
         return float(metrics["metrics"][name])
     return None
+
+
+def ensure_training_data(cfg: DictConfig) -> None:
+    """A missing ``data.root``: render it when the config says so (``data.render_if_missing``,
+    the synthetic default: params.yaml's render settings, the data ``dvc repro`` renders);
+    otherwise an error that names the command which makes it."""
+    root = OmegaConf.select(cfg, "data.root", default=None)
+    if root is None or Path(str(root)).expanduser().exists():
+        return
+    root = Path(str(root))
+    if not cfg.data.get("render_if_missing", False):
+        raise VSLightningError(
+            f"data.root={root}: directory not found; expected a 7-Scenes-format folder holding scene folders "
+            f"(e.g. chess/, fire/). Synthetic data: `python -m vs_lightning.data.render out_dir={root}` "
+            "(or `dvc repro prepare` for data/synthetic)")
+    from vs_lightning.data.render import pipeline_config, render_dataset
+
+    params = Path(str(OmegaConf.select(cfg, "paths.root_dir", default="."))) / "params.yaml"
+    rcfg = pipeline_config(params, root)
+    log.warning("data.root=%s does not exist: rendering the default synthetic data set first (%d scenes, %dx%d, "
+                "settings of %s, as `dvc repro` renders them; data.render_if_missing=false turns this off)",
+                root, rcfg.num_scenes, rcfg.width, rcfg.height, params if params.is_file() else "RenderConfig")
+    render_dataset(rcfg)
 
 
 def _finish_loggers(trainer) -> None:

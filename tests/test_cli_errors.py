@@ -1,0 +1,144 @@
+"""One error style for every CLI: bad input → `error: <message>` naming the file or key, exit 2,
+no traceback, nothing already written touched; full traceback with VS_LIGHTNING_DEBUG=1.
+Also the data checker (`python -m vs_lightning.data.check`) and the depth probe at open."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fake_seven_scenes import make_tree  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _env(**extra) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("HYDRA_FULL_ERROR", "VS_LIGHTNING_DEBUG")}
+    env["PYTHONPATH"] = str(REPO / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    env["OMP_NUM_THREADS"] = "1"
+    env.update(extra)
+    return env
+
+
+def _train(tmp_path, *args, env=None):
+    cmd = [sys.executable, str(REPO / "train.py"), "data=sevenscenes", "data.num_workers=0", "data.batch_size=2",
+           "data.image_size=[24,32]", "trainer.fast_dev_run=true", "logger=none", f"hydra.run.dir={tmp_path}/run",
+           *args]
+    if not any(a.startswith("data.scenes=") for a in args):
+        cmd.append("data.scenes=all")
+    return subprocess.run(cmd, cwd=tmp_path, env=env or _env(), capture_output=True, text=True, timeout=300)
+
+
+def _assert_one_line(p, *expected):
+    assert p.returncode == 2, p.stderr[-3000:]
+    assert "Traceback" not in p.stderr, p.stderr[-3000:]
+    last = p.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: "), p.stderr[-3000:]
+    for e in expected:
+        assert e in last, (e, last)
+
+
+def _tree(tmp_path, **kw) -> Path:
+    root = tmp_path / "7scenes"
+    make_tree(root, hw=(24, 32), **kw)
+    return root
+
+
+def _pose(root: Path) -> Path:
+    return root / "chess" / "seq-01" / "frame-000001.pose.txt"
+
+
+@pytest.mark.parametrize("case", ["beta", "lr", "image_size", "missing_root", "unknown_scene", "nan_pose",
+                                  "non_rigid_pose", "depth_8bit", "empty_split"])
+def test_train_bad_input_is_one_line_and_touches_nothing(tmp_path, case):
+    root = _tree(tmp_path)
+    args = [f"data.root={root}"]
+    expected: tuple[str, ...] = ()
+    if case == "beta":
+        args, expected = args + ["loss.beta=-1"], ("loss.beta=-1", "≥ 0")
+    elif case == "lr":
+        args, expected = args + ["optim.lr=0"], ("optim.lr=0",)
+    elif case == "image_size":
+        args, expected = args + ["data.image_size=[8,8]"], ("data.image_size",)
+    elif case == "missing_root":
+        args, expected = [f"data.root={tmp_path}/nowhere"], ("nowhere", "directory not found")
+    elif case == "unknown_scene":
+        args, expected = args + ["data.scenes=[kitchen]"], ("kitchen",)
+    elif case == "nan_pose":
+        _pose(root).write_text("1 0 0 nan\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
+        expected = ("frame-000001.pose.txt", "NaN")
+    elif case == "non_rigid_pose":
+        _pose(root).write_text("1.2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
+        expected = ("frame-000001.pose.txt", "orthonormal")
+    elif case == "depth_8bit":
+        for d in (root / "chess" / "seq-01").glob("*.depth.png"):
+            cv2.imwrite(str(d), np.full((24, 32), 100, np.uint8))
+        args, expected = args + ["data.return_depth=true"], ("depth.png", "uint16")
+    elif case == "empty_split":
+        (root / "fire" / "TrainSplit.txt").write_text("# nothing\n")
+        expected = ("TrainSplit.txt", "empty")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text("an earlier run's config\n")
+    p = _train(tmp_path, *args)
+    _assert_one_line(p, *expected)
+    assert (run / "config.yaml").read_text() == "an earlier run's config\n"  # not overwritten
+    assert sorted(x.name for x in run.iterdir() if x.name not in (".hydra", "train.log")) == ["config.yaml"]
+
+
+def test_debug_switch_shows_the_traceback(tmp_path):
+    root = _tree(tmp_path)
+    p = _train(tmp_path, f"data.root={root}", "loss.beta=-1", env=_env(VS_LIGHTNING_DEBUG="1"))
+    assert p.returncode != 0 and "Traceback" in p.stderr and "loss.beta=-1" in p.stderr
+
+
+def test_corrupt_png_is_found_up_front_with_validate(tmp_path):
+    root = _tree(tmp_path)
+    (root / "fire" / "seq-02" / "frame-000003.color.png").write_bytes(b"not a png")
+    (root / "chess" / "seq-03" / "frame-000004.color.png").write_bytes(b"")
+    p = _train(tmp_path, f"data.root={root}", "data.validate=true")
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-3000:]
+    assert "2 bad file(s)" in p.stderr
+    assert "fire/seq-02/frame-000003.color.png: could not decode" in p.stderr
+    assert "chess/seq-03/frame-000004.color.png: could not decode" in p.stderr
+
+
+def test_data_check_cli_lists_every_bad_file(tmp_path):
+    from vs_lightning.data.check import check_tree
+
+    root = _tree(tmp_path)
+    assert check_tree(root, progress=False).ok
+    (root / "fire" / "seq-02" / "frame-000001.color.png").write_bytes(b"\x89PNG truncated")
+    cv2.imwrite(str(root / "chess" / "seq-01" / "frame-000002.depth.png"), np.full((24, 32), 9, np.uint8))
+    cv2.imwrite(str(root / "chess" / "seq-10" / "frame-000000.depth.png"), np.full((24, 32), 3, np.uint16))
+    cv2.imwrite(str(root / "chess" / "seq-03" / "frame-000005.depth.png"), np.full((12, 16), 1500, np.uint16))
+    (root / "fire" / "seq-04" / "frame-000002.depth.png").unlink()
+    p = subprocess.run([sys.executable, "-m", "vs_lightning.data.check", str(root), "depth=true"], env=_env(),
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    out = p.stdout
+    assert "5 bad" in out, out
+    assert "fire/seq-02/frame-000001.color.png: could not decode" in out
+    assert "chess/seq-01/frame-000002.depth.png: depth has dtype uint8" in out
+    assert "chess/seq-10/frame-000000.depth.png: every valid depth value is below" in out
+    assert "chess/seq-03/frame-000005.depth.png: depth is 16×12 but the colour image is 32×24" in out
+    assert "fire/seq-04/frame-000002.depth.png: missing" in out
+    assert p.stderr.strip().splitlines()[-1] == f"error: 5 bad file(s) under {root} (listed above)"
+
+
+@pytest.mark.parametrize("module,args,expected", [
+    ("vs_lightning.export", [], "ckpt=PATH is required"),
+    ("vs_lightning.data.render", ["trajectory=zigzag", "num_scenes=1"], "trajectory='zigzag'"),
+    ("vs_lightning.report", ["bogus=1"], "unknown argument"),
+])
+def test_module_clis_share_the_error_style(module, args, expected, tmp_path):
+    p = subprocess.run([sys.executable, "-m", module, *args, *(["out_dir=" + str(tmp_path / "r")]
+                                                              if module.endswith("render") else [])],
+                       env=_env(), capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    _assert_one_line(p, expected)
