@@ -169,7 +169,8 @@ def test_textureless_kitchen_ends_without_crash(kitchen, name):
     for ep in eps:
         res = run_episode(r, info, ep, CLASSICAL_CONTROLLERS[name](), FreeFlyer(), record_images=False)
         assert res.iterations <= 200
+        # a failure must carry its reason (the project's error), not an incidental crash
+        assert not res.failure.startswith("unexpected error") and not res.error_traceback, res.failure
         if res.failure.startswith("controller error"):
-            # a failure must carry its reason (the project's error), not an incidental crash
-            assert "VSLightningError" in res.failure and name in res.failure, res.failure
+            assert name in res.failure, res.failure
         assert res.failure != "non-finite command"

@@ -106,3 +106,30 @@ def test_servo_trajectory_converges_and_orbits():
         assert t[-2] < 0.2 * t[0] and t[0] / max(t[-2], 1e-9) > 10  # sizes spread over a decade or more
         if orbit:  # an orbit turns with its translation: rotation without a rotation draw of its own
             assert r[0] > 0.1
+
+
+def test_pipeline_config_is_what_dvc_prepare_renders(tmp_path):
+    """train.py's first-use render (pipeline_config) and dvc.yaml's prepare command agree on
+    every setting, so both make the same data/synthetic."""
+    import re
+    from dataclasses import asdict
+    from pathlib import Path
+
+    import yaml
+
+    from vs_lightning.data.render import pipeline_config
+
+    root = Path(__file__).resolve().parents[1]
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    cmd = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]["prepare"]["cmd"]
+    cmd = re.sub(r"\$\{render\.(\w+)\}", lambda m: str(params["render"][m.group(1)]), cmd)
+    args = dict(a.split("=", 1) for a in cmd.split() if "=" in a)
+    cfg = asdict(pipeline_config(root / "params.yaml", args["out_dir"]))
+    for key, value in args.items():
+        if key in ("overwrite", "stats_out"):
+            continue  # how dvc writes, not what
+        assert str(cfg[key]) == value, key
+    assert pipeline_config(tmp_path / "no_params.yaml").num_scenes == RenderConfig().num_scenes
+    (tmp_path / "bad.yaml").write_text("render:\n  num_scene: 3\n")
+    with pytest.raises(VSLightningError, match="unknown render settings"):
+        pipeline_config(tmp_path / "bad.yaml")

@@ -109,7 +109,8 @@ def test_controller_exception_marks_episode_failed(scenes):
             raise RuntimeError("boom")
 
     res = run_episode(r, info, ep, Broken(), FreeFlyer(), record_images=False)
-    assert not res.success and "boom" in res.failure
+    assert not res.success and res.failure == "unexpected error: RuntimeError: boom"
+    assert "Traceback" in res.error_traceback and "boom" in res.error_traceback
     summary = summarize([res])
     assert summary["success_rate"] == 0.0
 
@@ -186,3 +187,46 @@ def test_grid_rows_spread_over_scenes_and_controllers(tmp_path):
     assert [r["controller"] for r in chosen] == ["cnn", "cnn", "oracle", "oracle", "pnp", "pnp"]
     assert {r["controller"] for r in chosen} == {"cnn", "oracle", "pnp"}
     assert grid_rows(rows, tmp_path / "none", 6) == []
+
+
+class _FailingController(OracleController):
+    """Episode 0: the method's own error (expected); episode 1: a bug (unexpected)."""
+
+    name = "failing"
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self._episode = -1
+
+    def reset(self, desired):
+        super().reset(desired)
+        self._episode += 1
+
+    def estimate(self, current):
+        from vs_lightning.errors import VSLightningError
+
+        if self._episode == 0:
+            raise VSLightningError("failing: fewer than 50 usable flow points")
+        return 1 / 0
+
+
+def test_benchmark_prints_one_line_per_failure_and_logs_bugs(tmp_path, capsys):
+    from omegaconf import OmegaConf
+
+    from vs_lightning.servo.evaluate import evaluate
+
+    cfg = OmegaConf.load(ROOT / "conf" / "evaluate.yaml")
+    cfg.pop("defaults", None)
+    cfg.merge_with({"paths": {"root_dir": str(ROOT)}, "scene": {"kind": "vssd", "name": "objects"},
+                    "controller": {"_target_": f"{__name__}._FailingController", "name": "failing"},
+                    "robot": {"name": "free_flyer"}, "episode": {"name": "random"}, "tier": "easy", "episodes": 2,
+                    "out_dir": str(tmp_path), "progress": False, "max_iterations": 5,
+                    "camera": {"width": 96, "height": 72}, "outputs": {"video": False, "plot_episodes": 0, "grid_rows": 0}})
+    evaluate(cfg)
+    err = capsys.readouterr()
+    console = err.out + err.err
+    assert "Traceback" not in console
+    assert "objects episode 0 failing: controller error: failing: fewer than 50 usable flow points" in console
+    assert "objects episode 1 failing: unexpected error: ZeroDivisionError: division by zero" in console
+    log = (tmp_path / "errors.log").read_text()
+    assert log.count("== objects episode") == 1 and "ZeroDivisionError" in log and "Traceback" in log

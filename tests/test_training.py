@@ -395,3 +395,29 @@ def test_sigkill_then_resume_loses_at_most_n_steps(data_root, tmp_path):
     ck = torch.load(last, weights_only=False)
     assert ck["global_step"] == 400
     assert all(torch.isfinite(v).all() for v in ck["state_dict"].values())
+
+
+def test_design_card_train_command_on_a_fresh_clone_renders_its_data(tmp_path):
+    """`python train.py model=flownet loss.beta=5e5` in a fresh clone (no data yet): the default
+    synthetic data is rendered first, with params.yaml's settings (tiny here), then it trains."""
+    import shutil
+
+    import yaml
+
+    work = tmp_path / "clone"
+    work.mkdir()
+    shutil.copy(REPO / "train.py", work / "train.py")
+    shutil.copytree(REPO / "conf", work / "conf")
+    tiny = {"num_scenes": 2, "frames_per_sequence": 6, "test_frames_per_sequence": 4, "width": 64, "height": 48,
+            "seed": 0, "trajectory": "mixed"}
+    (work / "params.yaml").write_text(yaml.safe_dump({"render": tiny}))
+    cmd = [sys.executable, "train.py", "model=flownet", "loss.beta=5e5", "trainer.fast_dev_run=true",
+           "data.image_size=[48,64]", "data.batch_size=2", "data.num_workers=0", "data.val_pairs=4", "logger=none",
+           "hydra.run.dir=outputs/run"]
+    env = {k: v for k, v in _env().items() if k != "VS_LIGHTNING_ROOT"}
+    proc = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "rendering the default synthetic data set first" in proc.stderr
+    settings = json.loads((work / "data/synthetic/generator.json").read_text())["settings"]
+    assert {k: settings[k] for k in tiny} == tiny and settings["train_sequences"] == 1
+    assert read_metrics(work / "outputs/run")["status"] == "finished"

@@ -10,6 +10,7 @@ import json
 import logging
 import math
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -261,9 +262,9 @@ def ensure_training_data(cfg: DictConfig) -> None:
 
     params = Path(str(OmegaConf.select(cfg, "paths.root_dir", default="."))) / "params.yaml"
     rcfg = pipeline_config(params, root)
-    log.warning("data.root=%s does not exist: rendering the default synthetic data set first (%d scenes, %dx%d, "
-                "settings of %s, as `dvc repro` renders them; data.render_if_missing=false turns this off)",
-                root, rcfg.num_scenes, rcfg.width, rcfg.height, params if params.is_file() else "RenderConfig")
+    print(f"data.root={root} does not exist: rendering the default synthetic data set first ({rcfg.num_scenes} "
+          f"scenes, {rcfg.width}x{rcfg.height}, settings of {params if params.is_file() else 'RenderConfig'}, as "
+          "`dvc repro` renders them; data.render_if_missing=false turns this off)", file=sys.stderr, flush=True)
     render_dataset(rcfg)
 
 

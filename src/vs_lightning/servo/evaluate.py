@@ -195,6 +195,12 @@ def evaluate(cfg) -> dict[str, Any]:
             if video:
                 _video(out, res)
             log.append(res.row())
+            if res.failure:  # one line per failed episode; a bug's traceback goes to errors.log
+                tqdm.write(f"  {res.scene} episode {res.index} {ctrl.name}: {res.failure}")
+            if res.error_traceback:
+                with (out / "errors.log").open("a") as f:
+                    f.write(f"== {res.scene} episode {res.index} ({res.key}) {ctrl.name}\n{res.error_traceback}\n")
+                tqdm.write(f"  (unexpected: traceback in {out / 'errors.log'})")
             bar.set_postfix_str(f"{name}/{ctrl.name} {'ok' if res.success else 'fail'}")
             bar.update()
     bar.close()

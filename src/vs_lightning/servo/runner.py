@@ -3,7 +3,10 @@
 Outcome against ground truth (DESIGN.md): **success** when the final translation error is below
 10 % of the desired camera's distance to the scene point at its image centre and the rotation
 error below 10°; **precise** when below 1 cm and 1°. Leaving the scene bounds, a non-finite
-command or an exception inside the controller end the episode as failed, with its reason.
+command or an exception inside the controller end the episode as failed, with its reason:
+``controller error: …`` for the project's own errors (an expected outcome, e.g. too few flow
+points), ``unexpected error: …`` for anything else, whose traceback is kept in
+``EpisodeResult.error_traceback`` (the benchmark writes it to ``errors.log``). Nothing is printed here.
 """
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import relative_pose, rotation_angle
 from vs_lightning.servo.controllers import (NEEDS_DEPTH, NEEDS_GROUND_TRUTH, NEEDS_INTRINSICS, Controller,
                                             Observation)
@@ -49,10 +53,11 @@ class EpisodeResult:
     final_delta: list = field(default_factory=list)  # [tx, ty, tz (mm), rx, ry, rz (deg)] of T_cs_c
     traces: dict = field(default_factory=dict)
     images: dict = field(default_factory=dict)
+    error_traceback: str = ""  # the traceback of an unexpected exception (not a row column)
 
     def row(self) -> dict:
         """Flat dict for episodes.csv."""
-        skip = {"traces", "images", "final_delta"}
+        skip = {"traces", "images", "final_delta", "error_traceback"}
         out = {k: v for k, v in self.__dict__.items() if k not in skip}
         for name, v in zip(("tx_mm", "ty_mm", "tz_mm", "rx_deg", "ry_deg", "rz_deg"), self.final_delta):
             out[f"final_{name}"] = v
@@ -102,6 +107,7 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
     first_rgb = None
     current = None
     frames: list = []
+    error_tb = ""
     try:
         controller.reset(desired)
         while it < max_iterations:
@@ -136,12 +142,14 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
                 break
         else:
             failure = "max iterations"
-    except Exception as exc:  # one episode's failure must not stop the benchmark
-        failure = f"controller error: {type(exc).__name__}: {exc}"
-        traceback.print_exc()
+    except VSLightningError as exc:  # an expected way for a method to fail (its own checks)
+        failure = f"controller error: {exc}"
+    except Exception as exc:  # a bug: one episode's failure must not stop the benchmark
+        failure = f"unexpected error: {type(exc).__name__}: {exc}"
+        error_tb = traceback.format_exc()
     final_rgb, _ = renderer.render(T)
     e_t, e_r = pose_error(T, episode.T_w_cs)
-    success = (not failure.startswith(("non-finite", "left", "controller error"))
+    success = (not failure.startswith(("non-finite", "left", "controller error", "unexpected error"))
                and e_t < SUCCESS_FRACTION * episode.desired_distance and e_r < SUCCESS_ROT_DEG)
     precise = success and e_t < PRECISE_T_M and e_r < PRECISE_ROT_DEG
     if failure == "max iterations" and success:
@@ -158,7 +166,7 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
         success=bool(success), precise=bool(precise), converged=converged, failure=failure,
         ms_render=1000 * times[0] / n, ms_estimate=1000 * times[1] / n, ms_control=1000 * times[2] / n,
         final_delta=_delta(T, episode.T_w_cs),
-        traces={k: np.asarray(v) for k, v in traces.items()},
+        traces={k: np.asarray(v) for k, v in traces.items()}, error_traceback=error_tb,
     )
     if record_images:
         result.images = {"initial": first_rgb if first_rgb is not None else final_rgb, "desired": desired.rgb,
