@@ -99,3 +99,18 @@ def write_ply(path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     trimesh.creation.box(extents=(1, 0.8, 0.6)).export(path)
     return path
+
+
+def write_yard_obj_y_up(path: Path) -> Path:
+    """The yard's geometry as an untextured OBJ authored y-up (as Blender and Maya export it)."""
+    import trimesh
+
+    parts = [_textured_box((0, 0, -0.1), (15, 12, 0.1))[0]]
+    parts += [_textured_box(c, h)[0] for c, h in (((-9, 6, 3), (3, 2.5, 3)), ((9, 5, 4), (2.5, 3, 4)),
+                                                   ((0, -9, 0.6), (6, 0.2, 0.6)), ((4, 0, 0.8), (0.5, 1.2, 0.8)))]
+    mesh = trimesh.util.concatenate(parts)
+    mesh.visual = trimesh.visual.ColorVisuals()
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, (1, 0, 0)))  # z-up → y-up
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mesh.export(path)
+    return path

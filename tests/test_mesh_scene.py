@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mesh_files import write_object_glb, write_ply, write_textured_obj, write_yard_glb
+from mesh_files import write_object_glb, write_ply, write_textured_obj, write_yard_glb, write_yard_obj_y_up
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -93,6 +93,18 @@ def test_environment_framing_puts_cameras_at_eye_height_inside(tmp_path):
     assert info.camera_max[0] - info.camera_min[0] > 20  # anywhere in the yard
     obj = build_mesh_scene(yard, _renderer(), framing="object")
     assert obj.meta["framing"] == "object" and obj.meta["tier_scale"] > 10
+
+
+def test_up_axis_of_an_obj_is_guessed_from_its_flat_surfaces(tmp_path):
+    """A y-up OBJ environment (Blender's default export) stands upright without scene.up."""
+    from vs_lightning.sim.mesh_scene import build_mesh_scene
+
+    info = build_mesh_scene(write_yard_obj_y_up(tmp_path / "yard.obj"), _renderer())
+    lo, hi = map(np.asarray, info.meta["bounds_m"])
+    assert info.meta["up"] == "y" and info.meta["framing"] == "environment"
+    np.testing.assert_allclose([lo[2], hi[2]], [-0.2, 8.0], atol=1e-5)  # the buildings stand on the ground
+    assert build_mesh_scene(write_textured_obj(tmp_path / "c"), _renderer()).meta["up"] == "z"
+    assert build_mesh_scene(tmp_path / "yard.obj", _renderer(), up="z").meta["up"] == "z"
 
 
 def test_ply_is_read_and_rendered(tmp_path):

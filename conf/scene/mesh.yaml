@@ -8,4 +8,4 @@ name: mesh
 path: ???
 scale: 1.0            # file units → metres
 framing: auto         # auto | object | environment (auto: environment when wider than 8 m)
-up: auto              # auto | y | z  (auto: y for glTF/GLB, as the glTF spec says; z otherwise)
+up: auto              # auto | y | z  (auto: y for glTF/GLB as the spec says; otherwise the axis most flat surface faces)

@@ -5,9 +5,11 @@ glTF / GLB (node transforms applied), PLY, STL, OFF. The file is read once with 
 its bounds and surface points (the same geometry SAPIEN draws, node transforms included) and
 handed to SAPIEN for rendering with its own materials.
 
-Frames: the world is z-up (metres). ``up="auto"`` takes glTF files as y-up (the glTF spec) and
-every other format as z-up; ``up="y"`` / ``"z"`` overrides it. ``scale`` multiplies the
-file's units into metres.
+Frames: the world is z-up (metres). ``up="auto"`` takes glTF files as y-up (the glTF spec);
+other formats have no convention (Blender and Maya export OBJ y-up, CAD and robotics tools
+z-up), so the up axis is the one of y / z that most of the mesh's horizontal surface area
+faces — floors, ground, table tops (:func:`guess_up_axis`). ``up="y"`` / ``"z"`` overrides
+it. ``scale`` multiplies the file's units into metres.
 
 Two framings (``framing="auto"`` picks from the bounds, see :func:`choose_framing`):
 
@@ -71,6 +73,17 @@ def load_mesh_geometry(path: str | Path) -> "trimesh.Trimesh":  # noqa: F821
     return mesh
 
 
+def guess_up_axis(mesh) -> str:
+    """``"y"`` or ``"z"``: the axis that most of the surface area lying flat (normal within 25°
+    of the axis) faces. Ties go to z."""
+    tris = np.asarray(mesh.vertices)[np.asarray(mesh.faces)]
+    cross = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    n = cross / np.maximum(2 * area, 1e-30)[:, None]
+    flat = {ax: float(area[np.abs(n[:, i]) > np.cos(np.radians(25))].sum()) for ax, i in (("y", 1), ("z", 2))}
+    return "y" if flat["y"] > flat["z"] else "z"
+
+
 def choose_framing(lo: np.ndarray, hi: np.ndarray, framing: str = "auto") -> str:
     """``"object"`` or ``"environment"``: ``auto`` picks environment when the horizontal extent of
     the (z-up, metric) bounds exceeds :data:`ENVIRONMENT_EXTENT_M` — too large to frame from
@@ -103,7 +116,7 @@ def build_mesh_scene(path: str | Path, renderer: Renderer, scale: float = 1.0, f
         raise VSLightningError(f"scene.up={up!r}: expected auto, y or z")
     mesh = load_mesh_geometry(path) if mesh is None else mesh
     if up == "auto":
-        up = "y" if path.suffix.lower() in (".glb", ".gltf") else "z"
+        up = "y" if path.suffix.lower() in (".glb", ".gltf") else guess_up_axis(mesh)
     T_w_o = _Y_UP_TO_Z_UP.copy() if up == "y" else np.eye(4)
     T_w_o[:3, :3] *= scale
     verts = mesh.vertices @ T_w_o[:3, :3].T
