@@ -9,9 +9,13 @@ Measures, on the CPU with ``--threads`` torch threads (2 = the project's machine
 - training pairs/s of the CPU preset: forward + loss + backward + Adam step on batches
   of the preset's size (model only; data loading excluded);
 - start-up to first prediction: a fresh ``python`` process that imports
-  ``PoseEstimator``, loads a CPU-preset checkpoint and predicts one 640x480 pair.
+  ``PoseEstimator`` (eager) or ``OnnxPoseEstimator`` (its graphs cached by a first run), loads a
+  CPU-preset checkpoint and predicts one 640x480 pair;
+- the servo step of the CNN controller (1 thread): eager PyTorch vs ONNX Runtime with the
+  desired image encoded once, side by side (`--ckpt`, default the shipped model).
 
-Targets (issue): <= 10 ms inference (CPU preset), >= 100 pairs/s training, start-up <= 3 s.
+Targets (issues): <= 10 ms inference (CPU preset), >= 100 pairs/s training, start-up <= 2 s,
+<= 8 ms servo step.
 Prints a table and writes JSON. Timings are medians; on a shared machine run it twice.
 """
 
@@ -97,6 +101,44 @@ def bench_training(model_cfg, loss_cfg, optim_cfg, image_size, batch: int, reps:
             "pairs_per_s": round(batch / (ms / 1000.0), 1)}
 
 
+def bench_servo_step(ckpt: str, threads: int, reps: int) -> dict:
+    """The CNN controller's estimate per servo iteration (preprocessing + network + pose to
+    matrix) on 160x120 images, eager PyTorch vs ONNX Runtime with the desired image encoded once
+    per episode, side by side on ``threads`` threads; and their largest pose difference."""
+    import numpy as np
+
+    from vs_lightning.models.estimator import PoseEstimator
+    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
+
+    rng = np.random.default_rng(0)
+    desired = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    currents = [np.roll(desired, k, axis=1) for k in range(1, 9)]
+    eager = PoseEstimator.from_checkpoint(ckpt)
+    onnx = OnnxPoseEstimator.from_checkpoint(ckpt, threads=threads)  # exports on first use (cached)
+    onnx.set_desired(desired)
+    it = iter(range(10**9))
+    ms_eager = _median_ms(lambda: eager.predict(currents[next(it) % 8], desired), reps)
+    ms_onnx = _median_ms(lambda: onnx.predict(currents[next(it) % 8], desired), reps)
+    diff = max(float(np.abs(eager.predict_pose(c, desired) - onnx.predict_pose(c, desired)).max()) for c in currents)
+    return {"image": "160x120 -> network input", "ms_eager": round(ms_eager, 2), "ms_onnx": round(ms_onnx, 2),
+            "speedup": round(ms_eager / ms_onnx, 2), "max_pose_diff": diff, "model": type(eager.net).__name__}
+
+
+_CHILD_ONNX = r"""
+import time, sys
+t0 = time.perf_counter()
+import numpy as np
+from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
+t1 = time.perf_counter()
+est = OnnxPoseEstimator.from_checkpoint(sys.argv[1])
+t2 = time.perf_counter()
+rng = np.random.default_rng(0)
+a = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+T = est.predict(a, a)
+t3 = time.perf_counter()
+print(f"{t1 - t0:.4f} {t2 - t1:.4f} {t3 - t2:.4f} {int('torch' in sys.modules)}")
+"""
+
 _CHILD = r"""
 import time, sys
 t0 = time.perf_counter()
@@ -127,17 +169,29 @@ def bench_startup(model_cfg, loss_cfg, optim_cfg, threads: int, reps: int) -> di
     trainer.save_checkpoint(tmp / "preset.ckpt")
     env = dict(os.environ, OMP_NUM_THREADS=str(threads),
                PYTHONPATH=str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    walls, parts = [], []
-    for _ in range(reps):
-        t = time.perf_counter()
-        out = subprocess.run([sys.executable, "-c", _CHILD, str(tmp / "preset.ckpt")], env=env,
-                             capture_output=True, text=True, check=True)
-        walls.append(time.perf_counter() - t)
-        parts.append([float(v) for v in out.stdout.split()[-3:]])
-    i = walls.index(statistics.median(walls)) if reps % 2 else 0
-    return {"wall_s": round(statistics.median(walls), 3),
-            "import_s": round(parts[i][0], 3), "load_s": round(parts[i][1], 3),
-            "first_predict_s": round(parts[i][2], 3), "ckpt_MB": round((tmp / "preset.ckpt").stat().st_size / 1e6, 1)}
+    env["VS_LIGHTNING_CACHE"] = str(tmp / "cache")
+
+    def run(child: str, n_parts: int) -> dict:
+        walls, parts = [], []
+        for _ in range(reps):
+            t = time.perf_counter()
+            out = subprocess.run([sys.executable, "-c", child, str(tmp / "preset.ckpt")], env=env,
+                                 capture_output=True, text=True, check=True)
+            walls.append(time.perf_counter() - t)
+            parts.append([float(v) for v in out.stdout.split()[-n_parts:]])
+        i = walls.index(statistics.median(walls)) if reps % 2 else 0
+        out = {"wall_s": round(statistics.median(walls), 3), "import_s": round(parts[i][0], 3),
+               "load_s": round(parts[i][1], 3), "first_predict_s": round(parts[i][2], 3)}
+        if n_parts > 3:
+            out["torch_imported"] = bool(parts[i][3])
+        return out
+
+    res = run(_CHILD, 3)
+    res["ckpt_MB"] = round((tmp / "preset.ckpt").stat().st_size / 1e6, 1)
+    subprocess.run([sys.executable, "-c", _CHILD_ONNX, str(tmp / "preset.ckpt")], env=env, capture_output=True,
+                   check=True)  # first use: exports the graphs into the cache (needs torch, once)
+    res["onnx"] = run(_CHILD_ONNX, 4)  # warm cache: numpy + OpenCV + onnxruntime only
+    return res
 
 
 def main(argv=None) -> int:
@@ -145,6 +199,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=str(REPO / "outputs" / "bench" / "model.json"))
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    ap.add_argument("--ckpt", default=None, help="checkpoint for the servo-step rows (default: the shipped model)")
     args = ap.parse_args(argv)
 
     import torch
@@ -161,8 +216,18 @@ def main(argv=None) -> int:
         "inference_cpu_preset": bench_inference(model_cfg, size, 10 if q else 50),
         "training_cpu_preset": bench_training(model_cfg, loss_cfg, optim_cfg, size, batch, 3 if q else 10),
         "startup_cpu_preset": bench_startup(model_cfg, loss_cfg, optim_cfg, args.threads, 1 if q else 3),
-        "targets": {"inference_ms": 10, "training_pairs_per_s": 100, "startup_s": 3},
+        "targets": {"inference_ms": 10, "training_pairs_per_s": 100, "startup_s": 2, "servo_step_ms": 8},
     }
+    ckpt = Path(args.ckpt) if args.ckpt else None
+    if ckpt is None:
+        from vs_lightning.models.release import SHIPPED_WEIGHTS
+
+        ckpt = SHIPPED_WEIGHTS
+    if ckpt.is_file():
+        torch.set_num_threads(1)  # the servo controller's setting
+        res["servo_step_1_thread"] = bench_servo_step(str(ckpt), 1, 20 if q else 100)
+        res["servo_step_1_thread"]["checkpoint"] = str(ckpt)
+        torch.set_num_threads(args.threads)
     ip, ic, tr, st = (res[k] for k in ("inference_paper", "inference_cpu_preset", "training_cpu_preset",
                                        "startup_cpu_preset"))
     rows = [
@@ -171,9 +236,18 @@ def main(argv=None) -> int:
          f"{ic['ms_per_pair']:.1f} ms/pair", "<= 10 ms"),
         (f"training, CPU preset (batch {tr['batch']})", f"{tr['pairs_per_s']:.0f} pairs/s ({tr['ms_per_step']:.0f} ms/step)",
          ">= 100 pairs/s"),
-        ("start-up to first prediction", f"{st['wall_s']:.2f} s (import {st['import_s']:.2f}, load {st['load_s']:.2f},"
-         f" predict {st['first_predict_s']:.2f})", "<= 3 s"),
+        ("start-up to first prediction, eager", f"{st['wall_s']:.2f} s (import {st['import_s']:.2f}, load {st['load_s']:.2f},"
+         f" predict {st['first_predict_s']:.2f})", "<= 2 s"),
+        ("start-up to first prediction, onnx (cached graphs)",
+         f"{st['onnx']['wall_s']:.2f} s (import {st['onnx']['import_s']:.2f}, load {st['onnx']['load_s']:.2f}, "
+         f"predict {st['onnx']['first_predict_s']:.2f}; torch imported: {st['onnx']['torch_imported']})", "<= 2 s"),
     ]
+    if "servo_step_1_thread" in res:
+        sv = res["servo_step_1_thread"]
+        rows += [(f"servo step (estimate), 1 thread, eager {sv['model']}", f"{sv['ms_eager']:.1f} ms", "-"),
+                 ("servo step (estimate), 1 thread, onnx + desired encoded once",
+                  f"{sv['ms_onnx']:.1f} ms ({sv['speedup']:.2f}x, max pose diff {sv['max_pose_diff']:.1e})",
+                  "<= 8 ms")]
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
     print(f"bench_model ({args.threads} threads, {os.cpu_count()} CPUs)")

@@ -77,6 +77,13 @@ def soak(episodes: int, tier: str, out: Path, ckpt: str, camera=(160, 120)) -> d
     failures = Counter(_reason(r["failure"]) for r in rows if r["failure"])
     unexpected = [r for r in rows if r["failure"].startswith("unexpected error")]
     mem = [m for _, m in sampler.samples]
+    # RSS when each scene's last episode was written (its cached images' mtime)
+    per_scene = {}
+    for scene in dict.fromkeys(r["scene"] for r in rows):
+        files = list((out / "cache").glob(f"*__{scene}_*.npz"))
+        if files and sampler.samples:
+            t_end = max(f.stat().st_mtime for f in files)
+            per_scene[scene] = round(min(sampler.samples, key=lambda s: abs(s[0] - t_end))[1], 1)
     # "after the first scene": the sample at 1/5 of the run (the scenes take similar time)
     first_scene_mb = mem[len(mem) // 5] if mem else start_mb
     return {
@@ -89,7 +96,8 @@ def soak(episodes: int, tier: str, out: Path, ckpt: str, camera=(160, 120)) -> d
         "unfailed_reason_missing": sum(1 for r in rows if r["success"] != "True" and not r["failure"]),
         "unexpected_exceptions": len(unexpected),
         "rss_mb": {"start": round(start_mb, 1), "after_first_fifth": round(first_scene_mb, 1),
-                   "end": round(mem[-1] if mem else start_mb, 1), "peak": round(max(mem or [start_mb]), 1)},
+                   "end": round(mem[-1] if mem else start_mb, 1), "peak": round(max(mem or [start_mb]), 1),
+                   "after_each_scene": per_scene},
         "wall_s": round(wall, 1),
         "note": "episodes resumed from an earlier run are counted but not re-timed" if wall < len(rows) * 0.05 else "",
     }

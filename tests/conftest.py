@@ -6,6 +6,7 @@ module- or session-scoped where tests allow it.
 from __future__ import annotations
 
 import os
+import tempfile
 
 import numpy as np
 import pytest
@@ -13,6 +14,8 @@ import pytest
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
 os.environ.setdefault("HYDRA_FULL_ERROR", "1")
+# the CNN controller's ONNX graphs are cached by checkpoint content: keep the tests' out of ~/.cache
+os.environ.setdefault("VS_LIGHTNING_CACHE", tempfile.mkdtemp(prefix="vs_lightning_test_cache_"))
 
 
 @pytest.fixture

@@ -171,7 +171,7 @@ def test_jitter_train_only_and_independent_per_image(root):
     dm.setup("fit")
     clean = SevenScenesPairs(root, "all", split="train", max_gap=3, image_size=(6, 8),
                              zero_motion_fraction=0.5)
-    b = next(iter(dm.train_dataloader()))
+    b = dm.on_after_batch_transfer(next(iter(dm.train_dataloader())), 0)  # jitter_on=batch: after transfer
     for k, idx in enumerate(b["index"].tolist()):
         assert not torch.allclose(b["current"][k], clean[idx]["current"], atol=1e-3)
     # val: no jitter, no zero-motion pairs
@@ -182,7 +182,9 @@ def test_jitter_train_only_and_independent_per_image(root):
         assert torch.equal(vb["current"][k], val_clean[idx]["current"])
         assert torch.equal(vb["desired"][k], val_clean[idx]["desired"])
     # a zero-motion pair: same frame, jittered independently; jitter changes with the epoch
-    ds = dm.train_set
+    ds = make_dm(root, jitter=jitter, zero_motion_fraction=0.5, val_pairs=4, jitter_on="loader")
+    ds.setup("fit")
+    ds = ds.train_set
     z = ds.num_motion_pairs
     item = ds[(z, 0)]
     assert item["current_frame"] == item["desired_frame"] and torch.equal(item["T_c_cs"], torch.eye(4))
@@ -329,3 +331,17 @@ def test_jitter_matches_torchvision_color_jitter_kernels(order):
     g1, g2 = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
     np.testing.assert_array_equal(j(img, generator=g1), j(img, generator=g2))
     assert not PairColorJitter().enabled
+
+
+def test_jitter_on_the_batch_equals_jitter_in_the_loader(root):
+    """jitter_on=batch (the default: drawn by the loader, applied after transfer, vectorised in
+    torch) gives the images jitter_on=loader gives (numpy per pair), pair by pair."""
+    jitter = {"brightness": 0.5, "contrast": 0.5, "saturation": 0.5, "hue": 0.1}
+    out = {}
+    for mode in ("batch", "loader"):
+        dm = make_dm(root, jitter=jitter, jitter_on=mode)
+        dm.setup("fit")
+        out[mode] = dm.on_after_batch_transfer(next(iter(dm.train_dataloader())), 0)
+    assert torch.equal(out["batch"]["index"], out["loader"]["index"]) and "jitter" not in out["batch"]
+    for key in ("current", "desired"):
+        assert torch.allclose(out["batch"][key], out["loader"][key], atol=1e-5), key

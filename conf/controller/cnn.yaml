@@ -6,6 +6,8 @@ name: cnn
 ckpt: auto
 pipeline_ckpt: ${paths.root_dir}/outputs/train/checkpoints/best.ckpt
 gain: 0.25
+# onnx: ONNX Runtime, desired image encoded once per episode (fast); torch: the eager network (any device)
+backend: onnx
 device: cpu
 stop_translation_m: 0.004
 stop_rotation_deg: 0.3

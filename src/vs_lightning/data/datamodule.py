@@ -165,6 +165,10 @@ class PairDataModule(L.LightningDataModule):
             sequence's first depth frame is checked for type and scale when the data set opens.
         validate: decode every frame once before training and report every bad file
             (:mod:`vs_lightning.data.check`).
+        jitter_on: ``"batch"`` (default): the loader draws each pair's jitter but the images are
+            jittered after the batch reaches the training device (:meth:`on_after_batch_transfer`,
+            vectorised in torch: the loader workers only decode and resize); ``"loader"``: each
+            worker jitters its pairs in numpy. Both give the same images (to ~1e-6).
         render_if_missing: read by ``train.py`` before the module is built (a missing root is
             rendered with the pipeline's settings); stored here only so configs instantiate.
     """
@@ -189,6 +193,7 @@ class PairDataModule(L.LightningDataModule):
         return_depth: bool = False,
         validate: bool = False,
         render_if_missing: bool = False,
+        jitter_on: str = "batch",
     ) -> None:
         super().__init__()
         self.root = str(root)
@@ -216,6 +221,9 @@ class PairDataModule(L.LightningDataModule):
         self.return_depth = bool(return_depth)
         self.validate = bool(validate)
         self.render_if_missing = bool(render_if_missing)
+        if jitter_on not in ("batch", "loader"):
+            raise VSLightningError(f"data.jitter_on={jitter_on!r}: expected batch or loader")
+        self.jitter_on = jitter_on
         self.save_hyperparameters({
             "root": self.root, "scenes": self.scenes, "max_gap": self.max_gap,
             "image_size": list(self.image_size), "batch_size": self.batch_size,
@@ -234,7 +242,8 @@ class PairDataModule(L.LightningDataModule):
         return SevenScenesPairs(
             self.root, self.scenes, split=split, max_gap=self.max_gap, image_size=self.image_size,
             zero_motion_fraction=self.zero_motion_fraction if train else 0.0,
-            color_jitter=self.jitter if train else None, seed=self.seed,
+            color_jitter=self.jitter if train and self.jitter_on == "loader" else None,
+            jitter_params=self.jitter if train and self.jitter_on == "batch" else None, seed=self.seed,
             intrinsics=self.intrinsics, return_depth=self.return_depth)
 
     def setup(self, stage: str | None = None) -> None:
@@ -250,6 +259,17 @@ class PairDataModule(L.LightningDataModule):
                 self.val_indices = np.sort(rng.choice(n, size=self.val_pairs, replace=False))
             else:
                 self.val_indices = np.arange(n, dtype=np.int64)
+
+    def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
+        """``jitter_on=batch``: jitter the batch's images on their device with the pairs' own draws."""
+        if isinstance(batch, dict) and "jitter" in batch:
+            from vs_lightning.data.transforms import PairColorJitter
+
+            params = batch.pop("jitter")
+            mean = self.train_set.mean if self.train_set is not None else None
+            batch["current"] = PairColorJitter.apply_batch(batch["current"], params[:, 0], mean)
+            batch["desired"] = PairColorJitter.apply_batch(batch["desired"], params[:, 1], mean)
+        return batch
 
     def check_frames(self) -> None:
         """Decode every frame of both splits once (:func:`vs_lightning.data.check.check_tree`);

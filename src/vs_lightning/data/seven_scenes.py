@@ -39,6 +39,8 @@ import torch
 from torch.utils.data import Dataset
 
 from vs_lightning.errors import VSLightningError
+from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB, image_to_float, normalize_array, preprocess_array, resize_image
+from vs_lightning.models.preprocess import as_hw as _as_hw
 
 __all__ = [
     "FLOWNET_MEAN_RGB",
@@ -80,11 +82,7 @@ __all__ = [
     "write_intrinsics",
 ]
 
-# FlowNet's per-channel mean in **RGB** order, applied after dividing by 255. This is the
-# mean of the public PyTorch FlowNetS port (ClementPinard/FlowNetPytorch), which feeds RGB
-# images: Normalize(mean=[0.45, 0.432, 0.411]). (0.411, 0.432, 0.45) is the same triple in
-# BGR order, as used by the original Caffe FlowNet.
-FLOWNET_MEAN_RGB: tuple[float, float, float] = (0.45, 0.432, 0.411)
+# the network's input contract lives in vs_lightning.models.preprocess (re-exported here)
 
 DEPTH_INVALID_RAW = 65535
 DEPTH_SCALE_MM_PER_M = 1000.0
@@ -190,48 +188,13 @@ def load_intrinsics(scene_dir: str | os.PathLike, default: Intrinsics | Mapping 
 # --------------------------------------------------------------------------- images
 
 
-def _as_hw(image_size: Sequence[int] | None, what: str = "image_size") -> tuple[int, int] | None:
-    if image_size is None:
-        return None
-    try:
-        h, w = (int(v) for v in image_size)
-    except (TypeError, ValueError):
-        raise VSLightningError(f"{what}={image_size!r}: expected [H, W], two positive ints") from None
-    if h <= 0 or w <= 0:
-        raise VSLightningError(f"{what}={image_size!r}: expected [H, W], two positive ints")
-    return h, w
-
-
-def resize_image(rgb: np.ndarray, image_size: Sequence[int] | None) -> np.ndarray:
-    """Resize an H×W×C image to ``image_size = (H, W)`` with ``cv2.INTER_AREA`` (no-op if equal)."""
-    hw = _as_hw(image_size)
-    if hw is None or tuple(rgb.shape[:2]) == hw:
-        return rgb
-    return cv2.resize(rgb, (hw[1], hw[0]), interpolation=cv2.INTER_AREA)
-
-
-def image_to_float(rgb_uint8: np.ndarray) -> np.ndarray:
-    """H×W×3 uint8 RGB → H×W×3 float32 numpy array in [0, 1]."""
-    if not isinstance(rgb_uint8, np.ndarray) or rgb_uint8.dtype != np.uint8 \
-            or rgb_uint8.ndim != 3 or rgb_uint8.shape[2] != 3:
-        shape = getattr(rgb_uint8, "shape", None)
-        dtype = getattr(rgb_uint8, "dtype", type(rgb_uint8).__name__)
-        raise VSLightningError(
-            f"image: expected an H×W×3 uint8 RGB numpy array; got shape {shape}, dtype {dtype}")
-    out = rgb_uint8.astype(np.float32)
-    out *= np.float32(1.0 / 255.0)
-    return out
-
-
 def normalize_image(image01: np.ndarray, mean: Sequence[float] = FLOWNET_MEAN_RGB) -> torch.Tensor:
     """H×W×3 float image in [0, 1] → 3×H×W float32 tensor with the per-channel mean subtracted.
 
     Done in numpy on purpose: no torch intra-op threads per item (they oversubscribe the CPU
     when a loader runs in the main process).
     """
-    m = np.asarray(mean, dtype=np.float32).reshape(1, 1, 3)
-    chw = np.ascontiguousarray((np.asarray(image01, dtype=np.float32) - m).transpose(2, 0, 1))
-    return torch.from_numpy(chw)
+    return torch.from_numpy(normalize_array(image01, mean))
 
 
 def denormalize_image(image: torch.Tensor, mean: Sequence[float] = FLOWNET_MEAN_RGB) -> np.ndarray:
@@ -243,16 +206,9 @@ def denormalize_image(image: torch.Tensor, mean: Sequence[float] = FLOWNET_MEAN_
 
 def preprocess_image(rgb_uint8: np.ndarray, image_size: Sequence[int] | None,
                      mean: Sequence[float] = FLOWNET_MEAN_RGB) -> torch.Tensor:
-    """The network's input preprocessing, in one place (training and inference share it).
-
-    H×W×3 uint8 **RGB** → resize to ``image_size = (H, W)`` with ``cv2.INTER_AREA``
-    (``None`` keeps the size) → divide by 255 → subtract FlowNet's per-channel mean
-    (:data:`FLOWNET_MEAN_RGB`) → 3×H×W float32 tensor.
-    """
-    if not isinstance(rgb_uint8, np.ndarray):
-        raise VSLightningError(
-            f"image: expected an H×W×3 uint8 RGB numpy array; got {type(rgb_uint8).__name__}")
-    return normalize_image(image_to_float(resize_image(rgb_uint8, image_size)), mean)
+    """The network's input preprocessing (:func:`vs_lightning.models.preprocess.preprocess_array`)
+    as a 3×H×W float32 tensor: resize with ``cv2.INTER_AREA``, /255, minus FlowNet's mean."""
+    return torch.from_numpy(preprocess_array(rgb_uint8, image_size, mean))
 
 
 def read_color(path: str | os.PathLike) -> np.ndarray:
@@ -608,6 +564,9 @@ class SevenScenesPairs(Dataset):
     - ``K``: 3×3 float32 intrinsics scaled to ``image_size`` (for classical baselines);
     - ``scene`` (str), ``sequence``, ``current_frame``, ``desired_frame`` (frame numbers),
       ``index`` (ints);
+    - with ``jitter_params`` (ColorJitter values, instead of ``color_jitter``): ``jitter`` (2×8
+      float32: the current and desired image's draws, for
+      :meth:`~vs_lightning.data.transforms.PairColorJitter.apply_batch` after transfer);
     - with ``return_depth``: ``current_depth``, ``desired_depth`` (H×W float32 metres,
       invalid = 0, nearest-neighbour resized).
 
@@ -635,6 +594,7 @@ class SevenScenesPairs(Dataset):
         intrinsics: Intrinsics | Mapping[str, Any] | None = None,
         return_depth: bool = False,
         mean: Sequence[float] = FLOWNET_MEAN_RGB,
+        jitter_params: Any = None,
     ) -> None:
         super().__init__()
         self.root = _check_root(root)
@@ -658,6 +618,8 @@ class SevenScenesPairs(Dataset):
         if len(self.mean) != 3:
             raise VSLightningError(f"mean={mean!r}: expected 3 per-channel values")
         self.color_jitter = _make_jitter(color_jitter)
+        # jitter drawn here but applied to the batch after transfer (PairDataModule's jitter_on=batch)
+        self.jitter_params = _make_jitter(jitter_params) if color_jitter is None else None
 
         base_intr = intrinsics if isinstance(intrinsics, Intrinsics) else \
             Intrinsics.from_mapping(intrinsics, source="data.intrinsics")
@@ -781,7 +743,8 @@ class SevenScenesPairs(Dataset):
         g, j = (int(v) for v in self.pair_frames(index))
         seq_c, frame_c = self.frame_info(g)
         seq_d, frame_d = self.frame_info(j)
-        gen = self._generator(index, epoch) if self.color_jitter is not None else None
+        jittered = self.color_jitter is not None or self.jitter_params is not None
+        gen = self._generator(index, epoch) if jittered else None
         T = self.label(index)
         from vs_lightning.geometry import matrix_to_pose
 
@@ -798,6 +761,8 @@ class SevenScenesPairs(Dataset):
             "desired_frame": frame_d,
             "index": index,
         }
+        if self.jitter_params is not None:  # (2, 8): current's then desired's draws, as _image makes them
+            item["jitter"] = torch.stack([self.jitter_params.sample_params(gen), self.jitter_params.sample_params(gen)])
         if self.return_depth:
             item["current_depth"] = self._depth(seq_c, frame_c)
             item["desired_depth"] = self._depth(seq_d, frame_d)

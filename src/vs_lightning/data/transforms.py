@@ -111,9 +111,72 @@ class PairColorJitter:
             np.clip(out, 0.0, 1.0, out=out)
         return out
 
+    # ------------------------------------------------------------------ on the batch
+    def sample_params(self, generator: torch.Generator | None = None) -> torch.Tensor:
+        """The draws of :meth:`sample` as one ``(8,)`` float32 vector ``[order (4), b, c, s, h]``
+        (NaN = that adjustment off), for :meth:`apply_batch`."""
+        order, *factors = self.sample(generator)
+        return torch.tensor([*order, *[float("nan") if f is None else f for f in factors]], dtype=torch.float32)
+
+    @staticmethod
+    def apply_batch(images: torch.Tensor, params: torch.Tensor, mean=None) -> torch.Tensor:
+        """:meth:`apply` on a batch, on its device: ``images (B, 3, H, W)`` normalised network
+        inputs (``[0, 1]`` minus ``mean``, FlowNet's by default), ``params (B, 8)`` from
+        :meth:`sample_params`; each image gets its own factors and order. Returns new images."""
+        from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB
+
+        m = torch.tensor(FLOWNET_MEAN_RGB if mean is None else mean, dtype=images.dtype,
+                         device=images.device).view(1, 3, 1, 1)
+        x = (images + m).clamp(0.0, 1.0)
+        params = params.to(images.device)
+        order = params[:, :4].long()
+        for step in range(4):
+            for fn_id in range(4):
+                f = params[:, 4 + fn_id]
+                sel = torch.nonzero((order[:, step] == fn_id) & ~torch.isnan(f)).flatten()
+                if len(sel):
+                    x[sel] = _ADJUST[fn_id](x[sel], f[sel].to(x.dtype).view(-1, 1, 1, 1)).clamp(0.0, 1.0)
+        return x - m
+
     def __repr__(self) -> str:
         return (f"PairColorJitter(brightness={self.brightness}, contrast={self.contrast}, "
                 f"saturation={self.saturation}, hue={self.hue})")
+
+
+def _gray_t(x: torch.Tensor) -> torch.Tensor:
+    return (0.2989 * x[:, 0:1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:3])
+
+
+def _hue_t(x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """Rotate the hue of RGB ``x (B, 3, H, W)`` in [0, 1] by ``h (B, 1, 1, 1)`` turns, through
+    HSV (the conversion OpenCV's float ``RGB2HSV`` / ``HSV2RGB`` and torchvision use)."""
+    r, g, b = x[:, 0], x[:, 1], x[:, 2]
+    v, _ = x.max(dim=1)
+    mn, _ = x.min(dim=1)
+    delta = v - mn
+    sat = torch.where(v > 0, delta / v.clamp_min(1e-12), torch.zeros_like(v))
+    safe = delta.clamp_min(1e-12)
+    hue = torch.where(v == r, (g - b) / safe, torch.where(v == g, 2.0 + (b - r) / safe, 4.0 + (r - g) / safe))
+    hue = torch.where(delta > 0, hue, torch.zeros_like(hue)) / 6.0
+    hue = torch.remainder(hue + h[:, 0], 1.0)
+    i = torch.floor(hue * 6.0)
+    f = hue * 6.0 - i
+    p, q, t = v * (1 - sat), v * (1 - sat * f), v * (1 - sat * (1 - f))
+    i = i.long() % 6
+    rgb = [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)]
+    out = torch.zeros_like(x)
+    for k, (rr, gg, bb) in enumerate(rgb):
+        mask = (i == k).unsqueeze(1)
+        out = torch.where(mask, torch.stack([rr, gg, bb], dim=1), out)
+    return out
+
+
+_ADJUST = (
+    lambda x, f: x * f,  # brightness: blend with black
+    lambda x, f: x * f + (1 - f) * _gray_t(x).mean(dim=(1, 2, 3), keepdim=True),  # contrast
+    lambda x, f: x * f + (1 - f) * _gray_t(x),  # saturation: blend with the grey image
+    _hue_t,
+)
 
 
 def _gray(img: np.ndarray) -> np.ndarray:

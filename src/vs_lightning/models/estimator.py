@@ -2,7 +2,7 @@
 
 Loads a training checkpoint (``checkpoints/best.ckpt`` or ``last.ckpt``), rebuilds the
 network from the checkpoint's ``hyper_parameters`` and preprocesses images exactly as
-training did (:func:`vs_lightning.data.seven_scenes.preprocess_image` with the stored
+training did (:func:`vs_lightning.models.preprocess.preprocess_array` with the stored
 ``image_size`` and ``mean``). Imports only torch/numpy (+ OpenCV through the
 preprocessing), so start-up stays short.
 """
@@ -70,7 +70,7 @@ class PoseEstimator:
         device: str | torch.device = "cpu",
         hparams: Mapping[str, Any] | None = None,
     ) -> None:
-        from vs_lightning.data.seven_scenes import FLOWNET_MEAN_RGB
+        from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB
 
         self.device = torch.device(device)
         self.net = net.to(self.device).eval()
@@ -104,12 +104,12 @@ class PoseEstimator:
 
     def preprocess(self, rgb: np.ndarray, what: str = "image") -> torch.Tensor:
         """uint8 H×W×3 RGB -> 3×H×W float32, exactly as in training."""
-        from vs_lightning.data.seven_scenes import preprocess_image
+        from vs_lightning.models.preprocess import preprocess_array
 
-        return preprocess_image(self._check_image(rgb, what), self.image_size, mean=self.mean)
+        return torch.from_numpy(preprocess_array(self._check_image(rgb, what), self.image_size, mean=self.mean))
 
     # ------------------------------------------------------------------ prediction
-    @torch.no_grad()
+    @torch.inference_mode()
     def predict_pose_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
         """(N, 7) float64 ``[t (m), q wxyz unit, w >= 0]``."""
         if len(currents) != len(desireds):

@@ -239,6 +239,15 @@ def local_correlation(f1: torch.Tensor, f2: torch.Tensor, max_displacement: int)
                         for dy in range(2 * d + 1) for dx in range(2 * d + 1)], dim=1)
 
 
+def _softmax_channels(x: torch.Tensor) -> torch.Tensor:
+    """Softmax over dim 1. Written out when exporting: ONNX Runtime's Softmax on a non-last axis
+    transposes and costs 8x the exp / sum (0.26 vs 0.03 ms at 2×81×12×16, one thread)."""
+    if not (torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()):
+        return torch.softmax(x, dim=1)
+    e = torch.exp(x - x.amax(dim=1, keepdim=True))
+    return e / e.sum(dim=1, keepdim=True)
+
+
 class FlowNetC(FlowNetS):
     """FlowNetC (FlowNetCorr, Dosovitskiy et al. 2015): ``conv1``–``conv3`` run on each
     image separately (shared weights), a correlation layer compares the two 1/8-resolution
@@ -320,7 +329,7 @@ class FlowNetC(FlowNetS):
         na = nn.functional.normalize(conv3a, dim=1)
         nb = nn.functional.normalize(conv3b, dim=1)
         cos = local_correlation(na, nb, self.max_displacement) * na.shape[1]  # cosine similarity
-        weights = torch.softmax(cos * self.log_temperature.exp(), dim=1)  # (B, D, h, w)
+        weights = _softmax_channels(cos * self.log_temperature.exp())  # (B, D, h, w)
         prior = (weights[:, :, None] * self.displacements).sum(dim=1)  # (B, 2, h, w), 1/8 cells
         out_conv3 = self.conv3_1(torch.cat([self.conv_redir(conv3a), cos, prior], dim=1))
         if not self.fine_displacement:
@@ -347,7 +356,7 @@ class FlowNetC(FlowNetS):
         na = nn.functional.normalize(fa, dim=1)
         nb = nn.functional.normalize(warped, dim=1)
         cos = local_correlation(na, nb, self.fine_displacement) * na.shape[1]
-        weights = torch.softmax(cos * self.log_temperature_fine.exp(), dim=1)
+        weights = _softmax_channels(cos * self.log_temperature_fine.exp())
         delta = (weights[:, :, None] * self.fine_displacements).sum(dim=1)
         flow = init + delta + self.refine2(torch.cat([fa, cos, delta], dim=1))
         return flow, cos
@@ -359,7 +368,7 @@ class FlowNetSPose(nn.Module):
     quaternion (4) regressors.
 
     ``forward(current, desired)`` with each ``(B, 3, H, W)`` (preprocessed as in
-    :func:`vs_lightning.data.seven_scenes.preprocess_image`) returns the raw pose
+    :func:`vs_lightning.models.preprocess.preprocess_array`) returns the raw pose
     ``(B, 7) = [t (m), q wxyz un-normalised]``; normalise with
     :func:`vs_lightning.models.head.normalize_pose` at inference.
 

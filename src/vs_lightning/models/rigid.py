@@ -211,27 +211,29 @@ class FlowNetCRigidPose(nn.Module):
         """The learned focal length in input pixels."""
         return self.log_focal.exp()
 
-    def _maps(self, current: torch.Tensor, desired: torch.Tensor, both_orders: bool = False):
-        """Flow pyramid, inverse depth and confidence of (current, desired); with ``both_orders``
-        of the batch (current, desired) + (desired, current), each image encoded once."""
-        if not torch.jit.is_tracing() and tuple(current.shape[-2:]) != self.image_size:
-            raise ValueError(f"input is {tuple(current.shape[-2:])} (H, W) but the network was built for "
+    def encode(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The per-image part of the network: ``(N, 3, H, W) -> (conv2, conv3)``. A servo loop
+        encodes its desired image once (:meth:`pose_from_features`)."""
+        if not torch.jit.is_tracing() and tuple(images.shape[-2:]) != self.image_size:
+            raise ValueError(f"input is {tuple(images.shape[-2:])} (H, W) but the network was built for "
                              f"image_size={self.image_size}")
-        B = current.shape[0]
-        conv2, conv3 = self.flownet.encode(torch.cat([current, desired]))
-        if both_orders:  # rows [current, desired] matched against [desired, current]
-            swap = torch.cat([torch.arange(B, 2 * B), torch.arange(B)]).to(conv2.device)
-            a2, a3, b2, b3 = conv2, conv3, conv2[swap], conv3[swap]
-        else:
-            a2, a3, b2, b3 = conv2[:B], conv3[:B], conv2[B:], conv3[B:]
+        return self.flownet.encode(images)
+
+    def _maps_from(self, a2, a3, b2, b3):
+        """Flow pyramid, inverse depth and confidence of encoded images ``a`` (current) and ``b``."""
         flows, feats = self.flownet.match(a2, a3, b2, b3, pyramid=True, features=True)
         flow2 = flows[0]
-        B = flow2.shape[0]
-        coords = (self.grid_uv / (0.5 * self.image_size[1])).expand(B, -1, -1, -1)
+        coords = (self.grid_uv / (0.5 * self.image_size[1])).expand(flow2.shape[0], -1, -1, -1)
         out = self.head(torch.cat([feats, flow2, coords], dim=1))
         inv_depth = nn.functional.softplus(out[:, :1])
         confidence = torch.sigmoid(out[:, 1:2])
         return flows, inv_depth, confidence
+
+    def _maps(self, current: torch.Tensor, desired: torch.Tensor):
+        """Flow pyramid, inverse depth and confidence of (current, desired), both encoded in one batch."""
+        B = current.shape[0]
+        conv2, conv3 = self.encode(torch.cat([current, desired]))
+        return self._maps_from(conv2[:B], conv3[:B], conv2[B:], conv3[B:])
 
     def solve(self, flow: torch.Tensor, inv_depth: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
         """``ξ = (t, θu) (B, 6)`` from flow ``(B, 2, h, w)`` (cells), inverse depth and confidence
@@ -269,21 +271,29 @@ class FlowNetCRigidPose(nn.Module):
         q = rotvec_to_quaternion(xi[:, 3:])
         return torch.cat([xi[:, :3], q], dim=1)
 
-    def forward(self, current: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+    def pose_from_features(self, cur2: torch.Tensor, cur3: torch.Tensor, des2: torch.Tensor,
+                           des3: torch.Tensor) -> torch.Tensor:
+        """The pose ``(B, 7)`` from both images' :meth:`encode` outputs (everything after the
+        encoder; symmetric inference included)."""
         if not self.symmetric:
-            flows, inv_depth, confidence = self._maps(current, desired)
-            return self._pose(flows, inv_depth, confidence)
+            return self._pose(*self._maps_from(cur2, cur3, des2, des3))
         # both directions in one batch: (current, desired) gives T_c_cs, (desired, current) its
         # inverse; their mean cancels the estimator's content-dependent bias, and two identical
         # images give zero rotation and a second-order-small translation (the end of a servo run)
-        B = current.shape[0]
-        flows, inv_depth, confidence = self._maps(current, desired, both_orders=True)
+        B = cur2.shape[0]
+        flows, inv_depth, confidence = self._maps_from(torch.cat([cur2, des2]), torch.cat([cur3, des3]),
+                                                       torch.cat([des2, cur2]), torch.cat([des3, cur3]))
         xi = self.solve(flows[0], inv_depth, confidence)
         fwd, bwd = xi[:B], xi[B:]
         R_b = quaternion_to_rotmat(rotvec_to_quaternion(bwd[:, 3:]))
         t = 0.5 * (fwd[:, :3] - torch.einsum("bji,bj->bi", R_b, bwd[:, :3]))  # inv(T): t' = −Rᵀt
         w = 0.5 * (fwd[:, 3:] - bwd[:, 3:])  # inv(T): θu' = −θu
         return torch.cat([t, rotvec_to_quaternion(w)], dim=1)
+
+    def forward(self, current: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
+        B = current.shape[0]
+        conv2, conv3 = self.encode(torch.cat([current, desired]))  # each image encoded once
+        return self.pose_from_features(conv2[:B], conv3[:B], conv2[B:], conv3[B:])
 
     def forward_with_flow(self, current: torch.Tensor, desired: torch.Tensor
                           ) -> tuple[torch.Tensor, list[torch.Tensor]]:

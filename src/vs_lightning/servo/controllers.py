@@ -136,33 +136,50 @@ class CNNController(PBVSController):
 
     ``ckpt``: a checkpoint path, ``"shipped"`` (the model in ``vs_lightning/weights``) or
     ``"auto"`` (``pipeline_ckpt`` when it exists, else the shipped model); see
-    :func:`vs_lightning.models.release.resolve_checkpoint`."""
+    :func:`vs_lightning.models.release.resolve_checkpoint`.
+
+    ``backend``: ``"onnx"`` (default) runs the network on ONNX Runtime with the desired image
+    encoded once per episode (:class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator`;
+    same poses as the eager network to ~1e-7, 2–3x faster on one thread); ``"torch"`` runs the
+    eager PyTorch network (:class:`~vs_lightning.models.estimator.PoseEstimator`, any ``device``)."""
 
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
 
     def __init__(self, ckpt: str | None = "auto", gain: float = 0.2, device: str = "cpu", threads: int | None = 1,
-                 pipeline_ckpt: str | None = None, **kw):
+                 pipeline_ckpt: str | None = None, backend: str = "onnx", **kw):
         super().__init__(gain, **kw)
-        if threads:  # one thread: the render and the network alternate; 2 threads spin under load
-            import torch
-
-            torch.set_num_threads(int(threads))
-
-        from vs_lightning.models import PoseEstimator
+        if backend not in ("onnx", "torch"):
+            raise VSLightningError(f"controller.backend={backend!r}: expected onnx or torch")
+        if backend == "onnx" and device != "cpu":
+            raise VSLightningError(f"controller.device={device!r}: the onnx backend runs on the CPU; "
+                                   "use controller.backend=torch for another device")
         from vs_lightning.models.release import resolve_checkpoint
 
         try:  # ckpt=auto: the pipeline's checkpoint, else the shipped model (and say which)
             path, self.checkpoint_source = resolve_checkpoint(ckpt, default=pipeline_ckpt)
         except VSLightningError as exc:
             raise VSLightningError(f"controller.ckpt: {exc}") from None
-        self.checkpoint = str(path)
-        self.estimator = PoseEstimator.from_checkpoint(path, device=device)
+        self.checkpoint, self.backend = str(path), backend
+        if backend == "onnx":
+            from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
+
+            self.estimator = OnnxPoseEstimator.from_checkpoint(path, threads=int(threads or 1))
+        else:
+            import torch
+
+            if threads:  # one thread: the render and the network alternate; 2 threads spin under load
+                torch.set_num_threads(int(threads))
+            from vs_lightning.models import PoseEstimator
+
+            self.estimator = PoseEstimator.from_checkpoint(path, device=device)
         self._desired_rgb = None
 
     def reset(self, desired: Observation) -> None:
         super().reset(desired)
         self._desired_rgb = desired.rgb
+        if self.backend == "onnx":
+            self.estimator.set_desired(desired.rgb)  # preprocessed and encoded once per episode
 
     def estimate(self, current: Observation) -> np.ndarray:
         return self.estimator.predict(current.rgb, self._desired_rgb)

@@ -1,0 +1,341 @@
+"""The CNN's servo step on ONNX Runtime: the fast inference path (torch only to export).
+
+A servo loop compares every current image with one desired image, so networks that split into
+a per-image encoder and the rest (``encode`` / ``pose_from_features``: the CPU preset's
+``FlowNetCRigidPose``) run as two graphs:
+
+* ``encoder.onnx``: ``image (N, 3, H, W) -> conv2, conv3`` — the desired image is preprocessed
+  and encoded once per episode (:meth:`OnnxPoseEstimator.set_desired`);
+* ``matcher.onnx``: ``current (1, 3, H, W), desired conv2, desired conv3 -> flow, inverse
+  depth, confidence`` — the current image's encoder, matching and head, for both image orders
+  when the network infers symmetrically;
+* the pose solve (damped weighted least squares + Gauss–Newton, the symmetric average) in
+  float64 numpy (:func:`rigid_pose_numpy`, a port of ``FlowNetCRigidPose.solve`` /
+  ``pose_from_features``): a 6×6 solve is one LAPACK call here but hundreds of tiny graph
+  nodes in ONNX, which has no linear-algebra ops.
+
+Other networks export as one graph ``(current, desired) -> pose``. The graphs are exported from
+a checkpoint on first use into a cache folder keyed by the checkpoint's content
+(``$VS_LIGHTNING_CACHE`` or ``~/.cache/vs_lightning``, ``onnx/<sha256[:16]>/``) and checked
+against the eager network there (``max_abs_diff`` in its ``servo.json``); later loads import
+only numpy, OpenCV and onnxruntime. Preprocessing is :mod:`vs_lightning.models.preprocess`'s.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vs_lightning.errors import VSLightningError
+from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB, preprocess_array
+
+__all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for"]
+
+#: bump when the exported graphs change meaning (invalidates every cache entry)
+GRAPH_VERSION = 2
+
+
+def cache_dir_for(ckpt: str | os.PathLike) -> Path:
+    """Where the servo graphs of ``ckpt`` are cached (keyed by the file's SHA-256)."""
+    h = hashlib.sha256()
+    with open(ckpt, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    root = Path(os.environ.get("VS_LIGHTNING_CACHE") or Path.home() / ".cache" / "vs_lightning")
+    return root / "onnx" / f"{h.hexdigest()[:16]}-v{GRAPH_VERSION}"
+
+
+def _normalized(pose):
+    """``[t, q]`` with unit ``q`` and ``w >= 0`` (what :func:`~vs_lightning.models.head.normalize_pose` does)."""
+    import torch
+
+    t, q = pose[:, :3], pose[:, 3:]
+    q = q / torch.clamp(torch.sqrt((q * q).sum(dim=1, keepdim=True)), min=1e-8)
+    sign = torch.where(q[:, :1] < 0, -torch.ones_like(q[:, :1]), torch.ones_like(q[:, :1]))
+    return torch.cat([t, q * sign], dim=1)
+
+
+def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, opset: int = 17,
+                        atol: float = 1e-5) -> dict[str, Any]:
+    """Export ``ckpt``'s network as the servo graphs (module docstring) into ``out_dir`` and check
+    them against the eager network with onnxruntime; returns (and writes) ``servo.json``.
+    Files are written under temporary names and renamed, so a failed export leaves no cache."""
+    import warnings
+
+    import torch
+    from torch import nn
+
+    from vs_lightning.models.estimator import PoseEstimator
+
+    est = PoseEstimator.from_checkpoint(ckpt, device="cpu")
+    net = est.net.eval()
+    h, w = est.image_size
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    gen = torch.Generator().manual_seed(0)
+    cur, des = torch.randn(2, 3, h, w, generator=gen), torch.randn(2, 3, h, w, generator=gen)
+    split = hasattr(net, "encode") and hasattr(net, "pose_from_features")
+
+    class Encoder(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = net
+
+        def forward(self, image):
+            return self.net.encode(image)
+
+    class Matcher(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = net
+
+        def forward(self, current, desired2, desired3):
+            c2, c3 = self.net.encode(current)
+            if self.net.symmetric:  # rows: (current, desired), (desired, current)
+                flows, inv_depth, confidence = self.net._maps_from(
+                    torch.cat([c2, desired2]), torch.cat([c3, desired3]), torch.cat([desired2, c2]),
+                    torch.cat([desired3, c3]))
+            else:
+                flows, inv_depth, confidence = self.net._maps_from(c2, c3, desired2, desired3)
+            return flows[0], inv_depth, confidence
+
+    class Pair(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = net
+
+        def forward(self, current, desired):
+            return _normalized(self.net(current, desired))
+
+    def export(module, args, names, outputs, path, dynamic=True):
+        tmp = path.with_suffix(".onnx.tmp")
+        dyn = {n: {0: "batch"} for n in names + outputs} if dynamic else None
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # TracerWarnings on the (fixed) shape checks
+            torch.onnx.export(module.eval(), args, str(tmp), input_names=names, output_names=outputs,
+                              dynamic_axes=dyn, opset_version=int(opset), dynamo=False)
+        return tmp
+
+    files = {}
+    with torch.no_grad():
+        ref = _normalized(net(cur, des)).numpy()
+        if split:
+            d2, d3 = net.encode(des)
+            files["encoder.onnx"] = export(Encoder(), (des,), ["image"], ["conv2", "conv3"], out / "encoder.onnx")
+            files["matcher.onnx"] = export(Matcher(), (cur[:1], d2[:1], d3[:1]), ["current", "desired2", "desired3"],
+                                           ["flow", "inv_depth", "confidence"], out / "matcher.onnx", dynamic=False)
+            solver = {"grid_uv": net.grid_uv[0].numpy().astype(float).tolist(), "focal": float(net.focal),
+                      "cell": list(net.cell), "damping": net.damping, "gn_iterations": net.gn_iterations,
+                      "robust_px": net.robust_px, "symmetric": net.symmetric}
+        else:
+            files["pair.onnx"] = export(Pair(), (cur, des), ["current", "desired"], ["pose"], out / "pair.onnx")
+    meta = {"source": str(ckpt), "image_size": [h, w], "mean": list(est.mean), "split": split,
+            "model": type(net).__name__, "graph_version": GRAPH_VERSION}
+    if split:
+        meta["solver"] = solver
+    probe = OnnxPoseEstimator(files, meta, threads=1)
+    got = np.concatenate([probe.predict_pose_tensors(cur[i:i + 1].numpy(), des[i:i + 1].numpy())
+                          for i in range(len(cur))])
+    diff = float(np.abs(got - ref).max())
+    if not diff <= atol:
+        for f in files.values():
+            f.unlink(missing_ok=True)
+        raise VSLightningError(f"ONNX servo graphs of {ckpt}: outputs differ from PyTorch by {diff:.2e} (> {atol:g})")
+    for name, tmp in files.items():
+        os.replace(tmp, out / name)
+    meta["max_abs_diff"] = diff
+    (out / "servo.json").write_text(json.dumps(meta, indent=2))
+    return meta
+
+
+class OnnxPoseEstimator:
+    """``T_c_cs`` from two RGB images on ONNX Runtime (see the module docstring).
+
+    ``set_desired(rgb)`` once per episode, then ``predict(current_rgb)`` per iteration; or
+    ``predict(current_rgb, desired_rgb)`` (the desired image is re-encoded only when it is a
+    different array). Images: uint8 H×W×3 RGB, any size (resized to the network's). One pair
+    per call (the servo loop's case).
+    """
+
+    def __init__(self, graphs: dict[str, str | os.PathLike], meta: dict[str, Any], threads: int = 1):
+        import onnxruntime as ort
+
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = max(1, int(threads))
+        so.inter_op_num_threads = 1
+        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        so.log_severity_level = 3
+        so.add_session_config_entry("session.set_denormal_as_zero", "1")
+        providers = ["CPUExecutionProvider"]
+        self.meta = dict(meta)
+        self.image_size = tuple(int(v) for v in meta["image_size"])
+        self.mean = tuple(float(m) for m in meta.get("mean") or FLOWNET_MEAN_RGB)
+        self.split = bool(meta["split"])
+        if self.split:
+            self.meta["solver"] = {**meta["solver"], "grid_uv": np.asarray(meta["solver"]["grid_uv"], np.float64)}
+        if self.split:
+            self._encoder = ort.InferenceSession(str(graphs["encoder.onnx"]), so, providers=providers)
+            self._matcher = ort.InferenceSession(str(graphs["matcher.onnx"]), so, providers=providers)
+            # an input the graph does not read is dropped at export (e.g. desired conv2 without fine matching)
+            self._matcher_inputs = {i.name for i in self._matcher.get_inputs()}
+        else:
+            self._pair = ort.InferenceSession(str(graphs["pair.onnx"]), so, providers=providers)
+        self._desired_rgb = None
+        self._desired = None  # preprocessed (1, 3, H, W) or its encoder outputs
+
+    @classmethod
+    def from_checkpoint(cls, ckpt: str | os.PathLike, threads: int = 1, cache: str | os.PathLike | None = None
+                        ) -> "OnnxPoseEstimator":
+        """Load the cached servo graphs of ``ckpt``, exporting them first if needed (needs torch once)."""
+        ckpt = Path(ckpt)
+        if not ckpt.is_file():
+            raise VSLightningError(f"checkpoint {str(ckpt)!r} not found")
+        folder = Path(cache) if cache is not None else cache_dir_for(ckpt)
+        meta_path = folder / "servo.json"
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else None
+        if meta is None or meta.get("graph_version") != GRAPH_VERSION:
+            meta = export_servo_graphs(ckpt, folder)
+        names = ["encoder.onnx", "matcher.onnx"] if meta["split"] else ["pair.onnx"]
+        return cls({n: folder / n for n in names}, meta, threads)
+
+    # ------------------------------------------------------------------ inputs
+    def _input(self, rgb: np.ndarray, what: str) -> np.ndarray:
+        if not isinstance(rgb, np.ndarray) or rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise VSLightningError(f"{what}: expected a uint8 H×W×3 RGB image, got "
+                                   f"{getattr(rgb, 'dtype', type(rgb).__name__)} {getattr(rgb, 'shape', '')}")
+        return preprocess_array(rgb, self.image_size, self.mean)[None]
+
+    def set_desired(self, desired_rgb: np.ndarray) -> None:
+        """Preprocess (and encode) the desired image once."""
+        x = self._input(desired_rgb, "desired")
+        self._desired = self._encoder.run(None, {"image": x}) if self.split else x
+        self._desired_rgb = desired_rgb
+
+    # ------------------------------------------------------------------ prediction
+    def predict_pose_tensors(self, current: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """``(N, 7)`` poses of preprocessed ``(N, 3, H, W)`` float32 batches."""
+        current = np.ascontiguousarray(current, np.float32)
+        desired = np.ascontiguousarray(desired, np.float32)
+        if self.split:
+            d2, d3 = self._encoder.run(None, {"image": desired})
+            return self._solve(self._match(current, d2, d3))
+        return self._pair.run(None, {"current": current, "desired": desired})[0]
+
+    def _match(self, current, d2, d3):
+        feeds = {"current": current, "desired2": d2, "desired3": d3}
+        return self._matcher.run(None, {k: v for k, v in feeds.items() if k in self._matcher_inputs})
+
+    def _solve(self, maps) -> np.ndarray:
+        return rigid_pose_numpy(*maps, **self.meta["solver"])[None]
+
+    def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
+        """``(7,)`` float64 ``[t (m), q wxyz]`` of the desired camera in the current camera."""
+        if desired_rgb is not None and desired_rgb is not self._desired_rgb:
+            self.set_desired(desired_rgb)
+        if self._desired is None:
+            raise VSLightningError("OnnxPoseEstimator: call set_desired(desired_rgb) before predict(current_rgb)")
+        x = self._input(current_rgb, "current")
+        if self.split:
+            d2, d3 = self._desired
+            pose = self._solve(self._match(x, d2, d3))
+        else:
+            pose = self._pair.run(None, {"current": x, "desired": self._desired})[0]
+        return pose[0].astype(np.float64)
+
+    def predict(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
+        """``T_c_cs`` (4×4 float64): the desired camera's pose in the current camera frame."""
+        p = self.predict_pose(current_rgb, desired_rgb)
+        T = np.eye(4)
+        T[:3, :3] = _quat_to_rot(p[None, 3:])[0]
+        T[:3, 3] = p[:3]
+        return T
+
+    __call__ = predict
+
+
+# --------------------------------------------------------------------------- the pose solve
+def _interaction(x, y, rho):
+    """``L (B, N, 2, 6)`` (``rigid.interaction_matrix``) for grid points ``x, y (1, N)``."""
+    L = np.zeros(rho.shape + (2, 6))
+    L[..., 0, 0] = -rho
+    L[..., 0, 2] = rho * x
+    L[..., 0, 3] = x * y
+    L[..., 0, 4] = -(1 + x * x)
+    L[..., 0, 5] = y
+    L[..., 1, 1] = -rho
+    L[..., 1, 2] = rho * y
+    L[..., 1, 3] = 1 + y * y
+    L[..., 1, 4] = -x * y
+    L[..., 1, 5] = -x
+    return L
+
+
+def _rotvec_to_quat(w):
+    theta2 = (w * w).sum(-1, keepdims=True)
+    theta = np.sqrt(theta2 + 1e-12)
+    k = np.where(theta2 < 1e-8, 0.5 - theta2 / 48.0, np.sin(0.5 * theta) / theta)
+    return np.concatenate([np.cos(0.5 * theta), w * k], axis=-1)
+
+
+def _quat_to_rot(q):
+    """``(B, 4)`` unit wxyz → ``(B, 3, 3)`` (``rigid.quaternion_to_rotmat``)."""
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def _point_flow(x, y, rho, xi):
+    """``rigid.rigid_point_flow``: exact displacement of the points seen from ``T_c_cs = (R(θu), t)``."""
+    R = _quat_to_rot(_rotvec_to_quat(xi[:, 3:]))
+    P = np.stack(np.broadcast_arrays(x, y, np.ones_like(x)), axis=-1) - rho[..., None] * xi[:, None, :3]
+    Ps = P @ R  # (Rᵀ p)ᵀ = pᵀ R
+    zs = np.maximum(Ps[..., 2], 1e-3)
+    return np.stack([Ps[..., 0] / zs - x, Ps[..., 1] / zs - y], axis=-1)
+
+
+def rigid_pose_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping, gn_iterations, robust_px,
+                     symmetric) -> np.ndarray:
+    """``FlowNetCRigidPose.solve`` + ``pose_from_features``'s symmetric average in float64 numpy:
+    maps ``(B, ·, h, w)`` (B = 2 rows (current, desired), (desired, current) when ``symmetric``)
+    → pose ``(7,)`` ``[t, unit q wxyz, w >= 0]``. Checked against the network at export."""
+    flow, rho, wgt = (np.asarray(a, np.float64) for a in (flow, inv_depth, confidence))
+    B = flow.shape[0]
+    xy = (np.asarray(grid_uv, np.float64) / focal).reshape(2, -1)
+    x, y = xy[0][None], xy[1][None]
+    scale = np.array([cell[1], cell[0]], np.float64)  # (x, y) input pixels per cell
+    obs = (flow.reshape(B, 2, -1) * scale[None, :, None] / focal).transpose(0, 2, 1)
+    rho = rho.reshape(B, -1)
+    wgt = wgt.reshape(B, -1)
+    wgt = wgt / np.maximum(wgt.mean(axis=1, keepdims=True), 1e-6)
+    L = _interaction(x, y, rho).reshape(B, -1, 6)  # (B, 2N, 6): rows u, v of every cell
+    obs = obs.reshape(B, -1)
+
+    def damped(w):  # Σ w LᵀL + μ·mean(diag)·I, as one matrix product
+        Lw = L * np.repeat(w, 2, axis=1)[..., None]
+        A = Lw.transpose(0, 2, 1) @ L
+        mu = damping * np.trace(A, axis1=1, axis2=2) / 6.0 + 1e-9
+        return A + mu[:, None, None] * np.eye(6), Lw
+
+    A, Lw = damped(wgt)
+    xi = np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ obs[..., None]))[..., 0]
+    for _ in range(int(gn_iterations)):
+        r = obs - _point_flow(x, y, rho, xi).reshape(B, -1)
+        if robust_px > 0:
+            rr = r.reshape(B, -1, 2)
+            A, Lw = damped(wgt / (1.0 + (rr * rr).sum(-1) / (robust_px / focal) ** 2))
+        xi = xi + np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ r[..., None]))[..., 0]
+    if symmetric:
+        fwd, bwd = xi[0], xi[1]
+        R_b = _quat_to_rot(_rotvec_to_quat(bwd[None, 3:]))[0]
+        pose = np.concatenate([0.5 * (fwd[:3] - R_b.T @ bwd[:3]), _rotvec_to_quat(0.5 * (fwd[3:] - bwd[3:])[None])[0]])
+    else:
+        pose = np.concatenate([xi[0, :3], _rotvec_to_quat(xi[:1, 3:])[0]])
+    q = pose[3:] / max(np.linalg.norm(pose[3:]), 1e-8)
+    return np.concatenate([pose[:3], q if q[0] >= 0 else -q])
