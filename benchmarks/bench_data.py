@@ -2,8 +2,11 @@
 
 Builds a fake 7-Scenes tree in a temporary folder (640×480 colour PNGs with camera-like
 texture and noise, uint16 depth, 7-Scenes-format poses and splits), then times the train
-loader at 128×96 and 512×384 input with 0 and 2 workers (and, unless ``--no-jitter``,
-with colour jitter on). The first batch (worker start-up) is timed separately.
+loader (colour + depth, as the CPU preset reads them) at 128×96 and 512×384 input with 1 and 2
+workers: without jitter, with colour jitter on the batch after transfer (the default; the
+loader only draws it, the time the batch jitter takes on the CPU is reported beside) and with
+the jitter in the workers (``jitter_on=loader``, the former way). Reports pairs/s and pairs/s
+per worker; the first batch (worker start-up) is timed separately.
 
     python benchmarks/bench_data.py [outputs/bench/data.json] [--batches 8] [--batch-size 16]
 
@@ -87,10 +90,10 @@ def make_fake_tree(root: Path, train_frames: int = 48, test_frames: int = 8,
 
 
 def measure(root: Path, image_size: tuple[int, int], num_workers: int, batch_size: int,
-            batches: int, jitter: dict | None) -> dict:
+            batches: int, jitter: dict | None, jitter_on: str = "batch", depth: bool = True) -> dict:
     dm = PairDataModule(root, scenes="all", max_gap=10, image_size=image_size,
                         batch_size=batch_size, num_workers=num_workers, seed=0, jitter=jitter,
-                        pin_memory=False)
+                        pin_memory=False, jitter_on=jitter_on, return_depth=depth)
     dm.setup("fit")
     loader = dm.train_dataloader()
     t0 = time.perf_counter()
@@ -98,16 +101,24 @@ def measure(root: Path, image_size: tuple[int, int], num_workers: int, batch_siz
     next(it)
     first = time.perf_counter() - t0
     t1 = time.perf_counter()
-    n = 0
+    n, kept = 0, []
     for _ in range(batches):
         b = next(it)
         n += len(b["index"])
+        kept.append(b)
     dt = time.perf_counter() - t1
     del it, loader
+    # jitter_on=batch: the jitter runs on the training device after transfer; time it here on the CPU
+    t2 = time.perf_counter()
+    for b in kept:
+        dm.on_after_batch_transfer(b, 0)
+    device_ms = 1000 * (time.perf_counter() - t2) / max(len(kept), 1)
+    workers = max(num_workers, 1)
     return {"image_size_hw": list(image_size), "width_x_height": f"{image_size[1]}x{image_size[0]}",
-            "num_workers": num_workers, "jitter": jitter is not None, "batch_size": batch_size,
-            "batches": batches, "pairs": n, "seconds": dt, "pairs_per_s": n / dt,
-            "first_batch_s": first}
+            "num_workers": num_workers, "jitter": jitter is not None, "jitter_on": jitter_on if jitter else "-",
+            "depth": depth, "batch_size": batch_size, "batches": batches, "pairs": n, "seconds": dt,
+            "pairs_per_s": n / dt, "pairs_per_s_per_worker": n / dt / workers, "first_batch_s": first,
+            "batch_jitter_ms_per_batch_cpu": round(device_ms, 2) if jitter and jitter_on == "batch" else None}
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -115,12 +126,13 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("out", nargs="?", default="outputs/bench/data.json", help="JSON output path")
     ap.add_argument("--batches", type=int, default=8, help="timed batches per setting")
     ap.add_argument("--batch-size", type=int, default=16)
-    ap.add_argument("--workers", type=int, nargs="+", default=[0, 2])
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--no-jitter", action="store_true", help="skip the rows with colour jitter")
     args = ap.parse_args(argv)
 
     sizes = [(96, 128), (384, 512)]
-    jitters = [None] if args.no_jitter else [None, JITTER]
+    # (jitter, jitter_on): none; on the batch after transfer (the default); in the workers (before)
+    modes = [(None, "batch")] + ([] if args.no_jitter else [(JITTER, "batch"), (JITTER, "loader")])
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_data_") as tmp:
         t0 = time.perf_counter()
@@ -128,21 +140,24 @@ def main(argv: list[str] | None = None) -> list[dict]:
         build_s = time.perf_counter() - t0
         png_kb = os.path.getsize(root / "bench" / "seq-01" / "frame-000000.color.png") / 1024
         for hw in sizes:
-            for jitter in jitters:
+            for jitter, mode in modes:
                 for w in args.workers:
-                    rows.append(measure(root, hw, w, args.batch_size, args.batches, jitter))
+                    rows.append(measure(root, hw, w, args.batch_size, args.batches, jitter, mode))
                     r = rows[-1]
-                    print(f"  {r['width_x_height']:>8} workers={w} jitter={r['jitter']!s:5} "
+                    print(f"  {r['width_x_height']:>8} workers={w} jitter={r['jitter_on']:6} "
                           f"{r['pairs_per_s']:8.1f} pairs/s", file=sys.stderr, flush=True)
 
-    header = f"{'input WxH':>10} | {'workers':>7} | {'jitter':>6} | {'pairs/s':>8} | {'first batch s':>13}"
-    print(f"PairDataModule train loader, fake 7-Scenes 640x480 PNGs ({png_kb:.0f} KiB each), "
-          f"batch {args.batch_size}, {os.cpu_count()} CPUs")
+    header = (f"{'input WxH':>10} | {'workers':>7} | {'jitter':>6} | {'pairs/s':>8} | {'per worker':>10} | "
+              f"{'batch jitter ms':>15} | {'first batch s':>13}")
+    print(f"PairDataModule train loader, fake 7-Scenes 640x480 PNGs ({png_kb:.0f} KiB each) + uint16 depth, "
+          f"batch {args.batch_size}, {os.cpu_count()} CPUs; jitter: - none, batch = after transfer (default), "
+          "loader = in the workers")
     print(header)
     print("-" * len(header))
     for r in rows:
-        print(f"{r['width_x_height']:>10} | {r['num_workers']:>7} | {str(r['jitter']):>6} | "
-              f"{r['pairs_per_s']:8.1f} | {r['first_batch_s']:13.2f}")
+        bj = "-" if r["batch_jitter_ms_per_batch_cpu"] is None else f"{r['batch_jitter_ms_per_batch_cpu']:.1f}"
+        print(f"{r['width_x_height']:>10} | {r['num_workers']:>7} | {r['jitter_on']:>6} | "
+              f"{r['pairs_per_s']:8.1f} | {r['pairs_per_s_per_worker']:10.1f} | {bj:>15} | {r['first_batch_s']:13.2f}")
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

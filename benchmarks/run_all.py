@@ -68,11 +68,27 @@ def summary_table(merged: dict) -> str:
              f"{ic.get('image_size', ['?', '?'])[0]}, batch 1", f"{ic.get('ms_per_pair', float('nan')):.1f} ms/pair"),
             (f"training, CPU preset, batch {tr.get('batch')}",
              f"{tr.get('pairs_per_s', float('nan')):.0f} pairs/s ({tr.get('ms_per_step', float('nan')):.0f} ms/step)"),
-            ("start-up to the first CNN prediction", f"{st.get('wall_s', float('nan')):.2f} s"),
+            ("start-up to the first CNN prediction, eager (torch)", f"{st.get('wall_s', float('nan')):.2f} s"),
         ]
+        if "onnx" in st:
+            rows.append(("start-up to the first CNN prediction, onnx (cached graphs, no torch)",
+                         f"{st['onnx']['wall_s']:.2f} s"))
+        sv = m.get("servo_step_1_thread")
+        if sv:
+            rows += [("CNN servo step (preprocess + network + pose), 1 thread: eager | onnx, desired encoded once",
+                      f"{sv['ms_eager']:.1f} ms | {sv['ms_onnx']:.1f} ms ({sv['speedup']:.2f}x; poses agree to "
+                      f"{sv['max_pose_diff']:.0e})")]
+    train_pps = m.get("training_cpu_preset", {}).get("pairs_per_s") if m else None
     for r in merged.get("data", {}).get("rows", []):
-        rows.append((f"data loader {r['width_x_height']}, workers {r['num_workers']}, jitter {r['jitter']}",
-                     f"{r['pairs_per_s']:.0f} pairs/s"))
+        ratio = ""
+        if train_pps and tuple(r["image_size_hw"]) == tuple(m["training_cpu_preset"].get("image_size", ())):
+            ratio = f"; loader / CPU-preset training = {r['pairs_per_s'] / train_pps:.1f}"
+        extra = (f", batch jitter {r['batch_jitter_ms_per_batch_cpu']:.1f} ms/batch on the CPU"
+                 if r.get("batch_jitter_ms_per_batch_cpu") is not None else "")
+        rows.append((f"data loader {r['width_x_height']} + depth, workers {r['num_workers']}, "
+                     f"jitter {r.get('jitter_on', r['jitter'])}",
+                     f"{r['pairs_per_s']:.0f} pairs/s ({r.get('pairs_per_s_per_worker', float('nan')):.0f} per worker"
+                     f"{extra}{ratio})"))
     rd = merged.get("render", {})
     for r in rd.get("render", []):
         rows.append((f"render {r['size']} (SAPIEN, CPU)", f"{r['ms_per_frame']:.1f} ms/frame"))

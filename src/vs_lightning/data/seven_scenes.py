@@ -720,20 +720,42 @@ class SevenScenesPairs(Dataset):
         state = np.random.SeedSequence([self.seed, int(epoch), int(index)]).generate_state(2)
         return torch.Generator().manual_seed(int(state[0]) << 32 | int(state[1]))
 
-    def _image(self, seq: SequenceInfo, frame: int, gen: torch.Generator | None) -> torch.Tensor:
-        rgb = read_color(frame_path(seq.path, frame, "color"))
-        if self.color_jitter is None:
-            return preprocess_image(rgb, self.image_size, self.mean)
-        img01 = image_to_float(resize_image(rgb, self.image_size))
-        return normalize_image(self.color_jitter(img01, generator=gen), self.mean)
+    def _decoded(self, seq: SequenceInfo, frame: int, kind: str, cache: dict | None) -> np.ndarray:
+        """A frame's colour (uint8, resized) or depth (metres, resized) image; ``cache`` (one
+        per batch, see :meth:`__getitems__`) decodes a frame shared by several pairs once."""
+        key = (id(seq), frame, kind)
+        if cache is not None and key in cache:
+            return cache[key]
+        if kind == "color":
+            out = resize_image(read_color(frame_path(seq.path, frame, "color")), self.image_size)
+        else:
+            out = read_depth(frame_path(seq.path, frame, "depth"))
+            if self.image_size is not None and out.shape != self.image_size:
+                out = cv2.resize(out, (self.image_size[1], self.image_size[0]), interpolation=cv2.INTER_NEAREST)
+        if cache is not None:
+            cache[key] = out
+        return out
 
-    def _depth(self, seq: SequenceInfo, frame: int) -> torch.Tensor:
-        d = read_depth(frame_path(seq.path, frame, "depth"))
-        if self.image_size is not None and d.shape != self.image_size:
-            d = cv2.resize(d, (self.image_size[1], self.image_size[0]), interpolation=cv2.INTER_NEAREST)
-        return torch.from_numpy(d)
+    def _image(self, seq: SequenceInfo, frame: int, gen: torch.Generator | None, cache: dict | None = None
+               ) -> torch.Tensor:
+        rgb = self._decoded(seq, frame, "color", cache)
+        if self.color_jitter is None:
+            return preprocess_image(rgb, None, self.mean)
+        return normalize_image(self.color_jitter(image_to_float(rgb), generator=gen), self.mean)
+
+    def _depth(self, seq: SequenceInfo, frame: int, cache: dict | None = None) -> torch.Tensor:
+        return torch.from_numpy(self._decoded(seq, frame, "depth", cache))
+
+    def __getitems__(self, keys: list) -> list[dict[str, Any]]:
+        """A batch of items (what the DataLoader asks for): each frame is decoded once even when
+        several pairs of the batch share it."""
+        cache: dict = {}
+        return [self._item(key, cache) for key in keys]
 
     def __getitem__(self, key: int | tuple[int, int]) -> dict[str, Any]:
+        return self._item(key, None)
+
+    def _item(self, key: int | tuple[int, int], cache: dict | None) -> dict[str, Any]:
         if isinstance(key, tuple):
             index, epoch = operator.index(key[0]), operator.index(key[1])
         else:
@@ -750,8 +772,8 @@ class SevenScenesPairs(Dataset):
 
         pose = np.asarray(matrix_to_pose(T), dtype=np.float64)
         item: dict[str, Any] = {
-            "current": self._image(seq_c, frame_c, gen),
-            "desired": self._image(seq_d, frame_d, gen),
+            "current": self._image(seq_c, frame_c, gen, cache),
+            "desired": self._image(seq_d, frame_d, gen, cache),
             "T_c_cs": torch.from_numpy(T.astype(np.float32)),
             "pose": torch.from_numpy(pose.astype(np.float32)),
             "K": torch.from_numpy(self.camera_matrix(seq_c.scene).astype(np.float32)),
@@ -764,8 +786,8 @@ class SevenScenesPairs(Dataset):
         if self.jitter_params is not None:  # (2, 8): current's then desired's draws, as _image makes them
             item["jitter"] = torch.stack([self.jitter_params.sample_params(gen), self.jitter_params.sample_params(gen)])
         if self.return_depth:
-            item["current_depth"] = self._depth(seq_c, frame_c)
-            item["desired_depth"] = self._depth(seq_d, frame_d)
+            item["current_depth"] = self._depth(seq_c, frame_c, cache)
+            item["desired_depth"] = self._depth(seq_d, frame_d, cache)
         return item
 
     def __repr__(self) -> str:
