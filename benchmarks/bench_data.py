@@ -5,8 +5,9 @@ texture and noise, uint16 depth, 7-Scenes-format poses and splits), then times t
 loader (colour + depth, as the CPU preset reads them) at 128×96 and 512×384 input with 1 and 2
 workers: without jitter, with colour jitter on the batch after transfer (the default; the
 loader only draws it, the time the batch jitter takes on the CPU is reported beside) and with
-the jitter in the workers (``jitter_on=loader``, the former way). Reports pairs/s and pairs/s
-per worker; the first batch (worker start-up) is timed separately.
+the jitter in the workers (``jitter_on=loader``, the former way), and with a warm
+``data.frame_cache`` (frames kept decoded and resized as .npy after a first pass). Reports
+pairs/s and pairs/s per worker; the first batch (worker start-up) is timed separately.
 
     python benchmarks/bench_data.py [outputs/bench/data.json] [--batches 8] [--batch-size 16]
 
@@ -90,10 +91,11 @@ def make_fake_tree(root: Path, train_frames: int = 48, test_frames: int = 8,
 
 
 def measure(root: Path, image_size: tuple[int, int], num_workers: int, batch_size: int,
-            batches: int, jitter: dict | None, jitter_on: str = "batch", depth: bool = True) -> dict:
+            batches: int, jitter: dict | None, jitter_on: str = "batch", depth: bool = True,
+            frame_cache: Path | None = None) -> dict:
     dm = PairDataModule(root, scenes="all", max_gap=10, image_size=image_size,
                         batch_size=batch_size, num_workers=num_workers, seed=0, jitter=jitter,
-                        pin_memory=False, jitter_on=jitter_on, return_depth=depth)
+                        pin_memory=False, jitter_on=jitter_on, return_depth=depth, frame_cache=frame_cache)
     dm.setup("fit")
     loader = dm.train_dataloader()
     t0 = time.perf_counter()
@@ -116,6 +118,7 @@ def measure(root: Path, image_size: tuple[int, int], num_workers: int, batch_siz
     workers = max(num_workers, 1)
     return {"image_size_hw": list(image_size), "width_x_height": f"{image_size[1]}x{image_size[0]}",
             "num_workers": num_workers, "jitter": jitter is not None, "jitter_on": jitter_on if jitter else "-",
+            "frame_cache": frame_cache is not None,
             "depth": depth, "batch_size": batch_size, "batches": batches, "pairs": n, "seconds": dt,
             "pairs_per_s": n / dt, "pairs_per_s_per_worker": n / dt / workers, "first_batch_s": first,
             "batch_jitter_ms_per_batch_cpu": round(device_ms, 2) if jitter and jitter_on == "batch" else None}
@@ -146,8 +149,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
                     r = rows[-1]
                     print(f"  {r['width_x_height']:>8} workers={w} jitter={r['jitter_on']:6} "
                           f"{r['pairs_per_s']:8.1f} pairs/s", file=sys.stderr, flush=True)
+            # data.frame_cache: a pass fills it (every train frame), the measured pass reads it
+            cache = Path(tmp) / f"frame_cache_{hw[1]}x{hw[0]}"
+            measure(root, hw, 1, args.batch_size, 6, JITTER, "batch", frame_cache=cache)
+            for w in args.workers:
+                rows.append(measure(root, hw, w, args.batch_size, args.batches, JITTER, "batch", frame_cache=cache))
+                r = rows[-1]
+                print(f"  {r['width_x_height']:>8} workers={w} frame cache {r['pairs_per_s']:8.1f} pairs/s",
+                      file=sys.stderr, flush=True)
 
-    header = (f"{'input WxH':>10} | {'workers':>7} | {'jitter':>6} | {'pairs/s':>8} | {'per worker':>10} | "
+    header = (f"{'input WxH':>10} | {'workers':>7} | {'jitter':>6} | {'cache':>5} | {'pairs/s':>8} | {'per worker':>10} | "
               f"{'batch jitter ms':>15} | {'first batch s':>13}")
     print(f"PairDataModule train loader, fake 7-Scenes 640x480 PNGs ({png_kb:.0f} KiB each) + uint16 depth, "
           f"batch {args.batch_size}, {os.cpu_count()} CPUs; jitter: - none, batch = after transfer (default), "
@@ -157,6 +168,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for r in rows:
         bj = "-" if r["batch_jitter_ms_per_batch_cpu"] is None else f"{r['batch_jitter_ms_per_batch_cpu']:.1f}"
         print(f"{r['width_x_height']:>10} | {r['num_workers']:>7} | {r['jitter_on']:>6} | "
+              f"{'warm' if r['frame_cache'] else '-':>5} | "
               f"{r['pairs_per_s']:8.1f} | {r['pairs_per_s_per_worker']:10.1f} | {bj:>15} | {r['first_batch_s']:13.2f}")
 
     out = Path(args.out)

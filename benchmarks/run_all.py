@@ -86,7 +86,7 @@ def summary_table(merged: dict) -> str:
         extra = (f", batch jitter {r['batch_jitter_ms_per_batch_cpu']:.1f} ms/batch on the CPU"
                  if r.get("batch_jitter_ms_per_batch_cpu") is not None else "")
         rows.append((f"data loader {r['width_x_height']} + depth, workers {r['num_workers']}, "
-                     f"jitter {r.get('jitter_on', r['jitter'])}",
+                     f"jitter {r.get('jitter_on', r['jitter'])}" + (", warm frame cache" if r.get("frame_cache") else ""),
                      f"{r['pairs_per_s']:.0f} pairs/s ({r.get('pairs_per_s_per_worker', float('nan')):.0f} per worker"
                      f"{extra}{ratio})"))
     rd = merged.get("render", {})

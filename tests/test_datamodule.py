@@ -345,3 +345,35 @@ def test_jitter_on_the_batch_equals_jitter_in_the_loader(root):
     assert torch.equal(out["batch"]["index"], out["loader"]["index"]) and "jitter" not in out["batch"]
     for key in ("current", "desired"):
         assert torch.allclose(out["batch"][key], out["loader"][key], atol=1e-5), key
+
+
+def test_frame_cache_gives_the_same_items_and_skips_decoding(root, tmp_path, monkeypatch):
+    """data.frame_cache: the first pass decodes and stores each frame resized; a second dataset
+    reads the stored arrays (no PNG decoded) and returns identical items; a newer PNG is decoded again."""
+    import vs_lightning.data.seven_scenes as ss
+
+    kw = dict(split="train", max_gap=3, image_size=(6, 8), return_depth=True)
+    plain = SevenScenesPairs(root, "all", **kw)
+    cached = SevenScenesPairs(root, "all", frame_cache=tmp_path / "fc", **kw)
+    ref = [plain[i] for i in range(len(plain))]
+    first = cached.__getitems__(list(range(len(cached))))
+    assert len(list((tmp_path / "fc" / "8x6").rglob("*.npy"))) == 2 * plain.num_frames
+    calls = []
+    monkeypatch.setattr(ss, "read_color", lambda p: calls.append(p) or (_ for _ in ()).throw(AssertionError(p)))
+    again = SevenScenesPairs(root, "all", frame_cache=tmp_path / "fc", **kw)
+    second = [again[i] for i in range(len(again))]
+    assert not calls
+    for a, b, c in zip(ref, first, second):
+        for k in ("current", "desired", "current_depth", "desired_depth"):
+            assert torch.equal(a[k], b[k]) and torch.equal(a[k], c[k]), k
+    monkeypatch.undo()
+    png = sorted(Path(plain.sequences[0].path).glob("*.color.png"))[0]
+    import os
+    import time
+
+    os.utime(png, ns=(time.time_ns() + 10**9, time.time_ns() + 10**9))  # the PNG changed after caching
+    decoded = []
+    real = ss.read_color
+    monkeypatch.setattr(ss, "read_color", lambda p: decoded.append(p) or real(p))
+    [again[i] for i in range(len(again))]
+    assert decoded and all(str(p) == str(png) for p in decoded)

@@ -18,6 +18,7 @@ jitter:                         # torchvision ColorJitter values, train only; 0 
   saturation: 0.0
   hue: 0.0
 jitter_on: batch               # batch: jitter applied on the training device after transfer; loader: in the workers
+frame_cache: null               # a folder: frames kept decoded + resized (.npy); epochs after the first skip PNG decoding
 val_pairs: 2000                 # fixed seeded subset of the TestSplit pairs; null: all
 val_batch_size: null            # null: batch_size
 intrinsics:                     # 7-Scenes' Kinect (used by the classical baselines only)

@@ -17,6 +17,7 @@ jitter:                         # mild photometric jitter, train only (helps acr
   saturation: 0.2
   hue: 0.02
 jitter_on: batch               # batch: jitter applied on the training device after transfer; loader: in the workers
+frame_cache: null               # a folder: frames kept decoded + resized (.npy); epochs after the first skip PNG decoding
 val_pairs: 1000
 val_batch_size: null
 intrinsics: null                # each scene's intrinsics.json is used; null: 7-Scenes defaults otherwise

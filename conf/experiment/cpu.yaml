@@ -28,6 +28,9 @@ data:
   val_pairs: 500
   return_depth: true   # labels of the flow and inverse-depth losses (model.flow_weight, depth_weight)
   zero_motion_fraction: 0.1   # "same view -> zero motion", the end of every servo run
+  # on 2 CPU cores the loader worker has idle time and the training process has none: jitter there
+  # (jitter_on=batch, the data configs' default, is for a GPU: ~70 ms per batch of 32 on this CPU)
+  jitter_on: loader
 
 optim:
   lr: 1.0e-3

@@ -169,6 +169,8 @@ class PairDataModule(L.LightningDataModule):
             jittered after the batch reaches the training device (:meth:`on_after_batch_transfer`,
             vectorised in torch: the loader workers only decode and resize); ``"loader"``: each
             worker jitters its pairs in numpy. Both give the same images (to ~1e-6).
+        frame_cache: a folder keeping every frame decoded and resized as ``.npy`` (the first epoch
+            decodes the PNGs, later epochs read the arrays; see :class:`SevenScenesPairs`).
         render_if_missing: read by ``train.py`` before the module is built (a missing root is
             rendered with the pipeline's settings); stored here only so configs instantiate.
     """
@@ -194,6 +196,7 @@ class PairDataModule(L.LightningDataModule):
         validate: bool = False,
         render_if_missing: bool = False,
         jitter_on: str = "batch",
+        frame_cache: str | os.PathLike | None = None,
     ) -> None:
         super().__init__()
         self.root = str(root)
@@ -224,6 +227,7 @@ class PairDataModule(L.LightningDataModule):
         if jitter_on not in ("batch", "loader"):
             raise VSLightningError(f"data.jitter_on={jitter_on!r}: expected batch or loader")
         self.jitter_on = jitter_on
+        self.frame_cache = None if frame_cache in (None, "") else str(frame_cache)
         self.save_hyperparameters({
             "root": self.root, "scenes": self.scenes, "max_gap": self.max_gap,
             "image_size": list(self.image_size), "batch_size": self.batch_size,
@@ -244,6 +248,7 @@ class PairDataModule(L.LightningDataModule):
             zero_motion_fraction=self.zero_motion_fraction if train else 0.0,
             color_jitter=self.jitter if train and self.jitter_on == "loader" else None,
             jitter_params=self.jitter if train and self.jitter_on == "batch" else None, seed=self.seed,
+            frame_cache=self.frame_cache,
             intrinsics=self.intrinsics, return_depth=self.return_depth)
 
     def setup(self, stage: str | None = None) -> None:

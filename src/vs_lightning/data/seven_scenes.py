@@ -567,6 +567,10 @@ class SevenScenesPairs(Dataset):
     - with ``jitter_params`` (ColorJitter values, instead of ``color_jitter``): ``jitter`` (2×8
       float32: the current and desired image's draws, for
       :meth:`~vs_lightning.data.transforms.PairColorJitter.apply_batch` after transfer);
+    ``frame_cache``: a folder where each frame is kept decoded and resized (``.npy``): the first
+    epoch decodes the PNGs, later ones read the small arrays (a frame newer than its cached copy
+    is decoded again).
+
     - with ``return_depth``: ``current_depth``, ``desired_depth`` (H×W float32 metres,
       invalid = 0, nearest-neighbour resized).
 
@@ -595,6 +599,7 @@ class SevenScenesPairs(Dataset):
         return_depth: bool = False,
         mean: Sequence[float] = FLOWNET_MEAN_RGB,
         jitter_params: Any = None,
+        frame_cache: str | os.PathLike | None = None,
     ) -> None:
         super().__init__()
         self.root = _check_root(root)
@@ -620,6 +625,7 @@ class SevenScenesPairs(Dataset):
         self.color_jitter = _make_jitter(color_jitter)
         # jitter drawn here but applied to the batch after transfer (PairDataModule's jitter_on=batch)
         self.jitter_params = _make_jitter(jitter_params) if color_jitter is None else None
+        self.frame_cache = None if frame_cache in (None, "") else Path(frame_cache).expanduser()
 
         base_intr = intrinsics if isinstance(intrinsics, Intrinsics) else \
             Intrinsics.from_mapping(intrinsics, source="data.intrinsics")
@@ -726,15 +732,38 @@ class SevenScenesPairs(Dataset):
         key = (id(seq), frame, kind)
         if cache is not None and key in cache:
             return cache[key]
-        if kind == "color":
-            out = resize_image(read_color(frame_path(seq.path, frame, "color")), self.image_size)
-        else:
-            out = read_depth(frame_path(seq.path, frame, "depth"))
-            if self.image_size is not None and out.shape != self.image_size:
-                out = cv2.resize(out, (self.image_size[1], self.image_size[0]), interpolation=cv2.INTER_NEAREST)
+        src = frame_path(seq.path, frame, kind)
+        stored = self._cached_path(seq, frame, kind)
+        out = None
+        if stored is not None and stored.is_file():
+            try:
+                if stored.stat().st_mtime_ns >= src.stat().st_mtime_ns:  # older than its PNG: stale
+                    out = np.load(stored)
+            except (OSError, ValueError):  # a half-written or foreign file: decode again
+                out = None
+        if out is None:
+            if kind == "color":
+                out = resize_image(read_color(src), self.image_size)
+            else:
+                out = read_depth(src)
+                if self.image_size is not None and out.shape != self.image_size:
+                    out = cv2.resize(out, (self.image_size[1], self.image_size[0]), interpolation=cv2.INTER_NEAREST)
+            if stored is not None:
+                stored.parent.mkdir(parents=True, exist_ok=True)
+                tmp = stored.with_name(f"{stored.stem}.{os.getpid()}.tmp.npy")
+                np.save(tmp, out)
+                os.replace(tmp, stored)  # atomic: readers never see a partial file
         if cache is not None:
             cache[key] = out
         return out
+
+    def _cached_path(self, seq: SequenceInfo, frame: int, kind: str) -> Path | None:
+        """Where ``frame_cache`` keeps a frame decoded and resized to ``image_size``."""
+        if self.frame_cache is None:
+            return None
+        size = "native" if self.image_size is None else f"{self.image_size[1]}x{self.image_size[0]}"
+        rel = Path(seq.path).resolve().relative_to(self.root.resolve())
+        return self.frame_cache / size / rel / f"frame-{frame:06d}.{kind}.npy"
 
     def _image(self, seq: SequenceInfo, frame: int, gen: torch.Generator | None, cache: dict | None = None
                ) -> torch.Tensor:
