@@ -39,6 +39,7 @@ stages:
       - src/vs_lightning/models
       - src/vs_lightning/data/datamodule.py
       - src/vs_lightning/data/seven_scenes.py
+      - src/vs_lightning/data/transforms.py
     params:
       - train
     outs:
