@@ -377,3 +377,23 @@ def test_frame_cache_gives_the_same_items_and_skips_decoding(root, tmp_path, mon
     monkeypatch.setattr(ss, "read_color", lambda p: decoded.append(p) or real(p))
     [again[i] for i in range(len(again))]
     assert decoded and all(str(p) == str(png) for p in decoded)
+
+
+def test_lightning_applies_the_batch_jitter_during_fit(root, tmp_path):
+    """jitter_on=batch: the Trainer calls the datamodule's on_after_batch_transfer, so the model
+    trains on jittered images (and never sees the draws)."""
+    jitter = {"brightness": 0.5, "contrast": 0.5, "saturation": 0.5, "hue": 0.1}
+
+    class Seen(Probe):
+        def training_step(self, batch, batch_idx):
+            self.keys = set(batch)
+            self.images = batch["current"].clone()
+            self.indices = batch["index"].tolist()
+            return super().training_step(batch, batch_idx)
+
+    dm = make_dm(root, batch_size=2, jitter=jitter)
+    model = Seen()
+    _trainer(default_root_dir=tmp_path, max_epochs=1, limit_train_batches=1).fit(model, datamodule=dm)
+    assert "jitter" not in model.keys
+    clean = SevenScenesPairs(root, "all", split="train", max_gap=3, image_size=(6, 8))
+    assert not torch.allclose(model.images[0], clean[model.indices[0]]["current"], atol=1e-3)
