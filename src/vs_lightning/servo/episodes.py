@@ -26,6 +26,17 @@ TIERS = {
     "medium": ((0.10, 0.20), (5.0, 15.0)),
     "hard": ((0.20, 0.40), (15.0, 30.0)),
 }
+#: lighting of the current views relative to the desired view's (which is rendered under the
+#: scene's own lights): keyword arguments of :meth:`vs_lightning.sim.render.Renderer.set_lighting`
+LIGHTING = {
+    "same": {},
+    "dim": {"scale": 0.6},  # every light, ambient included, at 60 %
+    "bright": {"scale": 1.5},  # at 150 % (bright areas clip)
+    "moved": {"offset": (1.5, -1.5, 0.0), "yaw_deg": 60.0},  # lamps moved 2.1 m, sun and cones turned 60°
+    "tinted": {"tint": (1.0, 0.8, 0.6)},  # warm recolouring: green ×0.8, blue ×0.6
+}
+#: episode.lighting=mixed: episode i gets MIXED[i % 4]
+MIXED = ("dim", "bright", "moved", "tinted")
 PAPER_HOUSE_DELTA = (0.0914, 0.0923, 0.0367, 8.0, 10.0, -5.0)  # metres, degrees
 PAPER_HOUSE_FINAL = (-0.0051, 0.0028, 0.0005, -0.28, -0.42, -0.42)  # the paper's reported end state
 
@@ -43,6 +54,8 @@ class Episode:
         T_w_c0: (4, 4) initial camera pose.
         desired_distance: depth (m) of the scene point at the desired image's centre: the success
             threshold is 10 % of it.
+        lighting: the current views' lighting (a :data:`LIGHTING` name); the desired view is
+            always rendered under the scene's own lights.
     """
 
     scene: str
@@ -52,10 +65,12 @@ class Episode:
     T_w_cs: np.ndarray
     T_w_c0: np.ndarray
     desired_distance: float
+    lighting: str = "same"
 
     @property
     def key(self) -> str:
-        return f"{self.scene}|{self.tier}|{self.seed}|{self.index}"
+        base = f"{self.scene}|{self.tier}|{self.seed}|{self.index}"
+        return base if self.lighting == "same" else f"{base}|{self.lighting}"
 
 
 def random_displacement(rng: np.random.Generator, t_range, r_range_deg, t_scale: float = 1.0) -> np.ndarray:
@@ -111,10 +126,23 @@ def sample_desired(info, renderer, rng: np.random.Generator, robot=None, tries: 
     raise VSLightningError(f"scene {info.name}: could not find a desired view looking at content in {tries} tries")
 
 
-def make_episodes(info, renderer, tier: str, n: int, seed: int, robot=None) -> list[Episode]:
-    """``n`` episodes of ``tier`` in a scene (deterministic in (scene, tier, seed, index))."""
+def episode_lighting(lighting: str, index: int) -> str:
+    """The lighting of episode ``index`` for ``episode.lighting`` (``mixed`` cycles :data:`MIXED`)."""
+    if lighting == "mixed":
+        return MIXED[index % len(MIXED)]
+    if lighting not in LIGHTING:
+        raise VSLightningError(f"episode.lighting={lighting!r}: expected one of {[*LIGHTING, 'mixed']}")
+    return lighting
+
+
+def make_episodes(info, renderer, tier: str, n: int, seed: int, robot=None, lighting: str = "same") -> list[Episode]:
+    """``n`` episodes of ``tier`` in a scene (deterministic in (scene, tier, seed, index)); the
+    poses do not depend on ``lighting``, only what the current views are lit by."""
+    episode_lighting(lighting, 0)  # validate before rendering anything
     if tier == "paper_house":
-        return [paper_house_episode(info, renderer, seed)]
+        ep = paper_house_episode(info, renderer, seed)
+        ep.lighting = episode_lighting(lighting, 0)
+        return [ep]
     if tier not in TIERS:
         raise VSLightningError(f"tier={tier!r}: expected one of {sorted(TIERS)} or episode=paper_house")
     t_range, r_range = TIERS[tier]
@@ -131,7 +159,7 @@ def make_episodes(info, renderer, tier: str, n: int, seed: int, robot=None) -> l
             p = T_w_c0[:3, 3]
             if np.all(p > info.scene_min) and np.all(p < info.scene_max) and not info.inside_obstacle(p[None])[0]:
                 break
-        episodes.append(Episode(info.name, i, tier, seed, T_w_cs, T_w_c0, dist))
+        episodes.append(Episode(info.name, i, tier, seed, T_w_cs, T_w_c0, dist, episode_lighting(lighting, i)))
     return episodes
 
 

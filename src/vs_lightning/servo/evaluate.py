@@ -155,6 +155,10 @@ def evaluate(cfg) -> dict[str, Any]:
     if n_eps < 1:
         raise VSLightningError(f"episodes={cfg.episodes}: expected a positive number of episodes per scene")
     robot = make_robot(str(cfg.robot.name))
+    lighting = str(cfg.episode.get("lighting", "same"))
+    from vs_lightning.servo.episodes import episode_lighting
+
+    episode_lighting(lighting, 0)  # a bad name fails before anything loads
     for kind, name in _scenes(cfg):
         if kind == "mesh":  # fail on a bad path before the controllers load
             from vs_lightning.sim.mesh_scene import check_mesh_path
@@ -178,7 +182,7 @@ def evaluate(cfg) -> dict[str, Any]:
         for ctrl, i in pending:
             if renderer is None:
                 renderer, info = build_scene(kind, name, cfg)
-                episodes = make_episodes(info, renderer, tier, n_eps, int(cfg.seed), robot)
+                episodes = make_episodes(info, renderer, tier, n_eps, int(cfg.seed), robot, lighting)
             ep = episodes[i]
             if (ctrl.name, ep.key) in log.done:
                 continue
@@ -205,13 +209,17 @@ def evaluate(cfg) -> dict[str, Any]:
             bar.update()
     bar.close()
 
-    rows = [r for r in log.rows if r["tier"] == tier]
+    keys = {ep_key for ep_key in _expected_keys(scenes, tier, n_eps, int(cfg.seed), lighting)}
+    rows = [r for r in log.rows if r["tier"] == tier and (r["key"] in keys or not keys)]
     metrics_by_ctrl: dict[str, dict] = {}
     for ctrl in controllers:
         mine = [r for r in rows if r["controller"] == ctrl.name]
         m = summarize(mine, startup.get(ctrl.name))
         m["needs"] = "/".join(sorted(ctrl.needs))
         m["per_scene"] = {s: summarize([r for r in mine if r["scene"] == s]) for s in sorted({r["scene"] for r in mine})}
+        lights = sorted({r.get("lighting") or "same" for r in mine})
+        if lights != ["same"]:
+            m["per_lighting"] = {lt: summarize([r for r in mine if (r.get("lighting") or "same") == lt]) for lt in lights}
         if tier == "paper_house" and mine:
             r = mine[0]
             final = [float(r[f"final_{k}"]) for k in ("tx_mm", "ty_mm", "tz_mm", "rx_deg", "ry_deg", "rz_deg")]
@@ -230,6 +238,7 @@ def evaluate(cfg) -> dict[str, Any]:
             m["startup_first_episode_s"] = startup["cnn_first_episode_s"]
         metrics_by_ctrl[ctrl.name] = m
     meta = {"tier": tier, "episodes_per_scene": n_eps, "seed": int(cfg.seed), "robot": str(cfg.robot.name),
+            "lighting": lighting,
             "scenes": [n for _, n in scenes], "camera": dict(cfg.camera)}
     if len(controllers) == 1:
         metrics = {**metrics_by_ctrl[controllers[0].name], "controller": controllers[0].name, **meta}
@@ -242,6 +251,18 @@ def evaluate(cfg) -> dict[str, Any]:
     print(_table(metrics_by_ctrl))
     print(f"results in {out}")
     return metrics_by_ctrl
+
+
+def _expected_keys(scenes, tier: str, n: int, seed: int, lighting: str) -> set[str]:
+    """The episode keys this run covers (its rows, when an out_dir also holds other runs'); empty
+    for mesh scenes, whose names come from the file."""
+    from vs_lightning.servo.episodes import Episode, episode_lighting
+
+    if any(kind == "mesh" for kind, _ in scenes):
+        return set()
+    idx = [0] if tier == "paper_house" else range(n)
+    return {Episode(name, i, tier, seed, None, None, 0.0, episode_lighting(lighting, i)).key
+            for _, name in scenes for i in idx}
 
 
 def _write_json(path: Path, obj) -> None:

@@ -50,6 +50,7 @@ class EpisodeResult:
     ms_render: float
     ms_estimate: float
     ms_control: float
+    lighting: str = "same"
     final_delta: list = field(default_factory=list)  # [tx, ty, tz (mm), rx, ry, rz (deg)] of T_cs_c
     traces: dict = field(default_factory=dict)
     images: dict = field(default_factory=dict)
@@ -97,7 +98,12 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
                            K=K if NEEDS_INTRINSICS in needs else None,
                            T_w_c=T_w_c if NEEDS_GROUND_TRUTH in needs else None), dt
 
-    desired, _ = observe(episode.T_w_cs)
+    from vs_lightning.servo.episodes import LIGHTING
+
+    desired, _ = observe(episode.T_w_cs)  # always under the scene's own lights
+    lighting = getattr(episode, "lighting", "same")
+    if lighting != "same":
+        renderer.set_lighting(**LIGHTING[lighting])
     T = episode.T_w_c0.copy()
     t0_err, r0_err = pose_error(T, episode.T_w_cs)
     traces = {k: [] for k in ("twist", "t_err_mm", "r_err_deg", "photometric", "position")}
@@ -148,6 +154,8 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
         failure = f"unexpected error: {type(exc).__name__}: {exc}"
         error_tb = traceback.format_exc()
     final_rgb, _ = renderer.render(T)
+    if lighting != "same":
+        renderer.set_lighting()  # as built, for the next episode's desired view
     e_t, e_r = pose_error(T, episode.T_w_cs)
     success = (not failure.startswith(("non-finite", "left", "controller error", "unexpected error"))
                and e_t < SUCCESS_FRACTION * episode.desired_distance and e_r < SUCCESS_ROT_DEG)
@@ -165,6 +173,7 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
         final_translation_mm=1000 * e_t, final_rotation_deg=e_r, desired_distance_m=episode.desired_distance,
         success=bool(success), precise=bool(precise), converged=converged, failure=failure,
         ms_render=1000 * times[0] / n, ms_estimate=1000 * times[1] / n, ms_control=1000 * times[2] / n,
+        lighting=lighting,
         final_delta=_delta(T, episode.T_w_cs),
         traces={k: np.asarray(v) for k, v in traces.items()}, error_traceback=error_tb,
     )

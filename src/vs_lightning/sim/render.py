@@ -126,6 +126,8 @@ class Renderer:
         # (and every result in it) depended on what the process had allocated before
         self._textures: dict[tuple, object] = {}
         self.n_objects = 0
+        self._ambient = np.zeros(3)
+        self._lights: list[tuple[str, object, np.ndarray, object]] = []  # (kind, light, colour, pose)
         if background is not None:
             self.add_box((0, 0, 0), (0.45 * camera.far,) * 3,
                          material=Material(color=(0, 0, 0), emission=tuple(background)), inward=True)
@@ -216,22 +218,58 @@ class Renderer:
     # ------------------------------------------------------------------ lights
     def add_ambient_light(self, color: Sequence[float]) -> None:
         """Uniform ambient light, RGB intensity."""
+        self._ambient = np.asarray(color, dtype=np.float64)
         self.scene.set_ambient_light(list(map(float, color)))
+
+    def _keep(self, kind: str, light, color) -> None:
+        self._lights.append((kind, light, np.asarray(color, dtype=np.float64), light.get_entity_pose()))
 
     def add_directional_light(self, direction: Sequence[float], color: Sequence[float]) -> None:
         """Sun-like light travelling along ``direction`` (world frame)."""
-        self.scene.add_directional_light(list(map(float, direction)), list(map(float, color)), shadow=False)
+        self._keep("directional", self.scene.add_directional_light(list(map(float, direction)),
+                                                                   list(map(float, color)), shadow=False), color)
 
     def add_point_light(self, position: Sequence[float], color: Sequence[float]) -> None:
         """Omnidirectional light at ``position`` (world frame); intensity falls off with distance²."""
-        self.scene.add_point_light(list(map(float, position)), list(map(float, color)), shadow=False)
+        self._keep("point", self.scene.add_point_light(list(map(float, position)), list(map(float, color)),
+                                                       shadow=False), color)
 
     def add_spot_light(self, position: Sequence[float], direction: Sequence[float], color: Sequence[float],
                        inner_fov_deg: float = 30.0, outer_fov_deg: float = 60.0) -> None:
         """Cone light at ``position`` pointing along ``direction`` (world frame)."""
-        self.scene.add_spot_light(list(map(float, position)), list(map(float, direction)),
-                                  np.radians(inner_fov_deg), np.radians(outer_fov_deg),
-                                  list(map(float, color)), shadow=False)
+        self._keep("spot", self.scene.add_spot_light(list(map(float, position)), list(map(float, direction)),
+                                                     np.radians(inner_fov_deg), np.radians(outer_fov_deg),
+                                                     list(map(float, color)), shadow=False), color)
+
+    def set_lighting(self, scale: float = 1.0, tint: Sequence[float] = (1.0, 1.0, 1.0),
+                     offset: Sequence[float] = (0.0, 0.0, 0.0), yaw_deg: float = 0.0) -> None:
+        """Change every light relative to how the scene was built (no arguments: as built).
+
+        Args:
+            scale: intensity factor of every light, ambient included.
+            tint: RGB factor of every light's colour (a recolouring).
+            offset: (3,) world translation of point and spot lights (metres).
+            yaw_deg: rotation of every light's direction (and the point/spot lights' positions,
+                about their centroid) about the world z axis.
+        """
+        import sapien
+
+        from vs_lightning.geometry import matrix_to_quaternion
+
+        f = float(scale) * np.asarray(tint, dtype=np.float64)
+        self.scene.set_ambient_light(list(map(float, self._ambient * f)))
+        c, s_ = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+        Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        placed = [np.asarray(p.p, np.float64) for k, _, _, p in self._lights if k != "directional"]
+        centre = np.mean(placed, axis=0) if placed else np.zeros(3)
+        for kind, light, color, pose in self._lights:
+            light.set_color(list(map(float, color * f)))
+            R = quaternion_to_rotation(np.asarray(pose.q, np.float64))
+            q = matrix_to_quaternion(Rz @ R)
+            p = np.asarray(pose.p, np.float64)
+            if kind != "directional":
+                p = centre + Rz @ (p - centre) + np.asarray(offset, np.float64)
+            light.set_entity_pose(sapien.Pose(p.astype(np.float32), np.asarray(q, np.float32)))
 
     # ------------------------------------------------------------------ render
     def render(self, T_w_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -256,6 +294,12 @@ class Renderer:
         depth = np.ascontiguousarray(-pos[..., 2], dtype=np.float32)
         depth[depth < 0] = 0.0
         return rgb, depth
+
+
+def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
+    from vs_lightning.geometry import quaternion_to_matrix
+
+    return np.asarray(quaternion_to_matrix(q), np.float64)
 
 
 def _pose_from_matrix(T: np.ndarray):
