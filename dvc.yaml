@@ -65,6 +65,31 @@ stages:
         'controller.names=${evaluate.controllers}' seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
         out_dir=outputs/evaluate/paper_house progress=false ${evaluate.extra}
+      # breadth (report tables beside the medium headline): lighting change, the other tiers, the quadrotor
+      - >-
+        python evaluate.py scene=all controller=all episode.lighting=mixed
+        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
+        tier=${evaluate.tier} episodes=${evaluate.lighting_episodes} seed=${evaluate.seed}
+        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        out_dir=outputs/evaluate/lighting progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
+      - >-
+        python evaluate.py scene=all controller=all
+        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
+        tier=easy episodes=${evaluate.tier_episodes} seed=${evaluate.seed}
+        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        out_dir=outputs/evaluate/easy progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
+      - >-
+        python evaluate.py scene=all controller=all
+        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
+        tier=hard episodes=${evaluate.tier_episodes} seed=${evaluate.seed}
+        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        out_dir=outputs/evaluate/hard progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
+      - >-
+        python evaluate.py scene=all controller=all robot=quadrotor
+        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
+        tier=${evaluate.tier} episodes=${evaluate.quadrotor_episodes} seed=${evaluate.seed}
+        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        out_dir=outputs/evaluate/quadrotor progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
     deps:
       - outputs/train/checkpoints
       - evaluate.py

@@ -23,5 +23,8 @@ evaluate:                  # python evaluate.py scene=all controller=all
   scenes: '[house,kitchen,outdoor,office,objects]'        # strings: DVC interpolates no lists
   controllers: '[cnn,oracle,pnp,photometric,flow_ibvs]'
   extra: ''                # more evaluate.py overrides, e.g. 'max_iterations=100'
+  lighting_episodes: 4     # per scene, episode.lighting=mixed: one per lighting condition (dim, bright, moved, tinted)
+  tier_episodes: 2         # per scene, easy and hard tiers
+  quadrotor_episodes: 2    # per scene, robot=quadrotor, the medium tier
   camera_width: 160
   camera_height: 120

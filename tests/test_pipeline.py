@@ -21,6 +21,7 @@ TINY = {
                        "callbacks.last_checkpoint.every_n_train_steps=2 max_minutes=null"},
     "diagnose": {"views_per_scene": 1, "seed": 1},
     "evaluate": {"tier": "easy", "episodes": 1, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,pnp]",
+                 "lighting_episodes": 2, "tier_episodes": 1, "quadrotor_episodes": 1,
                  "camera_width": 96, "camera_height": 72,
                  "extra": "max_iterations=12 outputs.video=false outputs.plot_episodes=1"},
 }
@@ -53,7 +54,10 @@ def test_pipeline_all_stages_tiny(tmp_path):
     assert (work / "outputs/train/checkpoints/best.ckpt").is_file()
     contraction = json.loads((work / "outputs/diagnose/contraction.json").read_text())
     assert contraction["estimator"] == "cnn" and contraction["meta"]["scenes"] == ["objects"]
-    assert "| pure translation | 5 mm |" in (work / "outputs/report/report.md").read_text()
+    report_md = (work / "outputs/report/report.md").read_text()
+    assert "| pure translation | 5 mm |" in report_md
+    for table in ("## Lighting change", "| controller | same | bright | dim |", "## Tiers", "## Robots"):
+        assert table in report_md, (table, report_md[-3000:])
     assert (work / "outputs/report/figures/contraction.png").is_file()
     # nothing changed: every stage is up to date
     p = _dvc(work, "repro")

@@ -47,6 +47,72 @@ def _contraction(diag_dir: Path | None) -> dict | None:
         raise VSLightningError(f"report: {f} is not valid JSON ({exc}); rerun the diagnose stage") from exc
 
 
+def _cell(m: dict | None) -> str:
+    return f"{100 * m['success_rate']:.0f} / {100 * m['precise_rate']:.0f}" if m and m.get("episodes") else "–"
+
+
+def _same_lighting(episodes_csv: Path, n: int) -> dict:
+    """Per controller: the medium run's episodes with index < ``n`` (the lighting run's poses)."""
+    import csv
+
+    from vs_lightning.servo.runner import summarize
+
+    if not episodes_csv.is_file() or n < 1:
+        return {}
+    rows = [r for r in csv.DictReader(episodes_csv.open()) if int(r["index"]) < n
+            and (r.get("lighting") or "same") == "same"]
+    return {c: summarize([r for r in rows if r["controller"] == c]) for c in dict.fromkeys(r["controller"] for r in rows)}
+
+
+def _breadth_tables(eval_dir: Path, medium: dict, head_tier: str | None = None) -> list[str]:
+    """Compact success / precise tables of the optional runs beside the medium headline:
+    ``lighting/`` (episode.lighting=mixed: controller × lighting), ``easy/`` and ``hard/``
+    (controller × tier, with medium) and ``quadrotor/`` (controller × robot)."""
+    lines: list[str] = []
+    runs = {}
+    for name in ("lighting", "easy", "hard", "quadrotor"):
+        f = _metrics_file(eval_dir / name)
+        if f.is_file():
+            runs[name] = _load(f)
+    ctrls = list(medium)
+    if "lighting" in runs:
+        by, meta = runs["lighting"]
+        conds = sorted({lt for m in by.values() for lt in m.get("per_lighting", {})})
+        n = next((m["per_lighting"][conds[0]]["episodes"] for m in by.values() if m.get("per_lighting")), 0) if conds else 0
+        same = _same_lighting(eval_dir / "medium" / "episodes.csv", int(meta.get("episodes_per_scene") or 0))
+        lines += ["", "## Lighting change: success / precise (%) per controller and lighting of the current views", "",
+                  f"The desired view under the scene's lights, the current views under other lights "
+                  f"(`episode.lighting=mixed`, tier {meta.get('tier')}: episode i of each scene is lit "
+                  f"dim, bright, moved, tinted in turn, {n} episodes per cell; definitions in "
+                  "`vs_lightning.servo.episodes.LIGHTING`). *same*: the same episodes (same poses) of the headline "
+                  "run, unchanged light.", "",
+                  "| controller | same | " + " | ".join(conds) + " |", "|---|---|" + "---|" * len(conds)]
+        for c in ctrls:
+            lines.append(f"| {c} | {_cell(same.get(c))} | "
+                         + " | ".join(_cell(by.get(c, {}).get("per_lighting", {}).get(lt)) for lt in conds) + " |")
+    head = str(head_tier or "medium")
+    tiers = [t for t in ("easy", "hard") if t in runs and t != head]
+    if tiers:
+        order = [t for t in ("easy", "medium", "hard") if t == head or t in tiers] + ([head] if head not in
+                                                                                     ("easy", "medium", "hard") else [])
+        lines += ["", "## Tiers: success / precise (%)", "", "| controller | " + " | ".join(order) + " |",
+                  "|---|" + "---|" * len(order)]
+        for c in ctrls:
+            cells = [_cell(medium.get(c)) if t == head else _cell(runs[t][0].get(c)) for t in order]
+            lines.append(f"| {c} | " + " | ".join(cells) + " |")
+        lines.append("\nEpisodes per scene: " + ", ".join(f"{t} {runs[t][1].get('episodes_per_scene')}" for t in tiers)
+                     + f"; {head}: the headline run.")
+    if "quadrotor" in runs:
+        by, meta = runs["quadrotor"]
+        lines += ["", f"## Robots: success / precise (%), {meta.get('tier')} tier", "",
+                  "The quadrotor holds roll and pitch level (vx, vy, vz, yaw rate) and its episodes are "
+                  f"displaced by yaw only; {meta.get('episodes_per_scene')} episodes per scene.", "",
+                  "| controller | free-flying camera | quadrotor |", "|---|---|---|"]
+        for c in ctrls:
+            lines.append(f"| {c} | {_cell(medium.get(c))} | {_cell(by.get(c))} |")
+    return lines
+
+
 def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path | None = None) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     medium, meta = _load(_metrics_file(eval_dir / "medium"))
@@ -104,6 +170,7 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
         ph = next(m["paper_house"] for m in report.values() if "paper_house" in m)
         lines.append(f"| paper (ICRA 2017) | [{', '.join(f'{v:.2f}' for v in ph['paper_final_delta'])}] | ≈ 4 % |")
         lines.append(f"\nInitial Δr = [{', '.join(f'{v:.1f}' for v in ph['initial_delta'])}].")
+    lines += _breadth_tables(eval_dir, report, meta.get("tier"))
     contraction = _contraction(diag_dir)
     if contraction is not None:
         from vs_lightning.servo.contraction import format_tables

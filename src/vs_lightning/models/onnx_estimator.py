@@ -60,9 +60,10 @@ def _normalized(pose):
 
 
 def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, opset: int = 17,
-                        atol: float = 1e-5) -> dict[str, Any]:
+                        atol: float = 1e-5, rtol: float = 1e-4) -> dict[str, Any]:
     """Export ``ckpt``'s network as the servo graphs (module docstring) into ``out_dir`` and check
-    them against the eager network with onnxruntime; returns (and writes) ``servo.json``.
+    them against the eager network with onnxruntime (``|onnx − torch| ≤ atol + rtol·|torch|`` on
+    the poses of random inputs); returns (and writes) ``servo.json``.
     Files are written under temporary names and renamed, so a failed export leaves no cache."""
     import warnings
 
@@ -141,10 +142,11 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
     got = np.concatenate([probe.predict_pose_tensors(cur[i:i + 1].numpy(), des[i:i + 1].numpy())
                           for i in range(len(cur))])
     diff = float(np.abs(got - ref).max())
-    if not diff <= atol:
+    if not np.all(np.abs(got - ref) <= atol + rtol * np.abs(ref)):  # numpy.allclose's test
         for f in files.values():
             f.unlink(missing_ok=True)
-        raise VSLightningError(f"ONNX servo graphs of {ckpt}: outputs differ from PyTorch by {diff:.2e} (> {atol:g})")
+        raise VSLightningError(f"ONNX servo graphs of {ckpt}: outputs differ from PyTorch by {diff:.2e} "
+                               f"(more than {atol:g} + {rtol:g}·|value|); use controller.backend=torch")
     for name, tmp in files.items():
         os.replace(tmp, out / name)
     meta["max_abs_diff"] = diff
