@@ -18,9 +18,9 @@ diagnose:                  # python diagnose.py (estimator contraction; scenes a
   seed: 1
 evaluate:                  # python evaluate.py scene=all controller=all
   tier: medium
-  episodes: 8              # per scene, identical for every controller
+  episodes: 6              # per scene, identical for every controller
   seed: 0
-  scenes: '[house,kitchen,outdoor,office,objects]'        # strings: DVC interpolates no lists
+  scenes: '[house,kitchen,outdoor,office,objects,tabletop]'   # strings: DVC interpolates no lists
   controllers: '[cnn,oracle,pnp,photometric,flow_ibvs]'
   extra: ''                # more evaluate.py overrides, e.g. 'max_iterations=100'
   lighting_episodes: 4     # per scene, episode.lighting=mixed: one per lighting condition (dim, bright, moved, tinted)

@@ -1,9 +1,9 @@
-"""Soak test of the servo benchmark: every controller × every VSSD scene × the hard tier.
+"""Soak test of the servo benchmark: every controller × every held-out scene × the hard tier.
 
     python benchmarks/soak.py [--episodes 20] [--tier hard] [--out outputs/soak] [--ckpt shipped]
 
-Runs ``evaluate.py scene=all controller=all`` in this process (5 × 5 × 20 = 500 episodes by
-default; resumable: a rerun skips finished episodes) while a thread samples the resident memory
+Runs ``evaluate.py scene=all controller=all`` in this process (5 controllers × 6 scenes × 20 =
+600 episodes by default; resumable: a rerun skips finished episodes) while a thread samples the resident memory
 once a second. Writes ``soak.json``: episodes, failures by reason, unexpected exceptions (the
 ``unexpected error`` rows; their tracebacks are in ``errors.log``), RSS at start, after the
 first scene, at the end and its peak, and the wall time. Exit status 1 if any exception was

@@ -129,3 +129,36 @@ def test_bad_mesh_files_are_one_clear_line(tmp_path):
         lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
         assert lines[-1].startswith("error: scene.path=") and expected in lines[-1], (name, p.stderr[-1500:])
         assert "Traceback" not in p.stderr, name
+
+
+def test_cad_tabletop_scene_from_pybullet_assets(tmp_path, monkeypatch):
+    """scene=cad/tabletop: pybullet_data's textured table, tray, Jenga blocks, duck and ball —
+    the oracle servos there like in the VSSD scenes; without the package, one clear error."""
+    import builtins
+
+    from omegaconf import OmegaConf
+
+    from vs_lightning.errors import VSLightningError
+    from vs_lightning.servo.evaluate import evaluate
+
+    cfg = OmegaConf.load(ROOT / "conf" / "evaluate.yaml")
+    cfg.pop("defaults", None)
+    cfg.merge_with({"paths": {"root_dir": str(ROOT)}, "scene": OmegaConf.load(ROOT / "conf" / "scene" / "cad" / "tabletop.yaml"),
+                    "controller": OmegaConf.load(ROOT / "conf" / "controller" / "oracle.yaml"),
+                    "robot": {"name": "free_flyer"}, "episode": {"name": "random"}, "tier": "easy", "episodes": 2,
+                    "out_dir": str(tmp_path / "run"), "progress": False, "camera": {"width": 96, "height": 72},
+                    "outputs": {"video": False, "plot_episodes": 0, "grid_rows": 0}})
+    m = evaluate(cfg)["oracle"]
+    assert m["episodes"] == 2 and m["success_rate"] == 1.0
+    real_import = builtins.__import__
+
+    def no_pybullet(name, *a, **kw):
+        if name == "pybullet_data":
+            raise ImportError(name)
+        return real_import(name, *a, **kw)
+
+    monkeypatch.setattr(builtins, "__import__", no_pybullet)
+    from vs_lightning.sim.cad_scene import assets_dir
+
+    with pytest.raises(VSLightningError, match="pip install pybullet"):
+        assets_dir()

@@ -1,4 +1,5 @@
-# All five VSSD scenes, one after the other, on identical episode seeds per scene.
+# The five VSSD scenes and the CAD-asset table-top (scene=cad/tabletop), one after the other,
+# on identical episode seeds per scene.
 kind: all
 name: all
-scenes: [house, kitchen, outdoor, office, objects]
+scenes: [house, kitchen, outdoor, office, objects, tabletop]

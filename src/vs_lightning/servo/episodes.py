@@ -91,11 +91,30 @@ def paper_house_displacement() -> np.ndarray:
     return make_transform(euler_to_matrix(np.radians(d[3:]), "xyz"), d[:3])
 
 
+#: a well-posed desired view: at least this fraction of its pixels have a grey-level gradient
+#: above MIN_GRADIENT (grey levels per pixel, Sobel / 8). A blank wall (kitchen: 0.4 % of pixels)
+#: cannot be servoed to from images by any method; the kitchen's textureless surfaces stay, but a
+#: desired view must keep some geometry edges (cabinet, counter, wall corners) in sight.
+MIN_GRADIENT = 5.0
+MIN_STRUCTURED_FRACTION = 0.03
+
+
+def structure_fraction(rgb: np.ndarray) -> float:
+    """Fraction of pixels whose grey-level gradient magnitude exceeds :data:`MIN_GRADIENT`."""
+    import cv2
+
+    g = rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3, scale=1 / 8)
+    return float((np.hypot(gx, gy) > MIN_GRADIENT).mean())
+
+
 def sample_desired(info, renderer, rng: np.random.Generator, robot=None, tries: int = 200):
     """A desired pose in the camera box that looks at scene content.
 
     Accepts a pose when the rendered view has a surface at the image centre at a reasonable
-    distance, at least 95 % of pixels hit a surface, and the image is not flat.
+    distance, at least 95 % of pixels hit a surface, and the view is well posed (at least
+    :data:`MIN_STRUCTURED_FRACTION` of its pixels on an edge or texture, :func:`structure_fraction`).
     Returns ``(T_w_cs, centre_depth)``.
     """
     from vs_lightning.sim.camera import look_at
@@ -117,7 +136,7 @@ def sample_desired(info, renderer, rng: np.random.Generator, robot=None, tries: 
         h, w = depth.shape
         c = float(np.median(depth[h // 2 - 1:h // 2 + 2, w // 2 - 1:w // 2 + 2]))
         hit = depth > 0
-        if not (0.5 * dmin < c < 1.5 * dmax) or hit.mean() < 0.95 or rgb.std() < 3:
+        if not (0.5 * dmin < c < 1.5 * dmax) or hit.mean() < 0.95 or structure_fraction(rgb) < MIN_STRUCTURED_FRACTION:
             continue
         # the initial camera must not start inside an obstacle either: keep margin from surfaces
         if float(np.percentile(depth[hit], 5)) < 0.35 * dmin:

@@ -150,8 +150,19 @@ BUILDERS = {"house": _house, "kitchen": _kitchen, "outdoor": _outdoor, "office":
 BACKGROUND = {"outdoor": (0.55, 0.7, 0.95), "objects": (0.3, 0.3, 0.32)}
 
 
+def _tabletop(r: Renderer) -> SceneInfo:
+    from vs_lightning.sim.cad_scene import build_tabletop
+
+    return build_tabletop(r)
+
+
+#: held-out scenes beyond the five procedural ones (scene=cad/NAME)
+BUILDERS["tabletop"] = _tabletop
+BACKGROUND["tabletop"] = (0.35, 0.35, 0.38)
+
+
 def build_vssd_scene(name: str, renderer: Renderer) -> SceneInfo:
-    """Populate ``renderer`` with VSSD scene ``name`` (one of :data:`SCENES`)."""
+    """Populate ``renderer`` with VSSD scene ``name`` (one of :data:`SCENES`, or ``tabletop``)."""
     if name not in BUILDERS:
         raise VSLightningError(f"scene vssd/{name!r} does not exist; expected one of {list(SCENES)}")
     return BUILDERS[name](renderer)
