@@ -13,7 +13,7 @@ defaults:
 
 ckpt: ${paths.root_dir}/outputs/train/checkpoints/best.ckpt   # for estimator=cnn (the one `dvc repro` trains)
 estimator: cnn          # cnn | oracle (ground truth: ratio 0) | zero (no motion: ratio 1)
-scenes: [house, kitchen, outdoor, office, objects]
+scenes: [house, kitchen, outdoor, office, objects, tabletop]
 views_per_scene: 6      # desired views per scene; each gets 6 translations, 6 rotations and 1 mixed displacement
 seed: 1                 # the diagnostic's own seed space, disjoint from evaluate.py's episodes
 camera:                 # the benchmark's rendered camera (conf/evaluate.yaml)

@@ -39,6 +39,7 @@ from __future__ import annotations
 import csv
 import json
 import time
+import zlib
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, Sequence
@@ -270,12 +271,12 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
 
     from vs_lightning.servo.episodes import TIERS, sample_desired
     from vs_lightning.servo.evaluate import build_scene
-    from vs_lightning.sim.vssd import SCENES
+    from vs_lightning.sim.vssd import BUILDERS, SCENES
 
     scenes = [str(s) for s in scenes]
-    bad = [s for s in scenes if s not in SCENES]
+    bad = [s for s in scenes if s not in BUILDERS]
     if bad or not scenes:
-        raise VSLightningError(f"scenes={scenes}: expected some of the VSSD scenes {list(SCENES)}")
+        raise VSLightningError(f"scenes={scenes}: expected some of the held-out scenes {list(BUILDERS)}")
     if int(views_per_scene) < 1:
         raise VSLightningError(f"views_per_scene={views_per_scene}: expected a positive number of views per scene")
     if int(seed) < 0:
@@ -297,7 +298,9 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
         renderer, info = build_scene("vssd", scene, SimpleNamespace(camera=cam))  # one renderer per scene
         secs["build"] += time.perf_counter() - t0
         for view in range(views_per_scene):
-            rng = np.random.default_rng(np.random.SeedSequence([SEED_SPACE, seed, SCENES.index(scene), view]))
+            # VSSD scenes keep their position as before; others a stable hash of the name
+            scene_id = SCENES.index(scene) if scene in SCENES else zlib.crc32(scene.encode())
+            rng = np.random.default_rng(np.random.SeedSequence([SEED_SPACE, seed, scene_id, view]))
             t0 = time.perf_counter()
             T_w_cs, _ = sample_desired(info, renderer, rng)
             secs["sample_views"] += time.perf_counter() - t0
