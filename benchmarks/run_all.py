@@ -81,7 +81,7 @@ def summary_table(merged: dict) -> str:
     train_pps = m.get("training_cpu_preset", {}).get("pairs_per_s") if m else None
     for r in merged.get("data", {}).get("rows", []):
         ratio = ""
-        if train_pps and tuple(r["image_size_hw"]) == tuple(m["training_cpu_preset"].get("image_size", ())):
+        if train_pps and tuple(r.get("image_size_hw", ())) == tuple(m["training_cpu_preset"].get("image_size", ())):
             ratio = f"; loader / CPU-preset training = {r['pairs_per_s'] / train_pps:.1f}"
         extra = (f", batch jitter {r['batch_jitter_ms_per_batch_cpu']:.1f} ms/batch on the CPU"
                  if r.get("batch_jitter_ms_per_batch_cpu") is not None else "")
