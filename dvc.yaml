@@ -86,7 +86,7 @@ stages:
         out_dir=outputs/evaluate/hard progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
       - >-
         python evaluate.py scene=all controller=all robot=quadrotor
-        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
+        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.quadrotor_scenes}'
         tier=${evaluate.tier} episodes=${evaluate.quadrotor_episodes} seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
         out_dir=outputs/evaluate/quadrotor progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}

@@ -26,5 +26,7 @@ evaluate:                  # python evaluate.py scene=all controller=all
   lighting_episodes: 4     # per scene, episode.lighting=mixed: one per lighting condition (dim, bright, moved, tinted)
   tier_episodes: 2         # per scene, easy and hard tiers
   quadrotor_episodes: 2    # per scene, robot=quadrotor, the medium tier
+  # the table-top's desired views look down at the table: a level (quadrotor) camera cannot hold them
+  quadrotor_scenes: '[house,kitchen,outdoor,office,objects]'
   camera_width: 160
   camera_height: 120

@@ -75,8 +75,8 @@ def summary_table(merged: dict) -> str:
                          f"{st['onnx']['wall_s']:.2f} s"))
         sv = m.get("servo_step_1_thread")
         if sv:
-            rows += [("CNN servo step (preprocess + network + pose), 1 thread: eager | onnx, desired encoded once",
-                      f"{sv['ms_eager']:.1f} ms | {sv['ms_onnx']:.1f} ms ({sv['speedup']:.2f}x; poses agree to "
+            rows += [("CNN servo step (preprocess + network + pose), 1 thread: eager vs onnx (desired encoded once)",
+                      f"{sv['ms_eager']:.1f} ms vs {sv['ms_onnx']:.1f} ms ({sv['speedup']:.2f}x; poses agree to "
                       f"{sv['max_pose_diff']:.0e})")]
     train_pps = m.get("training_cpu_preset", {}).get("pairs_per_s") if m else None
     for r in merged.get("data", {}).get("rows", []):
