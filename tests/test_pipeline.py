@@ -21,7 +21,7 @@ TINY = {
                        "callbacks.last_checkpoint.every_n_train_steps=2 max_minutes=null"},
     "diagnose": {"views_per_scene": 1, "seed": 1},
     "evaluate": {"tier": "easy", "episodes": 1, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,pnp]",
-                 "lighting_episodes": 2, "tier_episodes": 1, "quadrotor_episodes": 1,
+                 "lighting_episodes": 2, "tier_episodes": 1, "quadrotor_episodes": 1, "quadrotor_scenes": "[objects]",
                  "camera_width": 96, "camera_height": 72,
                  "extra": "max_iterations=12 outputs.video=false outputs.plot_episodes=1"},
 }
