@@ -168,7 +168,8 @@ def test_textureless_kitchen_ends_without_crash(kitchen, name):
     r, info, eps = kitchen
     for ep in eps:
         res = run_episode(r, info, ep, CLASSICAL_CONTROLLERS[name](), FreeFlyer(), record_images=False)
-        assert res.iterations <= 200
+        # it ended one way or the other: the stop test held, or a failure with its reason
+        assert res.converged or res.success or res.failure, res.row()
         # a failure must carry its reason (the project's error), not an incidental crash
         assert not res.failure.startswith("unexpected error") and not res.error_traceback, res.failure
         if res.failure.startswith("controller error"):

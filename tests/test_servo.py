@@ -72,13 +72,19 @@ def test_pbvs_exponential_decrease_and_straight_line(scenes):
 
 def test_quadrotor_reaches_reachable_goal(scenes):
     r, info = scenes["outdoor"]
-    robot = Quadrotor()
+    class Recording(Quadrotor):
+        def step(self, T_w_c, twist):
+            out = super().step(T_w_c, twist)
+            poses.append(out)
+            return out
+
+    robot = Recording()
     for ep in make_episodes(info, r, "medium", 2, seed=0, robot=robot):
+        poses = [ep.T_w_c0]
         res = run_episode(r, info, ep, OracleController(), robot, record_images=False)
         assert res.precise, res.failure
-        # roll and pitch stayed level: the camera's y axis is world-down along the way
-        T = ep.T_w_c0
-        assert abs(T[2, 1] + 1) < 1e-9
+        # roll and pitch stayed level: the camera's y axis is world-down at every step along the way
+        assert len(poses) > 2 and all(abs(T[2, 1] + 1) < 1e-9 for T in poses)
 
 
 def test_quadrotor_projection_removes_roll_pitch():

@@ -47,6 +47,29 @@ def _contraction(diag_dir: Path | None) -> dict | None:
         raise VSLightningError(f"report: {f} is not valid JSON ({exc}); rerun the diagnose stage") from exc
 
 
+def paper_residual_pct(initial_delta, final_delta) -> float:
+    """The House case's residual by our formula, max(|t_final| / |t_initial|, θ_final / θ_initial)
+    in %, for Δr vectors ``[tx, ty, tz (mm), rx, ry, rz (deg, extrinsic xyz)]`` (as ``evaluate``
+    computes ours from the episode)."""
+    import numpy as np
+
+    from vs_lightning.geometry import euler_to_matrix, rotation_angle
+
+    a, b = np.asarray(initial_delta, float), np.asarray(final_delta, float)
+    angle = lambda d: float(rotation_angle(euler_to_matrix(np.radians(d[3:]), "xyz")))  # noqa: E731
+    return 100 * max(np.linalg.norm(b[:3]) / np.linalg.norm(a[:3]), angle(b) / angle(a))
+
+
+def _experiment(train_dir: Path) -> str:
+    """The training run's ``experiment=`` preset (from its Hydra overrides), else "training"."""
+    f = train_dir / ".hydra" / "overrides.yaml"
+    if f.is_file():
+        for line in f.read_text().splitlines():
+            if "experiment=" in line:
+                return "experiment=" + line.split("experiment=", 1)[1].strip().strip("'\"")
+    return "training run"
+
+
 def _cell(m: dict | None) -> str:
     return f"{100 * m['success_rate']:.0f} / {100 * m['precise_rate']:.0f}" if m and m.get("episodes") else "–"
 
@@ -168,7 +191,8 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
                 fd = ", ".join(f"{v:.2f}" for v in ph["final_delta"])
                 lines.append(f"| {c} | [{fd}] | {ph['residual_pct']:.1f} % |")
         ph = next(m["paper_house"] for m in report.values() if "paper_house" in m)
-        lines.append(f"| paper (ICRA 2017) | [{', '.join(f'{v:.2f}' for v in ph['paper_final_delta'])}] | ≈ 4 % |")
+        lines.append(f"| paper (ICRA 2017) | [{', '.join(f'{v:.2f}' for v in ph['paper_final_delta'])}] | "
+                     f"{paper_residual_pct(ph['initial_delta'], ph['paper_final_delta']):.1f} % |")
         lines.append(f"\nInitial Δr = [{', '.join(f'{v:.1f}' for v in ph['initial_delta'])}].")
     lines += _breadth_tables(eval_dir, report, meta.get("tier"))
     contraction = _contraction(diag_dir)
@@ -182,7 +206,8 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
         if (diag_dir / "contraction.png").is_file():
             lines += ["", "![estimator contraction](figures/contraction.png)"]
     if train_metrics:
-        lines += ["", "## Training (CPU preset)", "", "```", json.dumps(train_metrics, indent=2), "```"]
+        experiment = _experiment(train_dir)
+        lines += ["", f"## Training ({experiment})", "", "```", json.dumps(train_metrics, indent=2), "```"]
     (out_dir / "report.md").write_text("\n".join(lines) + "\n")
 
     # figures
