@@ -124,35 +124,24 @@ def bench_servo_step(ckpt: str, threads: int, reps: int) -> dict:
             "speedup": round(ms_eager / ms_onnx, 2), "max_pose_diff": diff, "model": type(eager.net).__name__}
 
 
-_CHILD_ONNX = r"""
-import time, sys
-t0 = time.perf_counter()
-import numpy as np
-from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
-t1 = time.perf_counter()
-est = OnnxPoseEstimator.from_checkpoint(sys.argv[1])
-t2 = time.perf_counter()
-rng = np.random.default_rng(0)
-a = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
-T = est.predict(a, a)
-t3 = time.perf_counter()
-print(f"{t1 - t0:.4f} {t2 - t1:.4f} {t3 - t2:.4f} {int('torch' in sys.modules)}")
-"""
-
+# a fresh process: import the estimator, load the checkpoint, predict one 640x480 pair; prints the
+# three times and whether torch was imported. {module}.{cls}: PoseEstimator (eager) or OnnxPoseEstimator
 _CHILD = r"""
 import time, sys
 t0 = time.perf_counter()
 import numpy as np
-from vs_lightning.models.estimator import PoseEstimator
+from vs_lightning.models.{module} import {cls}
 t1 = time.perf_counter()
-est = PoseEstimator.from_checkpoint(sys.argv[1])
+est = {cls}.from_checkpoint(sys.argv[1])
 t2 = time.perf_counter()
 rng = np.random.default_rng(0)
 a = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
 T = est.predict(a, a)
 t3 = time.perf_counter()
-print(f"{t1 - t0:.4f} {t2 - t1:.4f} {t3 - t2:.4f}")
+print(f"{{t1 - t0:.4f}} {{t2 - t1:.4f}} {{t3 - t2:.4f}} {{int('torch' in sys.modules)}}")
 """
+_CHILD_EAGER = _CHILD.format(module="estimator", cls="PoseEstimator")
+_CHILD_ONNX = _CHILD.format(module="onnx_estimator", cls="OnnxPoseEstimator")
 
 
 def bench_startup(model_cfg, loss_cfg, optim_cfg, threads: int, reps: int) -> dict:
@@ -171,26 +160,25 @@ def bench_startup(model_cfg, loss_cfg, optim_cfg, threads: int, reps: int) -> di
                PYTHONPATH=str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""))
     env["VS_LIGHTNING_CACHE"] = str(tmp / "cache")
 
-    def run(child: str, n_parts: int) -> dict:
+    def run(child: str) -> dict:
         walls, parts = [], []
         for _ in range(reps):
             t = time.perf_counter()
             out = subprocess.run([sys.executable, "-c", child, str(tmp / "preset.ckpt")], env=env,
                                  capture_output=True, text=True, check=True)
             walls.append(time.perf_counter() - t)
-            parts.append([float(v) for v in out.stdout.split()[-n_parts:]])
+            parts.append([float(v) for v in out.stdout.split()[-4:]])
         i = walls.index(statistics.median(walls)) if reps % 2 else 0
         out = {"wall_s": round(statistics.median(walls), 3), "import_s": round(parts[i][0], 3),
-               "load_s": round(parts[i][1], 3), "first_predict_s": round(parts[i][2], 3)}
-        if n_parts > 3:
-            out["torch_imported"] = bool(parts[i][3])
+               "load_s": round(parts[i][1], 3), "first_predict_s": round(parts[i][2], 3),
+               "torch_imported": bool(parts[i][3])}
         return out
 
-    res = run(_CHILD, 3)
+    res = run(_CHILD_EAGER)
     res["ckpt_MB"] = round((tmp / "preset.ckpt").stat().st_size / 1e6, 1)
     subprocess.run([sys.executable, "-c", _CHILD_ONNX, str(tmp / "preset.ckpt")], env=env, capture_output=True,
                    check=True)  # first use: exports the graphs into the cache (needs torch, once)
-    res["onnx"] = run(_CHILD_ONNX, 4)  # warm cache: numpy + OpenCV + onnxruntime only
+    res["onnx"] = run(_CHILD_ONNX)  # warm cache: numpy + OpenCV + onnxruntime only
     return res
 
 

@@ -62,6 +62,15 @@ def report_user_error(exc: BaseException, cfg: Any = None) -> int | None:
     return EXIT_USER_ERROR
 
 
+def status_or_raise(exc: BaseException) -> int:
+    """For a ``main(argv) -> int``'s ``except Exception as exc: return status_or_raise(exc)``:
+    our error → one line, :data:`EXIT_USER_ERROR`; anything else is re-raised with its traceback."""
+    status = report_user_error(exc)
+    if status is None:
+        raise exc
+    return status
+
+
 def exits_on_user_error(fn: Callable) -> Callable:
     """Decorator for an entry point ``fn(cfg_or_argv)``: our errors → one line + exit 2."""
 

@@ -114,12 +114,9 @@ def main(argv: list[str] | None = None) -> int:
             atol=float(args.get("atol", 1e-4)),
         )
     except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import report_user_error
+        from vs_lightning.cli import status_or_raise
 
-        status = report_user_error(exc)
-        if status is None:
-            raise
-        return status
+        return status_or_raise(exc)
     print(json.dumps(info))
     return 0
 

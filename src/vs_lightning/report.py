@@ -247,12 +247,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         build_report(Path(opts["eval_dir"]), Path(opts["train_dir"]), Path(opts["out_dir"]), Path(opts["diag_dir"]))
     except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import report_user_error
+        from vs_lightning.cli import status_or_raise
 
-        status = report_user_error(exc)
-        if status is None:
-            raise
-        return status
+        return status_or_raise(exc)
     print((Path(opts["out_dir"]) / "report.md").read_text())
     return 0
 

@@ -46,7 +46,7 @@ class CheckReport:
         return "\n".join(lines)
 
 
-def check_depth_image(path: Path, raw: np.ndarray, shape: tuple[int, int] | None = None) -> str | None:
+def check_depth_image(raw: np.ndarray, shape: tuple[int, int] | None = None) -> str | None:
     """Why a decoded depth image is unusable, or ``None`` if it looks like 7-Scenes depth."""
     if raw.dtype != np.uint16 or raw.ndim != 2:
         return (f"depth has dtype {raw.dtype} and shape {raw.shape}; expected a single-channel uint16 PNG in "
@@ -78,7 +78,7 @@ def _check_frame(color: Path, depth: Path | None) -> list[tuple[str, str]]:
         elif raw is None:
             bad.append((str(depth), "could not decode (unreadable or corrupt PNG)"))
         else:
-            why = check_depth_image(depth, raw, img.shape[:2] if img is not None else None)
+            why = check_depth_image(raw, img.shape[:2] if img is not None else None)
             if why:
                 bad.append((str(depth), why))
     return bad
@@ -135,12 +135,9 @@ def main(argv: list[str] | None = None) -> int:
         if not report.ok:
             raise VSLightningError(f"{len(report.bad)} bad file(s) under {root} (listed above)")
     except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import report_user_error
+        from vs_lightning.cli import status_or_raise
 
-        status = report_user_error(exc)
-        if status is None:
-            raise
-        return status
+        return status_or_raise(exc)
     print("all frames decode")
     return 0
 

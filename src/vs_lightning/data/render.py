@@ -514,12 +514,9 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_config(argv)
         summary = render_dataset(cfg)
     except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import report_user_error
+        from vs_lightning.cli import status_or_raise
 
-        status = report_user_error(exc)
-        if status is None:
-            raise
-        return status
+        return status_or_raise(exc)
     stats = json.loads((Path(cfg.out_dir) / "motion_stats.json").read_text())
     print(f"wrote {summary['frames']} frames of {cfg.num_scenes} scenes to {cfg.out_dir} "
           f"({summary['bytes'] / 1e6:.1f} MB) in {summary['seconds']} s")

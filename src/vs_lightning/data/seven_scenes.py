@@ -668,7 +668,7 @@ class SevenScenesPairs(Dataset):
             raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
             if raw is None:
                 raise VSLightningError(f"{path}: could not decode depth image (unreadable or corrupt)")
-            why = check_depth_image(path, raw)
+            why = check_depth_image(raw)
             if why:
                 raise VSLightningError(f"{path}: {why}")
 

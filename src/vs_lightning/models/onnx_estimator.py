@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
+from vs_lightning.geometry import axis_angle_to_quaternion, quaternion_to_matrix
 from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB, preprocess_array
 
 __all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for"]
@@ -49,16 +50,6 @@ def cache_dir_for(ckpt: str | os.PathLike) -> Path:
     return root / "onnx" / f"{h.hexdigest()[:16]}-v{GRAPH_VERSION}"
 
 
-def _normalized(pose):
-    """``[t, q]`` with unit ``q`` and ``w >= 0`` (what :func:`~vs_lightning.models.head.normalize_pose` does)."""
-    import torch
-
-    t, q = pose[:, :3], pose[:, 3:]
-    q = q / torch.clamp(torch.sqrt((q * q).sum(dim=1, keepdim=True)), min=1e-8)
-    sign = torch.where(q[:, :1] < 0, -torch.ones_like(q[:, :1]), torch.ones_like(q[:, :1]))
-    return torch.cat([t, q * sign], dim=1)
-
-
 def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, opset: int = 17,
                         atol: float = 1e-5, rtol: float = 1e-4) -> dict[str, Any]:
     """Export ``ckpt``'s network as the servo graphs (module docstring) into ``out_dir`` and check
@@ -71,6 +62,7 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
     from torch import nn
 
     from vs_lightning.models.estimator import PoseEstimator
+    from vs_lightning.models.head import normalize_pose
 
     est = PoseEstimator.from_checkpoint(ckpt, device="cpu")
     net = est.net.eval()
@@ -110,7 +102,7 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
             self.net = net
 
         def forward(self, current, desired):
-            return _normalized(self.net(current, desired))
+            return normalize_pose(self.net(current, desired))
 
     def export(module, args, names, outputs, path, dynamic=True):
         tmp = path.with_suffix(".onnx.tmp")
@@ -123,7 +115,7 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
 
     files = {}
     with torch.no_grad():
-        ref = _normalized(net(cur, des)).numpy()
+        ref = normalize_pose(net(cur, des)).numpy()
         if split:
             d2, d3 = net.encode(des)
             files["encoder.onnx"] = export(Encoder(), (des,), ["image"], ["conv2", "conv3"], out / "encoder.onnx")
@@ -252,7 +244,7 @@ class OnnxPoseEstimator:
         """``T_c_cs`` (4×4 float64): the desired camera's pose in the current camera frame."""
         p = self.predict_pose(current_rgb, desired_rgb)
         T = np.eye(4)
-        T[:3, :3] = _quat_to_rot(p[None, 3:])[0]
+        T[:3, :3] = quaternion_to_matrix(p[None, 3:])[0]
         T[:3, 3] = p[:3]
         return T
 
@@ -276,26 +268,9 @@ def _interaction(x, y, rho):
     return L
 
 
-def _rotvec_to_quat(w):
-    theta2 = (w * w).sum(-1, keepdims=True)
-    theta = np.sqrt(theta2 + 1e-12)
-    k = np.where(theta2 < 1e-8, 0.5 - theta2 / 48.0, np.sin(0.5 * theta) / theta)
-    return np.concatenate([np.cos(0.5 * theta), w * k], axis=-1)
-
-
-def _quat_to_rot(q):
-    """``(B, 4)`` unit wxyz → ``(B, 3, 3)`` (``rigid.quaternion_to_rotmat``)."""
-    w, x, y, z = q.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
-
-
 def _point_flow(x, y, rho, xi):
     """``rigid.rigid_point_flow``: exact displacement of the points seen from ``T_c_cs = (R(θu), t)``."""
-    R = _quat_to_rot(_rotvec_to_quat(xi[:, 3:]))
+    R = quaternion_to_matrix(axis_angle_to_quaternion(xi[:, 3:]))
     P = np.stack(np.broadcast_arrays(x, y, np.ones_like(x)), axis=-1) - rho[..., None] * xi[:, None, :3]
     Ps = P @ R  # (Rᵀ p)ᵀ = pᵀ R
     zs = np.maximum(Ps[..., 2], 1e-3)
@@ -335,9 +310,9 @@ def rigid_pose_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, dampi
         xi = xi + np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ r[..., None]))[..., 0]
     if symmetric:
         fwd, bwd = xi[0], xi[1]
-        R_b = _quat_to_rot(_rotvec_to_quat(bwd[None, 3:]))[0]
-        pose = np.concatenate([0.5 * (fwd[:3] - R_b.T @ bwd[:3]), _rotvec_to_quat(0.5 * (fwd[3:] - bwd[3:])[None])[0]])
+        R_b = quaternion_to_matrix(axis_angle_to_quaternion(bwd[None, 3:]))[0]
+        pose = np.concatenate([0.5 * (fwd[:3] - R_b.T @ bwd[:3]), axis_angle_to_quaternion(0.5 * (fwd[3:] - bwd[3:])[None])[0]])
     else:
-        pose = np.concatenate([xi[0, :3], _rotvec_to_quat(xi[:1, 3:])[0]])
+        pose = np.concatenate([xi[0, :3], axis_angle_to_quaternion(xi[:1, 3:])[0]])
     q = pose[3:] / max(np.linalg.norm(pose[3:]), 1e-8)
     return np.concatenate([pose[:3], q if q[0] >= 0 else -q])

@@ -141,12 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out = export_weights(args["ckpt"], args.get("out", SHIPPED_WEIGHTS))
     except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import report_user_error
+        from vs_lightning.cli import status_or_raise
 
-        status = report_user_error(exc)
-        if status is None:
-            raise
-        return status
+        return status_or_raise(exc)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return 0
 

@@ -209,7 +209,7 @@ def evaluate(cfg) -> dict[str, Any]:
             bar.update()
     bar.close()
 
-    keys = {ep_key for ep_key in _expected_keys(scenes, tier, n_eps, int(cfg.seed), lighting)}
+    keys = _expected_keys(scenes, tier, n_eps, int(cfg.seed), lighting)
     rows = [r for r in log.rows if r["tier"] == tier and (r["key"] in keys or not keys)]
     metrics_by_ctrl: dict[str, dict] = {}
     for ctrl in controllers:

@@ -332,6 +332,7 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
              controller=None, stop: threading.Event | None = None) -> dict:
     """Run the loop (module docstring); returns a summary. ``source``, ``sink`` and ``controller``
     override the configured ones (tests, notebooks); ``stop`` ends the loop from another thread."""
+    from vs_lightning.geometry import matrix_to_axis_angle
     from vs_lightning.servo.controllers import CNNController, Observation
     from vs_lightning.servo.robots import make_robot
 
@@ -387,8 +388,6 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
                 if not ok:
                     twist, why = np.zeros(6), "watchdog: non-finite estimate"
                 else:
-                    from vs_lightning.geometry import matrix_to_axis_angle
-
                     T = np.asarray(est, np.float64)
                     est_row = [*T[:3, 3], *np.degrees(matrix_to_axis_angle(T[:3, :3]))]
                     res = ctrl.control(T)
@@ -438,12 +437,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         summary = run_live(load_config(argv))
     except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import report_user_error
+        from vs_lightning.cli import status_or_raise
 
-        status = report_user_error(exc)
-        if status is None:
-            raise
-        return status
+        return status_or_raise(exc)
     print(f"live: {summary['frames']} frames, {summary['reason']}; log {summary['log']}", file=sys.stderr)
     return 0
 

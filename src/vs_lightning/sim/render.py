@@ -254,7 +254,7 @@ class Renderer:
         """
         import sapien
 
-        from vs_lightning.geometry import matrix_to_quaternion
+        from vs_lightning.geometry import matrix_to_quaternion, quaternion_to_matrix
 
         f = float(scale) * np.asarray(tint, dtype=np.float64)
         self.scene.set_ambient_light(list(map(float, self._ambient * f)))
@@ -264,7 +264,7 @@ class Renderer:
         centre = np.mean(placed, axis=0) if placed else np.zeros(3)
         for kind, light, color, pose in self._lights:
             light.set_color(list(map(float, color * f)))
-            R = quaternion_to_rotation(np.asarray(pose.q, np.float64))
+            R = quaternion_to_matrix(np.asarray(pose.q, np.float64))
             q = matrix_to_quaternion(Rz @ R)
             p = np.asarray(pose.p, np.float64)
             if kind != "directional":
@@ -294,12 +294,6 @@ class Renderer:
         depth = np.ascontiguousarray(-pos[..., 2], dtype=np.float32)
         depth[depth < 0] = 0.0
         return rgb, depth
-
-
-def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
-    from vs_lightning.geometry import quaternion_to_matrix
-
-    return np.asarray(quaternion_to_matrix(q), np.float64)
 
 
 def _pose_from_matrix(T: np.ndarray):
