@@ -1,6 +1,7 @@
 """Servo benchmark entry point: `python evaluate.py scene=vssd/house` (see conf/evaluate.yaml).
 
-Thin entry point: everything happens in :func:`vs_lightning.servo.evaluate.evaluate`.
+Thin entry point: the benchmark (:func:`vs_lightning.servo.evaluate.evaluate`: episodes and
+metrics), then its figures (:func:`vs_lightning.servo.evaluate.draw_figures`, ``outputs.*``).
 """
 import sys
 from pathlib import Path
@@ -19,9 +20,10 @@ from vs_lightning.cli import exits_on_user_error  # noqa: E402
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
 @exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
 def main(cfg: DictConfig):
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.evaluate import draw_figures, evaluate
 
     evaluate(cfg)
+    draw_figures(cfg)
 
 
 if __name__ == "__main__":

@@ -47,8 +47,12 @@ def _limit_threads(n: int, with_torch: bool) -> None:
 
 
 def make_controller(name: str, ckpt: str | None = None):
-    from vs_lightning.servo.classical import CLASSICAL_CONTROLLERS
     from vs_lightning.servo.controllers import CNNController, OracleController
+    from vs_lightning.servo.flow_ibvs import FlowIBVSController
+    from vs_lightning.servo.photometric import PhotometricController
+    from vs_lightning.servo.pnp import PnPController
+
+    CLASSICAL_CONTROLLERS = {c.name: c for c in (PnPController, PhotometricController, FlowIBVSController)}
 
     if name == "oracle":
         return OracleController()

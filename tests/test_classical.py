@@ -10,14 +10,17 @@ import pytest
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_matrix, make_transform, relative_pose, rotation_angle, se3_exp
-from vs_lightning.servo.classical import (CLASSICAL_CONTROLLERS, FlowIBVSController, PhotometricController,
-                                          PnPController, luminance_interaction_matrix, point_interaction_matrix)
 from vs_lightning.servo.controllers import NEEDS_DEPTH, NEEDS_IMAGES, NEEDS_INTRINSICS, Observation
+from vs_lightning.servo.flow_ibvs import FlowIBVSController
+from vs_lightning.servo.interaction import luminance_interaction_matrix, point_interaction_matrix
+from vs_lightning.servo.photometric import PhotometricController
+from vs_lightning.servo.pnp import PnPController
 from vs_lightning.servo.episodes import Episode, make_episodes
 from vs_lightning.servo.robots import FreeFlyer
 from vs_lightning.servo.runner import run_episode
 
 W, H, FOVY = 160, 120, 60.0
+CLASSICAL_CONTROLLERS = {c.name: c for c in (PnPController, PhotometricController, FlowIBVSController)}
 
 
 def _scene(name: str):
@@ -74,9 +77,7 @@ def test_luminance_interaction_matrix_is_brightness_constancy(rng):
 
 
 def test_declared_needs_and_names():
-    assert set(CLASSICAL_CONTROLLERS) == {"pnp", "photometric", "flow_ibvs"}
     for name, cls in CLASSICAL_CONTROLLERS.items():
-        assert cls.name == name
         assert cls.needs == frozenset({NEEDS_IMAGES, NEEDS_INTRINSICS, NEEDS_DEPTH})
 
 
@@ -117,9 +118,11 @@ def test_pnp_estimate_is_T_c_cs(objects):
     c.reset(_observe(r, ep.T_w_cs))
     est = c.estimate(_observe(r, ep.T_w_c0))
     gt = relative_pose(ep.T_w_c0, ep.T_w_cs)  # desired camera in the current frame
-    assert est.T_c_cs is not None and est.n_inliers >= 20
-    assert np.linalg.norm(est.T_c_cs[:3, 3] - gt[:3, 3]) < 0.2 * np.linalg.norm(gt[:3, 3])
-    assert np.degrees(rotation_angle(est.T_c_cs[:3, :3] @ gt[:3, :3].T)) < 1.0
+    # the PBVS feature of the PnP pose: e = (t, θu) of T_c_cs, no interaction matrix (L ≈ −I)
+    assert est.error is not None and est.L is None and est.info["inliers"] >= 20
+    t, R = est.error[:3], axis_angle_to_matrix(est.error[3:])
+    assert np.linalg.norm(t - gt[:3, 3]) < 0.2 * np.linalg.norm(gt[:3, 3])
+    assert np.degrees(rotation_angle(R @ gt[:3, :3].T)) < 1.0
 
 
 def test_pnp_no_estimate_means_zero_twist_then_fails_fast(objects):
@@ -129,7 +132,7 @@ def test_pnp_no_estimate_means_zero_twist_then_fails_fast(objects):
     blank = Observation(rgb=np.zeros((H, W, 3), np.uint8), depth=np.zeros((H, W), np.float32), K=r.K)
     for k in (1, 2):
         out = c.control(c.estimate(blank))
-        assert np.all(out.twist == 0) and not out.converged and out.info["pnp_failures"] == k
+        assert np.all(out.twist == 0) and not out.converged and out.info["failures"] == k
     with pytest.raises(VSLightningError, match="pnp: fewer than 8 inliers .* for 3 iterations"):
         c.control(c.estimate(blank))
 

@@ -135,7 +135,7 @@ def test_data_check_cli_lists_every_bad_file(tmp_path):
 @pytest.mark.parametrize("module,args,expected", [
     ("vs_lightning.export", [], "ckpt=PATH is required"),
     ("vs_lightning.data.render", ["trajectory=zigzag", "num_scenes=1"], "trajectory='zigzag'"),
-    ("vs_lightning.report", ["bogus=1"], "unknown argument"),
+    ("vs_lightning.report", ["eval_dir=missing_dir"], "missing_dir/medium/metrics"),
 ])
 def test_module_clis_share_the_error_style(module, args, expected, tmp_path):
     p = subprocess.run([sys.executable, "-m", module, *args, *(["out_dir=" + str(tmp_path / "r")]

@@ -12,25 +12,22 @@ import csv
 from pathlib import Path
 
 import numpy as np
-from omegaconf import OmegaConf
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMING = {"ms_render", "ms_estimate", "ms_control"}
 
 
 def _cfg(out: Path, scenes: list[str], controllers: list[str], episodes: int):
-    cfg = OmegaConf.load(ROOT / "conf" / "evaluate.yaml")
-    cfg.pop("defaults", None)
-    scene = ({"kind": "vssd", "name": scenes[0]} if len(scenes) == 1 else
-             {"kind": "all", "name": "all", "scenes": scenes})
-    ctrl = (OmegaConf.load(ROOT / "conf" / "controller" / f"{controllers[0]}.yaml") if len(controllers) == 1
-            else {"name": "all", "names": controllers})
-    cfg.merge_with({"paths": {"root_dir": str(ROOT)}, "scene": scene, "controller": ctrl,
-                    "robot": {"name": "free_flyer"}, "episode": {"name": "random"}, "tier": "medium",
-                    "episodes": episodes, "out_dir": str(out), "progress": False,
-                    "camera": {"width": 96, "height": 72},
-                    "outputs": {"video": False, "plot_episodes": 0, "grid_rows": 0}})
-    return cfg
+    from hydra import compose, initialize_config_dir
+
+    scene = ([f"scene=vssd/{scenes[0]}"] if len(scenes) == 1 else
+             ["scene=all", f"scene.scenes=[{','.join(scenes)}]"])
+    ctrl = ([f"controller={controllers[0]}"] if len(controllers) == 1 else
+            ["controller=all", f"controller.names=[{','.join(controllers)}]"])
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return compose("evaluate", overrides=[*scene, *ctrl, "tier=medium", f"episodes={episodes}",
+                                              f"out_dir={out}", "progress=false", "camera.width=96",
+                                              "camera.height=72", f"paths.root_dir={ROOT}"])
 
 
 def _rows(out: Path) -> dict:

@@ -88,15 +88,17 @@ class _Ctrl:
         pass
 
     def estimate(self, current):
+        from vs_lightning.servo.features import pose_measurement
+
         self.n += 1
         T = np.eye(4)
         T[:3, 3] = np.nan if self.n == 1 else (1.0, 0.0, 0.0)
-        return T
+        return pose_measurement(T)
 
-    def control(self, T):
+    def control(self, m):
         from vs_lightning.servo.controllers import ControlOutput
 
-        return ControlOutput(np.concatenate([T[:3, 3], np.zeros(3)]), False)
+        return ControlOutput(np.concatenate([m.error[:3], np.zeros(3)]), False)
 
 
 def test_watchdog_saturation_and_callable_sink(tmp_path):

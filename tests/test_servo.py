@@ -177,7 +177,7 @@ def test_cli_missing_checkpoint_is_a_clear_error(tmp_path):
 
 
 def test_grid_rows_spread_over_scenes_and_controllers(tmp_path):
-    from vs_lightning.servo.evaluate import grid_rows
+    from vs_lightning.viz.benchmark import grid_rows
 
     rows = []
     for scene in ("house", "kitchen", "office"):
@@ -251,3 +251,33 @@ def test_desired_views_are_well_posed_even_in_the_kitchen():
     fractions = [structure_fraction(r.render(ep.T_w_cs)[0]) for ep in make_episodes(info, r, "medium", 8, 0)]
     assert min(fractions) >= MIN_STRUCTURED_FRACTION
     assert structure_fraction(np.full((120, 160, 3), 200, np.uint8)) == 0.0
+
+
+def test_benchmark_writes_results_and_the_figures_step_draws_them(tmp_path):
+    """The benchmark writes episodes, metrics and the per-episode cache, no figure; the figures
+    step (``python -m vs_lightning.viz.benchmark``) draws plots, image sets, the grid, the
+    comparison charts and the video from that cache alone."""
+    from hydra import compose, initialize_config_dir
+
+    from vs_lightning.servo.evaluate import evaluate
+
+    out = tmp_path / "ev"
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("evaluate", overrides=["scene=vssd/objects", "controller=all", "controller.names=[oracle,pnp]",
+                                             "tier=easy", "episodes=2", f"out_dir={out}", "progress=false",
+                                             "camera.width=64", "camera.height=48", "max_iterations=20",
+                                             f"paths.root_dir={ROOT}"])
+    evaluate(cfg)
+    written = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert {"episodes.csv", "metrics.json", "metrics_by_controller.json", "metrics_by_controller.csv",
+            "cache/video.npz"} <= written
+    assert not [p for p in written if p.endswith((".png", ".mp4", ".gif"))], written
+    p = subprocess.run([sys.executable, "-m", "vs_lightning.viz.benchmark", f"out_dir={out}", "plot_episodes=1"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    figures = {f.relative_to(out).as_posix() for f in out.rglob("*") if f.suffix in (".png", ".mp4", ".gif")}
+    assert "plots/objects_oracle_000.png" in figures and "plots/objects_oracle_001.png" not in figures
+    assert {"qualitative_grid.png", "comparison.png", "success_by_scene.png"} <= figures
+    assert "episode.mp4" in figures or "episode.gif" in figures
+    assert any(f.startswith("images/objects_oracle_000") for f in figures)
+    assert not (tmp_path / "outputs").exists() and not (tmp_path / ".hydra").exists()  # Hydra wrote nothing here

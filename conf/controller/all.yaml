@@ -1,3 +1,13 @@
 # Several controllers on identical episodes:  controller=all  (or controller=all 'controller.names=[cnn,pnp]')
+# Each controller's own config is composed below its name, so `controller.cnn.ckpt=...` or
+# `controller.pnp.detector=orb` override one of them.
+defaults:
+  - cnn@cnn
+  - oracle@oracle
+  - pnp@pnp
+  - photometric@photometric
+  - flow_ibvs@flow_ibvs
+  - _self_
+
 name: all
 names: [cnn, oracle, pnp, photometric, flow_ibvs]

@@ -85,3 +85,41 @@ def exits_on_user_error(fn: Callable) -> Callable:
             sys.exit(status)
 
     return wrapper
+
+
+#: Hydra overrides of every structured-config app: nothing is written to the working directory
+#: (no outputs/<date>/ folder, no .hydra/, no log file); the working directory is not changed.
+QUIET_HYDRA = ("hydra.run.dir=.", "hydra.output_subdir=null", "hydra/job_logging=none", "hydra/hydra_logging=none")
+
+
+def structured_app(name: str, schema: type) -> Callable:
+    """Decorator: ``fn(cfg)`` becomes a Hydra app on the dataclass ``schema``.
+
+    The schema is registered in Hydra's ConfigStore as ``name`` (no YAML file needed, so it works
+    from an installed package): ``key=value`` overrides are type-checked, ``--help`` and
+    ``--cfg job`` work, nothing is written to the working directory (:data:`QUIET_HYDRA`), and
+    our errors print one line and exit 2 (:func:`exits_on_user_error`). The returned
+    ``main(argv=None)`` takes the overrides (default ``sys.argv[1:]``).
+    """
+
+    def decorate(fn: Callable) -> Callable:
+        import hydra
+        from hydra.core.config_store import ConfigStore
+
+        ConfigStore.instance().store(name=name, node=schema)
+        app = hydra.main(version_base="1.3", config_path=None, config_name=name)(exits_on_user_error(fn))
+
+        @functools.wraps(fn)
+        def main(argv: list[str] | None = None) -> int:
+            args = sys.argv[1:] if argv is None else list(argv)
+            saved = sys.argv
+            sys.argv = [saved[0] if saved else name, *args, *QUIET_HYDRA]
+            try:
+                app()
+            finally:
+                sys.argv = saved
+            return 0
+
+        return main
+
+    return decorate

@@ -16,8 +16,10 @@ import json
 import shutil
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
+from vs_lightning.cli import structured_app
 from vs_lightning.errors import VSLightningError
 
 
@@ -137,8 +139,7 @@ def _breadth_tables(eval_dir: Path, medium: dict, head_tier: str | None = None) 
 
 
 def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path | None = None) -> dict:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    medium, meta = _load(_metrics_file(eval_dir / "medium"))
+    medium, meta = _load(_metrics_file(eval_dir / "medium"))  # before anything is written
     paper = {}
     if (eval_dir / "paper_house").is_dir():
         paper, _ = _load(_metrics_file(eval_dir / "paper_house"))
@@ -151,6 +152,7 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
     train_metrics = {}
     if (train_dir / "metrics.json").is_file():
         train_metrics = json.loads((train_dir / "metrics.json").read_text())
+    out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "metrics.json").write_text(json.dumps(report, indent=2))
 
     scenes = sorted({s for m in report.values() for s in m.get("per_scene", {})})
@@ -234,25 +236,22 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
     return report
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    opts = {"eval_dir": "outputs/evaluate", "train_dir": "outputs/train", "diag_dir": "outputs/diagnose",
-            "out_dir": "outputs/report"}
-    for a in argv:
-        k, _, v = a.partition("=")
-        if k not in opts or not v:
-            print(f"error: unknown argument {a!r}; expected {', '.join(k + '=PATH' for k in opts)}", file=sys.stderr)
-            return 2
-        opts[k] = v
-    try:
-        build_report(Path(opts["eval_dir"]), Path(opts["train_dir"]), Path(opts["out_dir"]), Path(opts["diag_dir"]))
-    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import status_or_raise
+@dataclass
+class ReportConfig:
+    """``python -m vs_lightning.report key=value ...``"""
 
-        return status_or_raise(exc)
-    print((Path(opts["out_dir"]) / "report.md").read_text())
-    return 0
+    eval_dir: str = "outputs/evaluate"  # the benchmark runs (medium/, paper_house/, lighting/, ...)
+    train_dir: str = "outputs/train"  # the training run (metrics.json, curves)
+    diag_dir: str = "outputs/diagnose"  # the contraction diagnostic (optional)
+    out_dir: str = "outputs/report"
+    debug: bool = False  # our errors with their traceback too
+
+
+@structured_app("report", ReportConfig)
+def main(cfg: ReportConfig) -> None:
+    build_report(Path(cfg.eval_dir), Path(cfg.train_dir), Path(cfg.out_dir), Path(cfg.diag_dir))
+    print((Path(cfg.out_dir) / "report.md").read_text())
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

@@ -1,12 +1,13 @@
-"""Servo controllers behind one interface (ViSP vpServo style: feature ≠ control law).
+"""Servo controllers behind one interface: a feature and a servo task (ViSP ``vpServo`` style).
 
 A controller is reset with the *desired* observation, then called once per iteration with
 the *current* one in two stages that the episode runner times separately:
 
-* ``estimate(obs)`` — measure the visual feature (e.g. the CNN's ``T_c_cs``, a PnP pose, a
-  photometric error with its interaction matrix);
-* ``control(estimate)`` — turn it into a camera twist ``[v, ω]`` (camera frame, m/iteration and
-  rad/iteration) and say whether the controller's own stop test holds.
+* ``estimate(obs)`` — the *feature* measures the error ``s − s*`` and its interaction matrix
+  (``servo/features.py``: the CNN's or the ground truth's ``T_c_cs`` here, keypoints + PnP in
+  ``servo/pnp.py``, luminance in ``servo/photometric.py``, flow points in ``servo/flow_ibvs.py``);
+* ``control(measurement)`` — the *servo task* (``servo/task.py``) turns it into a camera twist
+  ``[v, ω]`` (camera frame, m/iteration and rad/iteration) and says whether its stop test holds.
 
 Each controller declares what it needs (:data:`NEEDS_*`); the runner only hands over what is
 declared, so the table of results can say honestly what each method used.
@@ -14,13 +15,17 @@ declared, so the table of results can say honestly what each method used.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.servo.laws import pbvs_twist
+from vs_lightning.servo.features import Feature, pose_measurement
+from vs_lightning.servo.task import ControlOutput, Measurement, ServoTask, StopTest
+
+__all__ = ["Observation", "ControlOutput", "Controller", "FeatureController", "pbvs_task", "OracleController",
+           "CNNController", "NEEDS_IMAGES", "NEEDS_INTRINSICS", "NEEDS_DEPTH", "NEEDS_GROUND_TRUTH"]
 
 NEEDS_IMAGES = "images"
 NEEDS_INTRINSICS = "intrinsics"
@@ -45,23 +50,8 @@ class Observation:
     T_w_c: np.ndarray | None = None
 
 
-@dataclass
-class ControlOutput:
-    """One iteration's command.
-
-    Attributes:
-        twist: (6,) ``[vx, vy, vz, wx, wy, wz]`` in the current camera frame (per iteration).
-        converged: the controller's own stop test holds.
-        info: diagnostics (estimated errors, inlier counts, ...), logged per iteration.
-    """
-
-    twist: np.ndarray
-    converged: bool = False
-    info: dict[str, Any] = field(default_factory=dict)
-
-
 class Controller(ABC):
-    """Base class. Subclasses set ``name`` and ``needs`` and implement the three methods."""
+    """The interface the runner and the live loop call. Subclasses set ``name`` and ``needs``."""
 
     name: str = "controller"
     needs: frozenset[str] = frozenset({NEEDS_IMAGES})
@@ -79,59 +69,82 @@ class Controller(ABC):
         """Turn an estimate into a twist and a stop decision."""
 
 
-class PBVSController(Controller):
-    """Shared PBVS logic: the estimate is ``T_c_cs``; the law is :func:`pbvs_twist`.
+class FeatureController(Controller):
+    """A :class:`~vs_lightning.servo.features.Feature` driven by a :class:`~vs_lightning.servo.task.ServoTask`."""
 
-    Stops when the *estimated* error stays below ``stop_translation_m`` and
-    ``stop_rotation_deg`` for ``stop_patience`` consecutive iterations.
-    """
-
-    def __init__(self, gain: float = 0.2, stop_translation_m: float = 0.002, stop_rotation_deg: float = 0.2,
-                 stop_patience: int = 3, max_step_m: float = 0.05, max_step_deg: float = 5.0):
-        if not 0 < gain <= 1:
-            raise VSLightningError(f"controller.gain={gain}: expected 0 < gain <= 1 (fraction of the error per iteration)")
-        self.gain, self.stop_t, self.stop_r = float(gain), float(stop_translation_m), float(stop_rotation_deg)
-        self.patience, self.max_step_m, self.max_step_deg = int(stop_patience), float(max_step_m), float(max_step_deg)
-        self._calm = 0
+    def __init__(self, feature: Feature, task: ServoTask):
+        self.feature, self.task = feature, task
 
     def reset(self, desired: Observation) -> None:
-        self._calm = 0
+        self.feature.set_desired(desired)
+        self.task.reset()
 
-    def control(self, estimate: np.ndarray | None) -> ControlOutput:
-        if estimate is None:  # no estimate this iteration (e.g. too few inliers): hold still
-            self._calm = 0
-            return ControlOutput(np.zeros(6), False, {"valid": False})
-        twist, t_err, r_err = pbvs_twist(estimate, self.gain, self.max_step_m, self.max_step_deg)
-        small = t_err < self.stop_t and r_err < self.stop_r
-        self._calm = self._calm + 1 if small else 0
-        return ControlOutput(twist, self._calm >= self.patience,
-                             {"valid": True, "est_translation_mm": 1000 * t_err, "est_rotation_deg": r_err})
+    def estimate(self, current: Observation) -> Measurement:
+        return self.feature.measure(current)
+
+    def control(self, estimate: Measurement) -> ControlOutput:
+        return self.task.step(estimate)
 
 
-class OracleController(PBVSController):
+def pbvs_task(who: str, gain: float = 0.2, stop_translation_m: float = 0.002, stop_rotation_deg: float = 0.2,
+              stop_patience: int = 3, max_step_m: float = 0.05, max_step_deg: float = 5.0, max_failures: int = 0,
+              also_stop_when: tuple[dict[str, float], ...] = ()) -> ServoTask:
+    """The PBVS task shared by ``cnn``, ``oracle`` and ``pnp``: ``v = λ (t, θu)``, saturated.
+
+    Stops when the *estimated* error stays below ``stop_translation_m`` and
+    ``stop_rotation_deg`` (or any clause of ``also_stop_when`` holds) for ``stop_patience``
+    consecutive iterations.
+    """
+    if not 0 < gain <= 1:
+        raise VSLightningError(f"controller.gain={gain}: expected 0 < gain <= 1 (fraction of the error per iteration)")
+    stop = StopTest(({"translation_m": float(stop_translation_m), "rotation_deg": float(stop_rotation_deg)},
+                     *also_stop_when), patience=int(stop_patience))
+    return ServoTask(who, gain, stop, float(max_step_m), float(max_step_deg), max_failures=max_failures)
+
+
+class GroundTruthPose(Feature):
+    """``T_c_cs`` from the ground-truth poses of both cameras."""
+
+    def set_desired(self, desired: Observation) -> None:
+        if desired.T_w_c is None:
+            raise VSLightningError("oracle controller needs the desired ground-truth pose (T_w_c)")
+        self._T_w_cs = desired.T_w_c
+
+    def measure(self, current: Observation) -> Measurement:
+        from vs_lightning.geometry import relative_pose
+
+        return pose_measurement(relative_pose(current.T_w_c, self._T_w_cs))
+
+
+class NetworkPose(Feature):
+    """``T_c_cs`` regressed by the network from the current and the desired image."""
+
+    def __init__(self, estimator: Any, encode_desired: bool):
+        self.estimator, self.encode_desired = estimator, encode_desired
+        self._desired_rgb = None
+
+    def set_desired(self, desired: Observation) -> None:
+        self._desired_rgb = desired.rgb
+        if self.encode_desired:
+            self.estimator.set_desired(desired.rgb)  # preprocessed and encoded once per episode
+
+    def measure(self, current: Observation) -> Measurement:
+        return pose_measurement(self.estimator.predict(current.rgb, self._desired_rgb))
+
+
+class OracleController(FeatureController):
     """Ground-truth ``T_c_cs`` through the same PBVS law: the upper bound of any PBVS estimator."""
 
     name = "oracle"
     needs = frozenset({NEEDS_GROUND_TRUTH})
 
     def __init__(self, gain: float = 0.2, stop_translation_m: float = 0.0005, stop_rotation_deg: float = 0.05,
-                 stop_patience: int = 1, **kw):
-        super().__init__(gain, stop_translation_m, stop_rotation_deg, stop_patience, **kw)
-        self._T_w_cs = None
-
-    def reset(self, desired: Observation) -> None:
-        super().reset(desired)
-        if desired.T_w_c is None:
-            raise VSLightningError("oracle controller needs the desired ground-truth pose (T_w_c)")
-        self._T_w_cs = desired.T_w_c
-
-    def estimate(self, current: Observation) -> np.ndarray:
-        from vs_lightning.geometry import relative_pose
-
-        return relative_pose(current.T_w_c, self._T_w_cs)
+                 stop_patience: int = 1, max_step_m: float = 0.05, max_step_deg: float = 5.0):
+        super().__init__(GroundTruthPose(), pbvs_task("oracle", gain, stop_translation_m, stop_rotation_deg,
+                                                      stop_patience, max_step_m, max_step_deg))
 
 
-class CNNController(PBVSController):
+class CNNController(FeatureController):
     """The paper's controller: the network's ``T_c_cs`` from the two images only.
 
     ``ckpt``: a checkpoint path, ``"shipped"`` (the model in ``vs_lightning/weights``) or
@@ -147,8 +160,10 @@ class CNNController(PBVSController):
     needs = frozenset({NEEDS_IMAGES})
 
     def __init__(self, ckpt: str | None = "auto", gain: float = 0.2, device: str = "cpu", threads: int | None = 1,
-                 pipeline_ckpt: str | None = None, backend: str = "onnx", **kw):
-        super().__init__(gain, **kw)
+                 pipeline_ckpt: str | None = None, backend: str = "onnx", stop_translation_m: float = 0.002,
+                 stop_rotation_deg: float = 0.2, stop_patience: int = 3, max_step_m: float = 0.05,
+                 max_step_deg: float = 5.0):
+        task = pbvs_task("cnn", gain, stop_translation_m, stop_rotation_deg, stop_patience, max_step_m, max_step_deg)
         if backend not in ("onnx", "torch"):
             raise VSLightningError(f"controller.backend={backend!r}: expected onnx or torch")
         if backend == "onnx" and device != "cpu":
@@ -173,13 +188,4 @@ class CNNController(PBVSController):
             from vs_lightning.models import PoseEstimator
 
             self.estimator = PoseEstimator.from_checkpoint(path, device=device)
-        self._desired_rgb = None
-
-    def reset(self, desired: Observation) -> None:
-        super().reset(desired)
-        self._desired_rgb = desired.rgb
-        if self.backend == "onnx":
-            self.estimator.set_desired(desired.rgb)  # preprocessed and encoded once per episode
-
-    def estimate(self, current: Observation) -> np.ndarray:
-        return self.estimator.predict(current.rgb, self._desired_rgb)
+        super().__init__(NetworkPose(self.estimator, encode_desired=backend == "onnx"), task)

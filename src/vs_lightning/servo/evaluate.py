@@ -16,30 +16,22 @@ import numpy as np
 
 from vs_lightning.errors import VSLightningError
 
-CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
 CONTROLLER_NAMES = ("cnn", "oracle", "pnp", "photometric", "flow_ibvs")
+VIDEO_CACHE = "video.npz"
 
 
 def _controller_cfgs(cfg) -> list:
-    """The controller configs to run: one, or several for ``controller=all``."""
-    from omegaconf import OmegaConf
-
+    """The controller configs to run: one, or ``controller.names`` of ``controller=all`` (whose
+    config group composes every controller's config below its name, conf/controller/all.yaml)."""
     c = cfg.controller
     if c.get("name") != "all":
         return [c]
     names = list(c.get("names") or CONTROLLER_NAMES)
-    out = []
-    for name in names:
-        path = CONF_DIR / "controller" / f"{name}.yaml"
-        if name == "all" or not path.is_file():
-            raise VSLightningError(f"controller.names: unknown controller {name!r}; expected some of {list(CONTROLLER_NAMES)}")
-        sub = OmegaConf.load(path)
-        extra = c.get(name)  # e.g. controller.cnn.ckpt=... overrides inside controller=all
-        merged = OmegaConf.merge(sub, extra) if extra is not None else sub
-        # resolve ${paths...} interpolations against the main config
-        root = OmegaConf.create({"paths": cfg.paths, "controller": merged})
-        out.append(root.controller)
-    return out
+    known = [k for k in c if k not in ("name", "names")]
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise VSLightningError(f"controller.names: unknown controller {unknown[0]!r}; expected some of {known}")
+    return [c[name] for name in names]
 
 
 def make_controller(ccfg):
@@ -47,10 +39,8 @@ def make_controller(ccfg):
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
 
-    d = OmegaConf.to_container(ccfg, resolve=True)
+    d = OmegaConf.to_container(ccfg, resolve=True)  # ${paths...} resolve against the main config
     d.pop("name", None)
-    for k in CONTROLLER_NAMES:
-        d.pop(k, None)
     if "_target_" not in d:
         raise VSLightningError(f"controller config {ccfg.get('name')!r} has no _target_")
     try:
@@ -117,13 +107,28 @@ class EpisodeLog:
         self.done.add((row["controller"], row["key"]))
 
 
+def cache_file(cache_dir: Path, controller: str, key: str) -> Path:
+    """``cache/<controller>__<key>.npz``: one episode's initial / desired / final images, its goal
+    position and its traces (``trace_<name>``), for the figures (``viz/benchmark.py``)."""
+    return Path(cache_dir) / f"{controller}__{key.replace('|', '_').replace(':', '_')}.npz"
+
+
 def _save_cache(cache: Path, res, goal) -> None:
     cache.mkdir(parents=True, exist_ok=True)
-    name = f"{res.controller}__{res.key.replace('|', '_').replace(':', '_')}.npz"
-    tmp = cache / (name + ".tmp.npz")
+    path = cache_file(cache, res.controller, res.key)
+    tmp = path.with_name(path.name + ".tmp.npz")
     np.savez_compressed(tmp, initial=res.images["initial"], desired=res.images["desired"], final=res.images["final"],
                         goal=goal, **{f"trace_{k}": v for k, v in res.traces.items()})
-    tmp.replace(cache / name)
+    tmp.replace(path)
+
+
+def _save_video_frames(cache: Path, res) -> None:
+    """``cache/video.npz``: the frames of the run's first episode (the figures step makes the video)."""
+    cache.mkdir(parents=True, exist_ok=True)
+    tmp = cache / (VIDEO_CACHE + ".tmp.npz")
+    np.savez_compressed(tmp, frames=np.stack(res.images["frames"]), desired=res.images["desired"],
+                        controller=res.controller, key=res.key)
+    tmp.replace(cache / VIDEO_CACHE)
 
 
 def _table(metrics_by_ctrl: dict[str, dict]) -> str:
@@ -175,7 +180,6 @@ def evaluate(cfg) -> dict[str, Any]:
     total = len(scenes) * len(controllers) * n_eps
     bar = tqdm(total=total, desc="servo episodes", unit="ep", disable=not cfg.get("progress", True))
     bar.update(sum(1 for r in log.rows if r["tier"] == tier))
-    plotted = 0
     for kind, name in scenes:
         pending = [(c, i) for c in controllers for i in range(n_eps)]
         renderer = info = episodes = None
@@ -186,18 +190,14 @@ def evaluate(cfg) -> dict[str, Any]:
             ep = episodes[i]
             if (ctrl.name, ep.key) in log.done:
                 continue
-            first = i < int(cfg.outputs.plot_episodes)
-            video = bool(cfg.outputs.video) and i == 0 and not (out / "episode.mp4").exists() and not (out / "episode.gif").exists()
+            video = bool(cfg.outputs.video) and i == 0 and not (out / "cache" / VIDEO_CACHE).exists()
             t0 = time.perf_counter()
             res = run_episode(renderer, info, ep, ctrl, robot, int(cfg.max_iterations), True, record_frames=video)
             if ctrl.name == "cnn" and "cnn_first_episode_s" not in startup:
                 startup["cnn_first_episode_s"] = time.perf_counter() - t0
             _save_cache(out / "cache", res, ep.T_w_cs[:3, 3])
-            if first:
-                _episode_outputs(out, res, ep)
-                plotted += 1
             if video:
-                _video(out, res)
+                _save_video_frames(out / "cache", res)
             log.append(res.row())
             if res.failure:  # one line per failed episode; a bug's traceback goes to errors.log
                 tqdm.write(f"  {res.scene} episode {res.index} {ctrl.name}: {res.failure}")
@@ -244,10 +244,9 @@ def evaluate(cfg) -> dict[str, Any]:
         metrics = {**metrics_by_ctrl[controllers[0].name], "controller": controllers[0].name, **meta}
     else:
         metrics = {**metrics_by_ctrl, "_meta": meta}
-        (out / "metrics_by_controller.json").write_text(json.dumps(metrics, indent=2))
-        _comparison_outputs(out, metrics_by_ctrl)
+        _write_json(out / "metrics_by_controller.json", metrics)
+        _write_comparison_csv(out, metrics_by_ctrl)
     _write_json(out / "metrics.json", metrics)
-    _grid(out, rows, int(cfg.outputs.grid_rows))
     print(_table(metrics_by_ctrl))
     print(f"results in {out}")
     return metrics_by_ctrl
@@ -265,83 +264,25 @@ def _expected_keys(scenes, tier: str, n: int, seed: int, lighting: str) -> set[s
             for _, name in scenes for i in idx}
 
 
+def draw_figures(cfg) -> list[Path]:
+    """The figures of the run described by ``cfg`` (``cfg.outputs``), from what :func:`evaluate`
+    wrote into ``cfg.out_dir`` (see :func:`vs_lightning.viz.benchmark.draw_benchmark`)."""
+    from vs_lightning.viz.benchmark import draw_benchmark
+
+    tier = "paper_house" if cfg.episode.name == "paper_house" else str(cfg.tier)
+    n_eps = 1 if tier == "paper_house" else int(cfg.episodes)
+    keys = _expected_keys(_scenes(cfg), tier, n_eps, int(cfg.seed), str(cfg.episode.get("lighting", "same")))
+    return draw_benchmark(cfg.out_dir, int(cfg.outputs.plot_episodes), int(cfg.outputs.grid_rows),
+                          bool(cfg.outputs.video), keys=keys, tier=tier)
+
+
 def _write_json(path: Path, obj) -> None:
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(obj, indent=2))
     tmp.replace(path)
 
 
-def _episode_outputs(out: Path, res, ep) -> None:
-    try:
-        from vs_lightning.viz.plots import plot_episode, save_episode_images
-    except ImportError:  # pragma: no cover
-        return
-    tag = f"{res.scene.replace(':', '_')}_{res.controller}_{res.index:03d}"
-    (out / "plots").mkdir(exist_ok=True)
-    plot_episode(res, ep.T_w_cs[:3, 3], out / "plots" / f"{tag}.png")
-    save_episode_images(res, out / "images", tag)
-
-
-def _video(out: Path, res) -> None:
-    try:
-        from vs_lightning.viz.video import episode_video
-    except ImportError:  # pragma: no cover
-        return
-    episode_video(res.images["frames"], res.images["desired"], out / "episode.mp4")
-
-
-def grid_rows(rows: list[dict], cache_dir: Path, max_rows: int) -> list[tuple[dict, Path]]:
-    """Episodes for the qualitative grid, spread over scenes and controllers: each scene in
-    turn (round-robin) gives its next episode, the learned controller (``cnn``) first, then
-    the others rotated by scene so that every peer appears somewhere. ``rows`` are
-    ``episodes.csv`` rows; only episodes with cached images in ``cache_dir`` are used.
-    Returns ``(row, cache file)`` pairs."""
-    cached: dict[str, dict[str, list]] = {}
-    for r in rows:
-        f = cache_dir / f"{r['controller']}__{r['key'].replace('|', '_').replace(':', '_')}.npz"
-        if f.is_file():
-            cached.setdefault(r["scene"], {}).setdefault(r["controller"], []).append((r, f))
-    queues = []
-    for i, by_ctrl in enumerate(cached.values()):
-        lead = [n for n in by_ctrl if n == "cnn"]
-        rest = [n for n in by_ctrl if n != "cnn"]
-        if rest:
-            rest = rest[i % len(rest):] + rest[: i % len(rest)]
-        order = []
-        for k in range(max(len(v) for v in by_ctrl.values())):
-            order += [by_ctrl[n][k] for n in lead + rest if k < len(by_ctrl[n])]
-        queues.append(order)
-    chosen: list[tuple[dict, Path]] = []
-    while len(chosen) < max_rows and any(queues):
-        for q in queues:
-            if q and len(chosen) < max_rows:
-                chosen.append(q.pop(0))
-    return chosen
-
-
-def _grid(out: Path, rows: list[dict], max_rows: int) -> None:
-    """Qualitative grid from cached episode images (works after a resume too)."""
-    try:
-        from vs_lightning.viz.plots import qualitative_grid
-    except ImportError:  # pragma: no cover
-        return
-    from types import SimpleNamespace
-
-    chosen = grid_rows(rows, out / "cache", max_rows)
-    picked = []
-    for r, f in chosen:
-        z = np.load(f)
-        picked.append(SimpleNamespace(
-            scene=r["scene"], controller=r["controller"], index=int(r["index"]),
-            success=r["success"] == "True", precise=r["precise"] == "True",
-            final_translation_mm=float(r["final_translation_mm"]), final_rotation_deg=float(r["final_rotation_deg"]),
-            iterations=int(r["iterations"]), failure=r["failure"],
-            images={"initial": z["initial"], "desired": z["desired"], "final": z["final"]}))
-    if picked:
-        qualitative_grid(picked, out / "qualitative_grid.png", max_rows=max_rows)
-
-
-def _comparison_outputs(out: Path, metrics_by_ctrl: dict) -> None:
+def _write_comparison_csv(out: Path, metrics_by_ctrl: dict) -> None:
     with (out / "metrics_by_controller.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["controller", "needs", "episodes", "success_rate", "precise_rate", "median_translation_error_mm",
@@ -353,14 +294,3 @@ def _comparison_outputs(out: Path, metrics_by_ctrl: dict) -> None:
             w.writerow([name, m["needs"], m["episodes"], m["success_rate"], m["precise_rate"],
                         m["median_translation_error_mm"], m["median_rotation_error_deg"], m["mean_iterations"],
                         ms["render"], ms["estimate"], ms["control"], ms["total"]])
-    try:
-        from vs_lightning.viz.plots import bar_chart, success_by_scene_chart
-    except ImportError:  # pragma: no cover
-        return
-    valid = {k: v for k, v in metrics_by_ctrl.items() if v.get("episodes")}
-    bar_chart(valid, out / "comparison.png", needs={k: v["needs"] for k, v in valid.items()})
-    table = {}
-    for c, m in valid.items():
-        for s, sm in m["per_scene"].items():
-            table.setdefault(s, {})[c] = sm["success_rate"]
-    success_by_scene_chart(table, out / "success_by_scene.png")

@@ -332,7 +332,6 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
              controller=None, stop: threading.Event | None = None) -> dict:
     """Run the loop (module docstring); returns a summary. ``source``, ``sink`` and ``controller``
     override the configured ones (tests, notebooks); ``stop`` ends the loop from another thread."""
-    from vs_lightning.geometry import matrix_to_axis_angle
     from vs_lightning.servo.controllers import CNNController, Observation
     from vs_lightning.servo.robots import make_robot
 
@@ -379,8 +378,8 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
                 last_frame_t = now
                 t0 = time.perf_counter()
                 try:
-                    est = ctrl.estimate(Observation(rgb=got[0]))
-                    ok = est is not None and bool(np.all(np.isfinite(est)))
+                    est = ctrl.estimate(Observation(rgb=got[0]))  # the PBVS feature (t, θu) of T_c_cs
+                    ok = est is not None and est.error is not None and bool(np.all(np.isfinite(est.error)))
                 except VSLightningError as exc:  # e.g. a frame the network cannot take
                     est, ok = None, False
                     print(f"live: frame {frame}: {exc}", file=sys.stderr)
@@ -388,9 +387,8 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
                 if not ok:
                     twist, why = np.zeros(6), "watchdog: non-finite estimate"
                 else:
-                    T = np.asarray(est, np.float64)
-                    est_row = [*T[:3, 3], *np.degrees(matrix_to_axis_angle(T[:3, :3]))]
-                    res = ctrl.control(T)
+                    est_row = [*est.error[:3], *np.degrees(est.error[3:])]
+                    res = ctrl.control(est)
                     converged = bool(res.converged)
                     # at the goal: stand still (evaluate.py stops there without the last step)
                     twist = np.zeros(6) if converged else np.asarray(res.twist, np.float64) / dt
