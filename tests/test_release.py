@@ -38,9 +38,11 @@ def test_export_weights_predicts_like_the_checkpoint(tiny_rigid_ckpt, tmp_path):
     ref = PoseEstimator.from_checkpoint(tiny_rigid_ckpt).predict(a, b)
     got = PoseEstimator.from_checkpoint(out).predict(a, b)
     assert np.array_equal(ref, got)
-    assert main([f"ckpt={tmp_path / 'none.ckpt'}", f"out={tmp_path / 'x.pt'}"]) == 2
+    for argv in ([f"ckpt={tmp_path / 'none.ckpt'}", f"out={tmp_path / 'x.pt'}"], []):  # missing file, no ckpt=
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        assert exit_.value.code == 2
     assert not (tmp_path / "x.pt").exists()
-    assert main([]) == 2
 
 
 def test_resolve_checkpoint_says_which(tiny_rigid_ckpt, tmp_path, monkeypatch, capsys):

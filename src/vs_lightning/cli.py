@@ -87,31 +87,45 @@ def exits_on_user_error(fn: Callable) -> Callable:
     return wrapper
 
 
+#: a mandatory value of a structured config (OmegaConf's ``MISSING``, without importing it)
+MISSING = "???"
+
 #: Hydra overrides of every structured-config app: nothing is written to the working directory
 #: (no outputs/<date>/ folder, no .hydra/, no log file); the working directory is not changed.
 QUIET_HYDRA = ("hydra.run.dir=.", "hydra.output_subdir=null", "hydra/job_logging=none", "hydra/hydra_logging=none")
 
 
-def structured_app(name: str, schema: type) -> Callable:
+def structured_app(name: str, schema: type, shorthand: Callable[[list[str]], list[str]] | None = None) -> Callable:
     """Decorator: ``fn(cfg)`` becomes a Hydra app on the dataclass ``schema``.
 
     The schema is registered in Hydra's ConfigStore as ``name`` (no YAML file needed, so it works
     from an installed package): ``key=value`` overrides are type-checked, ``--help`` and
     ``--cfg job`` work, nothing is written to the working directory (:data:`QUIET_HYDRA`), and
     our errors print one line and exit 2 (:func:`exits_on_user_error`). The returned
-    ``main(argv=None)`` takes the overrides (default ``sys.argv[1:]``).
+    ``main(argv=None)`` takes the overrides (default ``sys.argv[1:]``); ``shorthand`` may first
+    rewrite them (e.g. a positional ``ROOT`` → ``root=ROOT``).
     """
 
     def decorate(fn: Callable) -> Callable:
-        import hydra
-        from hydra.core.config_store import ConfigStore
+        @functools.wraps(fn)
+        def checked(cfg):
+            from omegaconf import OmegaConf
 
-        ConfigStore.instance().store(name=name, node=schema)
-        app = hydra.main(version_base="1.3", config_path=None, config_name=name)(exits_on_user_error(fn))
+            missing = sorted(OmegaConf.missing_keys(cfg))
+            if missing:
+                raise VSLightningError(f"{name}: {', '.join(k + '=...' for k in missing)} required")
+            return fn(cfg)
 
         @functools.wraps(fn)
         def main(argv: list[str] | None = None) -> int:
+            import hydra  # here, not at import: importing the module stays light
+            from hydra.core.config_store import ConfigStore
+
+            ConfigStore.instance().store(name=name, node=schema)
+            app = hydra.main(version_base="1.3", config_path=None, config_name=name)(exits_on_user_error(checked))
             args = sys.argv[1:] if argv is None else list(argv)
+            if shorthand is not None:
+                args = shorthand(args)
             saved = sys.argv
             sys.argv = [saved[0] if saved else name, *args, *QUIET_HYDRA]
             try:

@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
+from vs_lightning.cli import MISSING, structured_app
 from vs_lightning.errors import VSLightningError
 
 __all__ = ["SHIPPED_WEIGHTS", "resolve_checkpoint", "export_weights", "main"]
@@ -133,20 +135,20 @@ def model_card(weights: str | os.PathLike, command: str, data: str, diagnose_jso
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = dict(a.split("=", 1) for a in (sys.argv[1:] if argv is None else argv) if "=" in a)
-    if "ckpt" not in args:
-        print("error: usage: python -m vs_lightning.models.release ckpt=PATH [out=PATH]", file=sys.stderr)
-        return 2
-    try:
-        out = export_weights(args["ckpt"], args.get("out", SHIPPED_WEIGHTS))
-    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import status_or_raise
+@dataclass
+class ReleaseConfig:
+    """``python -m vs_lightning.models.release ckpt=PATH [out=PATH]``"""
 
-        return status_or_raise(exc)
+    ckpt: str = MISSING  # a training checkpoint (.ckpt)
+    out: str = str(SHIPPED_WEIGHTS)  # the weights file to write (default: the shipped model)
+    debug: bool = False
+
+
+@structured_app("release", ReleaseConfig)
+def main(cfg: ReleaseConfig) -> None:
+    out = export_weights(cfg.ckpt, cfg.out)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
-    return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

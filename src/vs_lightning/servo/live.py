@@ -38,6 +38,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from vs_lightning.cli import structured_app
 from vs_lightning.errors import VSLightningError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -95,16 +96,19 @@ class LiveConfig:
 
 
 def load_config(argv: list[str]) -> LiveConfig:
-    """``key=value`` overrides on :class:`LiveConfig` (``camera=sim`` sets ``camera.kind``)."""
+    """``key=value`` overrides on :class:`LiveConfig` (``camera=sim`` sets ``camera.kind``), for
+    notebooks and tests; the command line goes through Hydra (:func:`main`)."""
     from omegaconf import OmegaConf
 
-    argv = [f"{a.split('=', 1)[0]}.kind={a.split('=', 1)[1]}" if a.split("=", 1)[0] in ("camera", "sink") else a
-            for a in argv]
     try:
-        cfg = OmegaConf.merge(OmegaConf.structured(LiveConfig), OmegaConf.from_dotlist(argv))
+        cfg = OmegaConf.merge(OmegaConf.structured(LiveConfig), OmegaConf.from_dotlist(_shorthand(argv)))
     except Exception as exc:  # unknown key, wrong type
         raise VSLightningError(f"live: bad setting ({exc})") from None
-    out = OmegaConf.to_object(cfg)
+    return check_config(OmegaConf.to_object(cfg))
+
+
+def check_config(out: LiveConfig) -> LiveConfig:
+    """Range checks Hydra's types cannot express."""
     if out.rate_hz < 0 or out.max_linear_mps <= 0 or out.max_angular_dps <= 0 or out.watchdog_s <= 0:
         raise VSLightningError("live: rate_hz >= 0, max_linear_mps > 0, max_angular_dps > 0 and watchdog_s > 0 expected")
     return out
@@ -427,20 +431,19 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] in ("-h", "--help"):
-        print(__doc__)
-        return 0
-    try:
-        summary = run_live(load_config(argv))
-    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import status_or_raise
+def _shorthand(argv: list[str]) -> list[str]:
+    """``camera=sim`` / ``sink=udp`` set ``camera.kind`` / ``sink.kind``."""
+    return [f"{a.split('=', 1)[0]}.kind={a.split('=', 1)[1]}" if a.split("=", 1)[0] in ("camera", "sink") else a
+            for a in argv]
 
-        return status_or_raise(exc)
+
+@structured_app("live", LiveConfig, shorthand=_shorthand)
+def main(cfg) -> None:
+    from omegaconf import OmegaConf
+
+    summary = run_live(check_config(OmegaConf.to_object(cfg)))
     print(f"live: {summary['frames']} frames, {summary['reason']}; log {summary['log']}", file=sys.stderr)
-    return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

@@ -23,9 +23,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-from omegaconf import MISSING
-
-from vs_lightning.cli import structured_app
+from vs_lightning.cli import MISSING, structured_app
 from vs_lightning.errors import VSLightningError
 from vs_lightning.servo.evaluate import VIDEO_CACHE, cache_file
 
