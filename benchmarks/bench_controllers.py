@@ -121,13 +121,13 @@ def main(argv: list[str] | None = None) -> list[dict]:
     import numpy as np
 
     from vs_lightning.servo.episodes import make_episodes
-    from vs_lightning.sim.camera import PinholeCamera
+    from vs_lightning.camera import PinholeCamera
     from vs_lightning.sim.render import Renderer
     from vs_lightning.sim.vssd import BACKGROUND, build_vssd_scene
 
     names = list(dict.fromkeys(args.controllers + (["cnn"] if args.ckpt and "cnn" not in args.controllers else [])))
     t0 = time.perf_counter()
-    renderer = Renderer(PinholeCamera(args.size[0], args.size[1], args.fovy, 0.05, 60.0),
+    renderer = Renderer(PinholeCamera.from_fov(args.size[0], args.size[1], args.fovy, 0.05, 60.0),
                         background=BACKGROUND.get(args.scene))
     info = build_vssd_scene(args.scene, renderer)
     renderer.render(np.eye(4))  # the first render compiles SAPIEN's pipelines

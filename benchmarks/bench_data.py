@@ -37,14 +37,8 @@ import cv2  # noqa: E402
 import torch  # noqa: E402
 
 from vs_lightning.data.datamodule import PairDataModule  # noqa: E402
-from vs_lightning.data.seven_scenes import (  # noqa: E402
-    frame_path,
-    sequence_dir_name,
-    write_color,
-    write_depth,
-    write_pose,
-    write_split,
-)
+from vs_lightning.data.files import write_color, write_depth, write_pose, write_split  # noqa: E402
+from vs_lightning.data.layout import frame_path, sequence_dir_name  # noqa: E402
 
 JITTER = {"brightness": 0.2, "contrast": 0.2, "saturation": 0.2, "hue": 0.02}
 

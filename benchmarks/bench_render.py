@@ -19,7 +19,7 @@ def main() -> None:
     args = ap.parse_args()
     t0 = time.perf_counter()
     from vs_lightning.servo.episodes import make_episodes
-    from vs_lightning.sim.camera import PinholeCamera
+    from vs_lightning.camera import PinholeCamera
     from vs_lightning.sim.render import Renderer
     from vs_lightning.sim.vssd import BACKGROUND, build_vssd_scene
 
@@ -28,7 +28,7 @@ def main() -> None:
     first = None
     for w, h in ((128, 96), (160, 120), (256, 192), (512, 384)):
         t1 = time.perf_counter()
-        r = Renderer(PinholeCamera(w, h, 60.0, 0.02, 80.0), background=BACKGROUND.get("house"))
+        r = Renderer(PinholeCamera.from_fov(w, h, 60.0, 0.02, 80.0), background=BACKGROUND.get("house"))
         info = build_vssd_scene("house", r)
         ep = make_episodes(info, r, "medium", 1, seed=0)[0]
         r.render(ep.T_w_c0)

@@ -21,11 +21,11 @@ W, H, FOVY = 160, 120, 60.0
 
 
 def _scene(name: str):
-    from vs_lightning.sim.camera import PinholeCamera
+    from vs_lightning.camera import PinholeCamera
     from vs_lightning.sim.render import Renderer
     from vs_lightning.sim.vssd import BACKGROUND, build_vssd_scene
 
-    r = Renderer(PinholeCamera(W, H, FOVY, 0.05, 60.0), background=BACKGROUND.get(name))
+    r = Renderer(PinholeCamera.from_fov(W, H, FOVY, 0.05, 60.0), background=BACKGROUND.get(name))
     return r, build_vssd_scene(name, r)
 
 

@@ -14,7 +14,7 @@ from torch.utils.data import DistributedSampler
 
 from fake_seven_scenes import decode_rgb, make_tree
 from vs_lightning.data.datamodule import PairDataModule, PairSampler
-from vs_lightning.data.seven_scenes import SevenScenesPairs, num_pairs
+from vs_lightning.data.pairs import SevenScenesPairs, num_pairs
 from vs_lightning.errors import VSLightningError
 
 CONF = Path(__file__).resolve().parents[1] / "conf" / "data"
@@ -350,7 +350,7 @@ def test_jitter_on_the_batch_equals_jitter_in_the_loader(root):
 def test_frame_cache_gives_the_same_items_and_skips_decoding(root, tmp_path, monkeypatch):
     """data.frame_cache: the first pass decodes and stores each frame resized; a second dataset
     reads the stored arrays (no PNG decoded) and returns identical items; a newer PNG is decoded again."""
-    import vs_lightning.data.seven_scenes as ss
+    import vs_lightning.data.pairs as ss  # the module whose read_color SevenScenesPairs calls
 
     kw = dict(split="train", max_gap=3, image_size=(6, 8), return_depth=True)
     plain = SevenScenesPairs(root, "all", **kw)

@@ -52,10 +52,11 @@ def test_episode_rows_identical_alone_and_inside_a_multi_scene_multi_controller_
 def test_renderer_texture_cache_is_keyed_by_content():
     """Two different textures created one after the other (the first freed in between, so the
     second may reuse its address) are both drawn as themselves."""
-    from vs_lightning.sim.camera import PinholeCamera, look_at
+    from vs_lightning.camera import PinholeCamera
+    from vs_lightning.sim.camera import look_at
     from vs_lightning.sim.render import Material, Renderer
 
-    r = Renderer(PinholeCamera(32, 24, 40.0))
+    r = Renderer(PinholeCamera.from_fov(32, 24, 40.0))
     for x, value in ((-1.0, 40), (1.0, 220)):
         tex = np.full((16, 16, 3), value, np.uint8)
         r.add_box((x, 0, 0), (0.9, 0.9, 0.01), material=Material(color=(1, 1, 1), texture=tex))

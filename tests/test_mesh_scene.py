@@ -36,10 +36,10 @@ def test_cli_servos_around_a_textured_mesh(tmp_path, kind):
 
 
 def _renderer():
-    from vs_lightning.sim.camera import PinholeCamera
+    from vs_lightning.camera import PinholeCamera
     from vs_lightning.sim.render import Renderer
 
-    return Renderer(PinholeCamera(96, 72, 60.0, 0.02, 80.0), background=(0.45, 0.5, 0.6))
+    return Renderer(PinholeCamera.from_fov(96, 72, 60.0, 0.02, 80.0), background=(0.45, 0.5, 0.6))
 
 
 def test_obj_texture_and_glb_node_transforms_are_rendered(tmp_path):

@@ -520,7 +520,7 @@ def _tiny_checkpoint(tmp_path_factory, net: dict, head_keys: bool = True) -> Pat
 
 
 def test_estimator_predict(tiny_ckpt):
-    from vs_lightning.data.seven_scenes import preprocess_image
+    from vs_lightning.data.pairs import preprocess_image
     from vs_lightning.models.estimator import PoseEstimator
     from vs_lightning.models.module import PoseRegressor
 

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from vs_lightning.geometry import euler_to_matrix
-from vs_lightning.sim.camera import PinholeCamera, look_at, opencv_to_sapien_pose, sapien_to_opencv_pose
+from vs_lightning.camera import PinholeCamera
+from vs_lightning.sim.camera import look_at, opencv_to_sapien_pose, sapien_to_opencv_pose
 from vs_lightning.sim.render import Material, Renderer
 from vs_lightning.sim.textures import FAMILIES, make_texture, texture_rng
 
@@ -15,7 +16,7 @@ W, H = 128, 96
 @pytest.fixture(scope="module")
 def plane_scene():
     """A textured plane z = 0 (1.5 m half size), a small emissive marker, lights."""
-    r = Renderer(PinholeCamera(W, H, 60.0))
+    r = Renderer(PinholeCamera.from_fov(W, H, 60.0))
     tex = make_texture("bricks", texture_rng(1, 0), 256)
     r.add_box((0, 0, -0.005), (1.5, 1.5, 0.005), material=Material(texture=tex, texture_scale=0.5))
     r.add_ambient_light((0.4, 0.4, 0.4))
@@ -71,7 +72,7 @@ def test_camera_motion_along_x_moves_content_left(plane_scene):
 
 
 def test_projection_matches_render():
-    cam = PinholeCamera(W, H, 55.0)
+    cam = PinholeCamera.from_fov(W, H, 55.0)
     r = Renderer(cam)
     r.add_box((0, 0, -0.01), (3, 3, 0.01), material=Material(color=(0.05, 0.05, 0.05), roughness=1.0,
                                                              specular=0.0))
@@ -101,7 +102,7 @@ def test_renders_are_deterministic(plane_scene):
 def test_mesh_file_render(tmp_path):
     obj = tmp_path / "tri.obj"
     obj.write_text("v -1 -1 0\nv 1 -1 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n")
-    r = Renderer(PinholeCamera(64, 48, 60.0))
+    r = Renderer(PinholeCamera.from_fov(64, 48, 60.0))
     r.add_mesh(obj, material=Material(color=(0.9, 0.1, 0.1)))
     r.add_ambient_light((1, 1, 1))
     rgb, depth = r.render(top_down(2.0))
@@ -119,7 +120,7 @@ def test_mesh_scene_builds_and_frames_the_mesh(tmp_path):
     v = [(x, y, z) for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (0.0, 1.0)]
     faces = [(1, 2, 4, 3), (5, 7, 8, 6), (1, 5, 6, 2), (3, 4, 8, 7), (1, 3, 7, 5), (2, 6, 8, 4)]
     obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in v) + "".join(f"f {a} {b} {c} {d}\n" for a, b, c, d in faces))
-    r = Renderer(PinholeCamera(64, 48, 60.0))
+    r = Renderer(PinholeCamera.from_fov(64, 48, 60.0))
     info = build_mesh_scene(obj, r)
     eye = np.array([info.camera_max[0], info.camera_min[1], info.camera_max[2]])
     rgb, depth = r.render(look_at(eye, info.targets[0]))
@@ -130,9 +131,11 @@ def test_bad_inputs(tmp_path):
     from vs_lightning.errors import VSLightningError
 
     with pytest.raises(VSLightningError, match="mesh file not found"):
-        Renderer(PinholeCamera(32, 24)).add_mesh(tmp_path / "missing.obj")
+        Renderer(PinholeCamera.from_fov(32, 24)).add_mesh(tmp_path / "missing.obj")
     with pytest.raises(VSLightningError, match="fovy"):
-        PinholeCamera(32, 24, fovy_deg=0.0)
+        PinholeCamera.from_fov(32, 24, fovy_deg=0.0)
+    with pytest.raises(VSLightningError, match="principal point at the image centre"):
+        Renderer(PinholeCamera(32, 24, 30.0, 30.0, 16.0, 12.0))  # cx = W/2: SAPIEN's convention, not ours
 
 
 def test_texture_families_are_seeded_and_tileable():

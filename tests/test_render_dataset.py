@@ -21,7 +21,7 @@ def tiny_dataset(tmp_path_factory):
 
 def test_layout_is_seven_scenes(tiny_dataset):
     out, cfg, summary = tiny_dataset
-    from vs_lightning.data.seven_scenes import read_color, read_depth, read_depth_raw, read_pose, read_split
+    from vs_lightning.data.files import read_color, read_depth, read_depth_raw, read_pose, read_split
 
     scene = out / "train_scene_000"
     assert read_split(scene / "TrainSplit.txt") == [1]
@@ -47,7 +47,7 @@ def test_layout_is_seven_scenes(tiny_dataset):
 def test_loads_through_pairs_and_datamodule(tiny_dataset):
     out, _, _ = tiny_dataset
     from vs_lightning.data.datamodule import PairDataModule
-    from vs_lightning.data.seven_scenes import SevenScenesPairs
+    from vs_lightning.data.pairs import SevenScenesPairs
 
     ds = SevenScenesPairs(out, "all", split="train", max_gap=5, image_size=(48, 64))
     assert len(ds) == 2 * 2 * sum(20 - g for g in range(1, 6))
@@ -91,10 +91,10 @@ def test_servo_trajectory_converges_and_orbits():
     shrinking, log-spread motions."""
     from vs_lightning.data.render import build_training_scene, servo_trajectory
     from vs_lightning.geometry import relative_pose, rotation_angle
-    from vs_lightning.sim.camera import PinholeCamera
+    from vs_lightning.camera import PinholeCamera
     from vs_lightning.sim.render import Renderer
 
-    cam = PinholeCamera(64, 48, 60.0, near=0.05, far=60.0)
+    cam = PinholeCamera.from_fov(64, 48, 60.0, near=0.05, far=60.0)
     info = build_training_scene(Renderer(cam), 0, 0, False)
     rng = np.random.default_rng(0)
     for orbit in (0.0, 1.0):

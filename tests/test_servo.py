@@ -14,7 +14,7 @@ from vs_lightning.servo.controllers import OracleController
 from vs_lightning.servo.episodes import TIERS, make_episodes, paper_house_episode
 from vs_lightning.servo.robots import FreeFlyer, Quadrotor
 from vs_lightning.servo.runner import run_episode, summarize
-from vs_lightning.sim.camera import PinholeCamera
+from vs_lightning.camera import PinholeCamera
 from vs_lightning.sim.render import Renderer
 from vs_lightning.sim.vssd import BACKGROUND, SCENES, build_vssd_scene
 
@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def scenes():
     out = {}
     for name in SCENES:
-        r = Renderer(PinholeCamera(96, 72, 60.0, 0.02, 80.0), background=BACKGROUND.get(name))
+        r = Renderer(PinholeCamera.from_fov(96, 72, 60.0, 0.02, 80.0), background=BACKGROUND.get(name))
         out[name] = (r, build_vssd_scene(name, r))
     return out
 

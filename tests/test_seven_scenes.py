@@ -1,4 +1,4 @@
-"""7-Scenes reader, split parsing, pair indexing and labels (`vs_lightning.data.seven_scenes`)."""
+"""7-Scenes files, split parsing, pair indexing and labels (`vs_lightning.data.files`, `.layout`, `.pairs`)."""
 
 from __future__ import annotations
 
@@ -13,19 +13,10 @@ import pytest
 import torch
 
 from fake_seven_scenes import decode_rgb, frame_rgb, make_tree, pose_text
-from vs_lightning.data import seven_scenes as ss
-from vs_lightning.data.seven_scenes import (
-    FLOWNET_MEAN_RGB,
-    Intrinsics,
-    SevenScenesPairs,
-    num_pairs,
-    parse_pose_text,
-    parse_split_text,
-    preprocess_image,
-    read_depth,
-    read_depth_raw,
-    read_pose,
-)
+from vs_lightning.camera import PinholeCamera
+from vs_lightning.data import pairs as pairs_module
+from vs_lightning.data.files import parse_pose_text, parse_split_text, read_depth, read_depth_raw, read_pose
+from vs_lightning.data.pairs import FLOWNET_MEAN_RGB, SevenScenesPairs, num_pairs, preprocess_image
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import pose_to_matrix
 
@@ -193,7 +184,7 @@ def test_preprocess_image_area_resize_and_flownet_mean():
     flat = np.zeros((4, 4, 3), np.uint8)
     np.testing.assert_allclose(preprocess_image(flat, (4, 4))[:, 0, 0].numpy(),
                                -np.array(FLOWNET_MEAN_RGB), atol=1e-7)
-    np.testing.assert_array_equal(ss.denormalize_image(preprocess_image(rgb, None)), rgb)
+    np.testing.assert_array_equal(pairs_module.denormalize_image(preprocess_image(rgb, None)), rgb)
     with pytest.raises(VSLightningError, match="uint8"):
         preprocess_image(rgb.astype(np.float32), (12, 16))
 
@@ -246,8 +237,8 @@ def test_intrinsics_default_setting_and_json(tmp_path):
               "intrinsics": {"fx": 100, "fy": 110, "cx": 8, "cy": 6, "width": 16, "height": 12}},
     })
     ds = SevenScenesPairs(tmp_path, "all", max_gap=1, image_size=(480, 640))
-    assert ds.intrinsics["a"] == Intrinsics(585, 585, 320, 240, 640, 480)
-    assert ds.intrinsics["b"] == Intrinsics(100, 110, 8, 6, 16, 12)
+    assert ds.intrinsics["a"] == PinholeCamera(640, 480, 585, 585, 320, 240)
+    assert ds.intrinsics["b"] == PinholeCamera(16, 12, 100, 110, 8, 6)
     ds2 = SevenScenesPairs(tmp_path, "all", max_gap=1, image_size=(6, 8),
                            intrinsics={"fx": 500.0, "fy": 500.0})
     assert ds2.intrinsics["a"].fx == 500.0 and ds2.intrinsics["b"].fx == 100.0  # json wins
@@ -397,6 +388,6 @@ def test_data_package_import_is_light():
     code = ("import sys, vs_lightning.data; "
             "heavy = [m for m in ('lightning', 'cv2', 'torchvision') if m in sys.modules]; "
             "assert not heavy, heavy")
-    src = str(Path(ss.__file__).resolve().parents[2])
+    src = str(Path(pairs_module.__file__).resolve().parents[2])
     env = {"PYTHONPATH": src, "PATH": "/usr/bin:/bin"}
     subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=120)

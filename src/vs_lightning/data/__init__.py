@@ -1,9 +1,12 @@
-"""Data: the 7-Scenes-format reader and pair dataset, the LightningDataModule, augmentation.
+"""Data: the 7-Scenes-format files, layout and pair dataset, the LightningDataModule, augmentation.
 
 Kept light: submodules (which import torch, cv2, lightning) load on first attribute access.
 
-- :mod:`vs_lightning.data.seven_scenes`: ``SevenScenesPairs``, ``preprocess_image``, readers
-  (``read_color``, ``read_depth``, ``read_pose``, ``read_split``), writers, intrinsics.
+- :mod:`vs_lightning.data.files`: readers (``read_color``, ``read_depth``, ``read_pose``,
+  ``read_split``, ``load_intrinsics``), their validation, writers.
+- :mod:`vs_lightning.data.layout`: scenes, splits, sequences, frames (``list_scenes``,
+  ``resolve_scenes``, ``load_sequence``, ``frame_path``).
+- :mod:`vs_lightning.data.pairs`: ``SevenScenesPairs``, ``preprocess_image``, ``num_pairs``.
 - :mod:`vs_lightning.data.datamodule`: ``PairDataModule``, ``PairSampler``.
 - :mod:`vs_lightning.data.transforms`: ``PairColorJitter``.
 """
@@ -14,17 +17,20 @@ import importlib
 from typing import Any
 
 _LAZY = {
-    "SevenScenesPairs": "seven_scenes",
-    "preprocess_image": "seven_scenes",
-    "denormalize_image": "seven_scenes",
-    "FLOWNET_MEAN_RGB": "seven_scenes",
-    "Intrinsics": "seven_scenes",
-    "read_color": "seven_scenes",
-    "read_depth": "seven_scenes",
-    "read_depth_raw": "seven_scenes",
-    "read_pose": "seven_scenes",
-    "read_split": "seven_scenes",
-    "load_intrinsics": "seven_scenes",
+    "SevenScenesPairs": "pairs",
+    "num_pairs": "pairs",
+    "preprocess_image": "pairs",
+    "denormalize_image": "pairs",
+    "FLOWNET_MEAN_RGB": "pairs",
+    "read_color": "files",
+    "read_depth": "files",
+    "read_depth_raw": "files",
+    "read_pose": "files",
+    "read_split": "files",
+    "load_intrinsics": "files",
+    "list_scenes": "layout",
+    "resolve_scenes": "layout",
+    "load_sequence": "layout",
     "PairDataModule": "datamodule",
     "PairSampler": "datamodule",
     "PairColorJitter": "transforms",

@@ -94,7 +94,7 @@ def check_tree(root: str | Path, scenes="all", splits=("train", "test"), depth: 
     """
     from tqdm import tqdm
 
-    from vs_lightning.data.seven_scenes import frame_path, load_sequence, resolve_scenes, split_sequences, _check_root
+    from vs_lightning.data.layout import _check_root, frame_path, load_sequence, resolve_scenes, split_sequences
 
     root = _check_root(root)
     if depth not in ("auto", True, False, "true", "false"):

@@ -293,9 +293,9 @@ def _roll_angle(R: np.ndarray) -> float:
 def _render_scene(args) -> dict:
     cfg_dict, index = args
     cfg = RenderConfig(**cfg_dict)
-    from vs_lightning.data.seven_scenes import (Intrinsics, sequence_dir_name, write_color, write_depth,
-                                                write_intrinsics, write_pose, write_split)
-    from vs_lightning.sim.camera import PinholeCamera
+    from vs_lightning.camera import PinholeCamera
+    from vs_lightning.data.files import write_color, write_depth, write_intrinsics, write_pose, write_split
+    from vs_lightning.data.layout import sequence_dir_name
     from vs_lightning.sim.render import Renderer
 
     out = Path(cfg.out_dir)
@@ -309,7 +309,7 @@ def _render_scene(args) -> dict:
     t0 = time.time()
     rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 7]))
     outdoor = bool(rng.random() < cfg.outdoor_fraction)
-    cam = PinholeCamera(cfg.width, cfg.height, cfg.fovy_deg, near=0.05, far=60.0)
+    cam = PinholeCamera.from_fov(cfg.width, cfg.height, cfg.fovy_deg, near=0.05, far=60.0)
     sky = tuple(rng.uniform([0.4, 0.5, 0.6], [0.7, 0.8, 1.0])) if outdoor else None
     renderer = Renderer(cam, background=sky)
     info = build_training_scene(renderer, index, cfg.seed, outdoor)
@@ -332,9 +332,7 @@ def _render_scene(args) -> dict:
             write_pose(f"{stem}.pose.txt", T)
     write_split(tmp / "TrainSplit.txt", range(1, cfg.train_sequences + 1))
     write_split(tmp / "TestSplit.txt", range(cfg.train_sequences + 1, n_seq + 1))
-    K = cam.K
-    write_intrinsics(tmp, Intrinsics(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
-                                     width=cfg.width, height=cfg.height))
+    write_intrinsics(tmp, cam)
     desc = {"name": name, **info.meta, "objects": renderer.n_objects, "seconds": round(time.time() - t0, 2)}
     (tmp / "scene.json").write_text(json.dumps(desc, indent=2))
     os.replace(tmp, final)
@@ -343,7 +341,7 @@ def _render_scene(args) -> dict:
 
 def pair_motion_stats(root: Path, max_gap: int, bins: int = 20) -> dict:
     """Histogram of translation (cm) / rotation (deg) magnitudes of all pairs with gap ≤ max_gap."""
-    from vs_lightning.data.seven_scenes import read_pose
+    from vs_lightning.data.files import read_pose
     from vs_lightning.geometry import relative_pose, rotation_angle
 
     trans, rot = [], []

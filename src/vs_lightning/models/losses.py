@@ -31,6 +31,8 @@ import math
 import torch
 from torch import nn
 
+from vs_lightning.camera import backproject_pixels, project_points
+
 __all__ = ["PoseNetLoss", "LearnedPoseLoss", "pose_loss_terms", "rigid_flow", "flow_epe", "coarse_inverse_depth"]
 
 _UNITS = {"m": 1.0, "mm": 1000.0}
@@ -179,17 +181,17 @@ def rigid_flow(depth: torch.Tensor, K: torch.Tensor, T_c_cs: torch.Tensor, out_h
     h, w = out_hw
     sy, sx = H / h, W / w
     vv, uu, Z = _cell_samples(depth, out_hw)
-    fx, fy, cx, cy = K[:, 0, 0, None, None], K[:, 1, 1, None, None], K[:, 0, 2, None, None], K[:, 1, 2, None, None]
-    X = torch.stack([(uu - cx) / fx * Z, (vv - cy) / fy * Z, Z], dim=-1)  # (B, h, w, 3)
+    K_cells = K[:, None, None]  # (B, 1, 1, 3, 3): one camera per sample, broadcast over cells
+    X = backproject_pixels(torch.stack([uu, vv], dim=-1), Z, K_cells)  # (B, h, w, 3)
     R, t = T_c_cs[:, :3, :3], T_c_cs[:, :3, 3]
     # X_cs = R^T (X - t)
     Xs = torch.einsum("bji,bhwj->bhwi", R, X - t[:, None, None, :])
     Zs = Xs[..., 2]
     valid = (Z > 0) & (Zs > 1e-3)
+    # a unit depth where invalid: keeps the projection (and its gradient) finite there
     Zs_safe = torch.where(valid, Zs, torch.ones_like(Zs))
-    us = fx * Xs[..., 0] / Zs_safe + cx
-    vs = fy * Xs[..., 1] / Zs_safe + cy
-    flow = torch.stack([(us - uu) / sx, (vs - vv) / sy], dim=1)
+    uvs = project_points(torch.cat([Xs[..., :2], Zs_safe[..., None]], dim=-1), K_cells)  # (B, h, w, 2)
+    flow = torch.stack([(uvs[..., 0] - uu) / sx, (uvs[..., 1] - vv) / sy], dim=1)
     valid = valid & torch.isfinite(flow).all(dim=1) & (flow.abs().amax(dim=1) < max(h, w))
     return torch.where(valid[:, None], flow, torch.zeros_like(flow)), valid
 

@@ -3,7 +3,7 @@ imports only numpy and OpenCV):
 
 H×W×3 uint8 **RGB** → resize to ``image_size = (H, W)`` with ``cv2.INTER_AREA`` (no-op if
 equal) → divide by 255 → subtract FlowNet's per-channel mean :data:`FLOWNET_MEAN_RGB` →
-3×H×W float32. Training (:func:`vs_lightning.data.seven_scenes.preprocess_image`, which wraps
+3×H×W float32. Training (:func:`vs_lightning.data.pairs.preprocess_image`, which wraps
 :func:`preprocess_array` in a tensor) and inference share it.
 """
 from __future__ import annotations

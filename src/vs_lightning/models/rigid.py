@@ -36,6 +36,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from vs_lightning.camera import PinholeCamera
 from vs_lightning.models.flownet import FlowNetC, flow_map_size
 
 __all__ = ["FlowNetCRigidPose", "interaction_matrix", "solve_spd", "rotvec_to_quaternion",
@@ -184,7 +185,7 @@ class FlowNetCRigidPose(nn.Module):
         h, w = flow_map_size(self.image_size)
         self.cell = (H / h, W / w)  # input pixels per map cell (y, x)
         # learnable focal length (input pixels), log-parametrised; the principal point is the centre
-        f0 = 0.5 * H / math.tan(0.5 * math.radians(float(fovy_deg)))
+        f0 = PinholeCamera.from_fov(W, H, float(fovy_deg)).focal
         self.log_focal = nn.Parameter(torch.tensor(math.log(f0)))
         # cell centres in input pixels, relative to the image centre (as rigid_flow's grid)
         v = (torch.arange(h, dtype=torch.float32) + 0.5) * self.cell[0] - 0.5 - (H - 1) / 2.0

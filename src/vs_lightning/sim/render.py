@@ -10,6 +10,7 @@ SAPIEN renders through Vulkan; on CPU-only machines that is Mesa's lavapipe driv
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -17,7 +18,8 @@ from typing import Sequence
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.sim.camera import PinholeCamera, opencv_to_sapien_pose
+from vs_lightning.camera import PinholeCamera
+from vs_lightning.sim.camera import opencv_to_sapien_pose
 
 
 @dataclass
@@ -95,12 +97,14 @@ class Renderer:
     """A SAPIEN scene with one pinhole camera.
 
     Args:
-        camera: :class:`PinholeCamera` (size, vertical field of view, clipping).
+        camera: :class:`~vs_lightning.camera.PinholeCamera` with square pixels and a centred
+            principal point (:meth:`~vs_lightning.camera.PinholeCamera.from_fov`: SAPIEN takes
+            a size, a vertical field of view and clipping distances).
         background: RGB colour of empty space in [0, 1] (rendered as a huge emissive sky box
             when not None, so every pixel has content).
 
     Example:
-        >>> r = Renderer(PinholeCamera(128, 96, 60.0))
+        >>> r = Renderer(PinholeCamera.from_fov(128, 96, 60.0))
         >>> r.add_box((0, 0, 0), (1, 1, 0.01), material=Material(color=(0.8, 0.2, 0.2)))
         >>> r.add_ambient_light((0.5, 0.5, 0.5))
         >>> rgb, depth = r.render(look_at((0, 0, 2), (0, 0, 0)))
@@ -109,6 +113,10 @@ class Renderer:
     def __init__(self, camera: PinholeCamera, background: Sequence[float] | None = None):
         import sapien
 
+        if not camera.is_square_centred:
+            raise VSLightningError(
+                f"Renderer: SAPIEN renders square pixels with the principal point at the image centre "
+                f"((W - 1)/2, (H - 1)/2); got {camera} — build the camera with PinholeCamera.from_fov")
         self._sapien = sapien
         self.camera = camera
         try:
@@ -119,7 +127,7 @@ class Renderer:
                 "(lavapipe): run `make install` (it does this on Debian 12) or see scripts/ensure_vulkan.sh."
             ) from exc
         _keep_pipelines_alive(sapien)
-        self._cam = self.scene.add_camera("camera", camera.width, camera.height, camera.fovy,
+        self._cam = self.scene.add_camera("camera", camera.width, camera.height, math.radians(camera.fovy_deg),
                                           camera.near, camera.far)
         # keyed by content, not id(): a texture array freed after its box was added can hand its
         # id to the next array, which would then silently get the old texture — a scene's look
@@ -135,7 +143,7 @@ class Renderer:
     # ------------------------------------------------------------------ geometry
     @property
     def K(self) -> np.ndarray:
-        """3×3 intrinsics, OpenCV pixel convention (see :mod:`vs_lightning.sim.camera`)."""
+        """3×3 intrinsics, OpenCV pixel convention (see :mod:`vs_lightning.camera`)."""
         return self.camera.K
 
     def _material(self, m: Material):
