@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
 from vs_lightning.data.render import RenderConfig, load_config, main, render_dataset
 from vs_lightning.errors import VSLightningError
@@ -82,8 +83,47 @@ def test_bad_settings(tiny_dataset, capsys):
         render_dataset(RenderConfig(**{**cfg.__dict__, "seed": 99}), progress=False)
     with pytest.raises(VSLightningError, match="bad setting"):
         load_config(["no_such_key=3"])
-    assert main(["num_scenes=0", f"out_dir={out}_x"]) == 2
-    assert "error:" in capsys.readouterr().err
+    with pytest.raises(VSLightningError, match="width=abc.*could not be converted to Integer"):
+        load_config(["width=abc"])  # the ConfigStore schema types every setting
+    assert load_config(["num_scenes=3", "overwrite=true", "stats_out=m.json"]) == \
+        RenderConfig(num_scenes=3, overwrite=True, stats_out="m.json")
+    with pytest.raises(SystemExit) as exit_:  # hydra.main passes a given config straight through
+        main(OmegaConf.structured(RenderConfig(num_scenes=0, out_dir=f"{out}_x")))
+    assert exit_.value.code == 2 and "error: render: need num_scenes >= 1" in capsys.readouterr().err
+
+
+def test_an_older_dataset_with_the_retired_texture_size_is_the_same_dataset(tiny_dataset):
+    """generator.json of renders made before texture_size was removed (it was never read) still
+    matches: a rerun resumes instead of refusing (or, with overwrite, re-rendering) the data."""
+    out, cfg, _ = tiny_dataset
+    path = out / "generator.json"
+    summary = json.loads(path.read_text())
+    assert "texture_size" not in summary["settings"]
+    summary["settings"]["texture_size"] = 256
+    path.write_text(json.dumps(summary))
+    before = (out / "train_scene_000" / "seq-01" / "frame-000002.color.png").stat().st_mtime_ns
+    render_dataset(cfg, progress=False)
+    assert (out / "train_scene_000" / "seq-01" / "frame-000002.color.png").stat().st_mtime_ns == before
+
+
+def test_cli_is_a_hydra_app_that_writes_nothing_but_out_dir(tmp_path):
+    """`python -m vs_lightning.data.render`: Hydra composes the ConfigStore schema (a bad type is
+    refused naming the key), and leaves no outputs/.hydra/log files in the working directory."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    env.pop("HYDRA_FULL_ERROR", None)
+    p = subprocess.run([sys.executable, "-m", "vs_lightning.data.render", "width=abc", f"out_dir={tmp_path}/d"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode != 0 and "Traceback" not in p.stderr, p.stderr
+    assert "width=abc" in p.stderr and "could not be converted to Integer" in p.stderr, p.stderr
+    p = subprocess.run([sys.executable, "-m", "vs_lightning.data.render", "--cfg", "job", "num_scenes=5"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "num_scenes: 5" in p.stdout and "texture_size" not in p.stdout, p.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_servo_trajectory_converges_and_orbits():

@@ -1,9 +1,13 @@
 """Synthetic training-data renderer: procedural scenes → the exact 7-Scenes on-disk format.
 
     python -m vs_lightning.data.render out_dir=data/synthetic num_scenes=48 seed=0
+    python -m vs_lightning.data.render --cfg job        # the settings, composed, without rendering
 
-Every option is a field of :class:`RenderConfig` (``key=value`` on the command line, or a YAML
-preset with ``preset=conf/render/default.yaml``). The output is a 7-Scenes tree::
+A Hydra app: every setting is a field of :class:`RenderConfig`, stored in Hydra's ConfigStore
+as ``render`` (``key=value`` overrides, type-checked; ``--help`` lists them). A YAML preset is
+a primary config of its own: ``--config-dir DIR --config-name NAME`` with ``DIR/NAME.yaml``
+starting ``defaults: [render, _self_]``. Hydra writes nothing and does not change directory;
+from Python, :func:`render_dataset` takes a :class:`RenderConfig`. The output is a 7-Scenes tree::
 
     OUT/train_scene_000/{TrainSplit.txt,TestSplit.txt,intrinsics.json}
     OUT/train_scene_000/seq-01/frame-000000.{color.png,depth.png,pose.txt}
@@ -24,16 +28,24 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import hydra
 import numpy as np
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
 
+from vs_lightning.cli import exits_on_user_error
 from vs_lightning.errors import VSLightningError
 
 SCENE_PREFIX = "train_scene_"
+#: RenderConfig fields that say how to run, not what to render (not in generator.json's settings)
+RUN_SETTINGS = ("out_dir", "workers", "overwrite", "stats_out", "debug")
+#: settings an older generator.json may hold that no longer exist (they were never read, so a
+#: dataset rendered with them is the same dataset)
+RETIRED_SETTINGS = ("texture_size",)
 
 
 @dataclass
@@ -70,12 +82,13 @@ class RenderConfig:
     #: centre (translation + the compensating rotation: the CNN's former failure state)
     orbit_fraction: float = 0.3
     outdoor_fraction: float = 0.3
-    texture_size: int = 256
     seed: int = 0
     workers: int = 2
     overwrite: bool = False
     #: optional extra copy of motion_stats.json (DVC tracks metrics outside the dataset folder)
     stats_out: str | None = None
+    #: true: our errors show their full traceback too (same as VS_LIGHTNING_DEBUG=1)
+    debug: bool = False
 
 
 # ----------------------------------------------------------------------------- scenes
@@ -411,9 +424,11 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
         if not 0 < float(a) <= float(b):
             raise VSLightningError(f"render: {name}={[a, b]}: expected 0 < min <= max")
     settings_path = out / "generator.json"
-    settings = {k: v for k, v in asdict(cfg).items() if k not in ("out_dir", "workers", "overwrite", "stats_out")}
+    settings = {k: v for k, v in asdict(cfg).items() if k not in RUN_SETTINGS}
     if out.exists() and any(out.iterdir()):
         old = json.loads(settings_path.read_text()).get("settings") if settings_path.is_file() else None
+        if old is not None:
+            old = {k: v for k, v in old.items() if k not in RETIRED_SETTINGS}
         if old is not None and old != settings and not cfg.overwrite:
             raise VSLightningError(
                 f"{out} holds a dataset rendered with other settings ({settings_path}); pass overwrite=true "
@@ -480,49 +495,48 @@ def pipeline_config(params: str | Path = "params.yaml", out_dir: str | Path = "d
     return RenderConfig(**{**values, **PIPELINE_FIXED, "out_dir": str(out_dir)})
 
 
-def load_config(argv: list[str]) -> RenderConfig:
-    """``key=value`` overrides (and optional ``preset=FILE.yaml``) on top of :class:`RenderConfig`."""
-    from omegaconf import OmegaConf
+# ----------------------------------------------------------------------------- command line
 
-    base = OmegaConf.structured(RenderConfig)
-    cli = OmegaConf.from_dotlist(argv)
-    preset = cli.pop("preset", None)
-    layers = [base]
-    if preset is not None:
-        if not Path(preset).is_file():
-            raise VSLightningError(f"render preset not found: {preset}")
-        layers.append(OmegaConf.load(preset))
-    layers.append(cli)
+_HELP = (__doc__ or "").strip() + "\n\n== Settings (key=value, e.g. num_scenes=3) ==\n\n$CONFIG\n" \
+    "Hydra's own options: --hydra-help\n"
+
+ConfigStore.instance().store(name="render_settings", node=RenderConfig)
+ConfigStore.instance().store(name="render", node={
+    "defaults": ["render_settings", "_self_",
+                 # no log files, no output folder, no chdir: the renderer writes out_dir only
+                 {"override hydra/job_logging": "none"}, {"override hydra/hydra_logging": "none"}],
+    "hydra": {"run": {"dir": "."}, "output_subdir": None, "job": {"chdir": False},
+              "help": {"app_name": "vs_lightning.data.render", "template": _HELP}},
+})
+
+
+def load_config(overrides: list[str]) -> RenderConfig:
+    """The :class:`RenderConfig` the command line ``overrides`` (``key=value``) give, composed by
+    Hydra as ``python -m vs_lightning.data.render`` composes it."""
+    from hydra import compose, initialize
+    from hydra.errors import HydraException
+
     try:
-        merged = OmegaConf.merge(*layers)
-    except Exception as exc:  # unknown key or wrong type
-        raise VSLightningError(f"render: bad setting ({exc}); known settings: {list(asdict(RenderConfig()))}") from None
-    return RenderConfig(**OmegaConf.to_container(merged))
+        with initialize(version_base="1.3", config_path=None):
+            cfg = compose(config_name="render", overrides=list(overrides))
+    except HydraException as exc:  # unknown key or wrong type; the cause says which and why
+        why = "; ".join(str(e).strip().splitlines()[0] for e in (exc, exc.__cause__) if e is not None)
+        raise VSLightningError(f"render: bad setting ({why}); known settings: {list(asdict(RenderConfig()))}") from None
+    return OmegaConf.to_object(cfg)
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] in ("-h", "--help"):
-        print(__doc__)
-        print("settings (key=value):")
-        for k, v in asdict(RenderConfig()).items():
-            print(f"  {k}={v}")
-        return 0
-    try:
-        cfg = load_config(argv)
-        summary = render_dataset(cfg)
-    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import status_or_raise
-
-        return status_or_raise(exc)
-    stats = json.loads((Path(cfg.out_dir) / "motion_stats.json").read_text())
-    print(f"wrote {summary['frames']} frames of {cfg.num_scenes} scenes to {cfg.out_dir} "
+@hydra.main(version_base="1.3", config_path=None, config_name="render")
+@exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
+def main(cfg: DictConfig) -> None:
+    settings: RenderConfig = OmegaConf.to_object(cfg)
+    summary = render_dataset(settings)
+    stats = json.loads((Path(settings.out_dir) / "motion_stats.json").read_text())
+    print(f"wrote {summary['frames']} frames of {settings.num_scenes} scenes to {settings.out_dir} "
           f"({summary['bytes'] / 1e6:.1f} MB) in {summary['seconds']} s")
-    print(f"pair motion (gap <= {cfg.max_gap}): translation median {stats['translation_cm']['median']:.1f} cm, "
+    print(f"pair motion (gap <= {settings.max_gap}): translation median {stats['translation_cm']['median']:.1f} cm, "
           f"p90 {stats['translation_cm']['p90']:.1f} cm; rotation median {stats['rotation_deg']['median']:.1f} deg, "
           f"p90 {stats['rotation_deg']['p90']:.1f} deg")
-    return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()
