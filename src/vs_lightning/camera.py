@@ -26,7 +26,8 @@ import numpy as np
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import _check, _prep
 
-__all__ = ["PinholeCamera", "SEVEN_SCENES_CAMERA", "project_points", "normalize_pixels", "backproject_pixels"]
+__all__ = ["PinholeCamera", "SEVEN_SCENES_CAMERA", "INTRINSICS_KEYS", "project_points", "normalize_pixels",
+           "backproject_pixels"]
 
 Array = Any  # numpy.ndarray | torch.Tensor
 
