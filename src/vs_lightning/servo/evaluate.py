@@ -65,11 +65,11 @@ def _scenes(cfg) -> list[tuple[str, str]]:
 
 def build_scene(kind: str, name: str, cfg):
     """Renderer + SceneInfo for a VSSD scene or a user mesh."""
-    from vs_lightning.sim.camera import PinholeCamera
+    from vs_lightning.camera import PinholeCamera
     from vs_lightning.sim.render import Renderer
     from vs_lightning.sim.vssd import BACKGROUND, build_vssd_scene
 
-    cam = PinholeCamera(int(cfg.camera.width), int(cfg.camera.height), float(cfg.camera.fovy_deg), 0.02, 80.0)
+    cam = PinholeCamera.from_fov(int(cfg.camera.width), int(cfg.camera.height), float(cfg.camera.fovy_deg), 0.02, 80.0)
     if kind == "mesh":
         from vs_lightning.sim.mesh_scene import build_mesh_scene, load_mesh_geometry
 
