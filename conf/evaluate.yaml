@@ -6,8 +6,9 @@
 #   python evaluate.py episode=paper_house scene=vssd/house   # the paper's House case
 #   python evaluate.py scene=mesh scene.path=model.glb robot=quadrotor out_dir=outputs/my_run
 #
-# Writes metrics.json, episodes.csv, plots/, images/, qualitative_grid.png and episode.mp4 into
-# out_dir. Results are written as episodes finish; a rerun skips finished episodes.
+# The benchmark writes episodes.csv, metrics.json and cache/ into out_dir as episodes finish (a
+# rerun skips finished ones); then the figures step draws plots/, images/, qualitative_grid.png
+# and episode.mp4 from them (python -m vs_lightning.viz.benchmark out_dir=... redraws).
 defaults:
   - _self_
   - paths: default
@@ -30,6 +31,9 @@ outputs:
   grid_rows: 10         # rows of the qualitative grid (Fig. 3)
   video: true           # MP4 (GIF fallback) of the first episode
 progress: true
+# A rerun skips finished episodes made by the same code, settings and checkpoint (out_dir/run.json);
+# episodes made otherwise are an error, or with restart_stale=true are run again (dvc repro passes it).
+restart_stale: false
 # true: our errors show their full traceback too (same as VS_LIGHTNING_DEBUG=1)
 debug: false
 

@@ -281,3 +281,30 @@ def test_benchmark_writes_results_and_the_figures_step_draws_them(tmp_path):
     assert "episode.mp4" in figures or "episode.gif" in figures
     assert any(f.startswith("images/objects_oracle_000") for f in figures)
     assert not (tmp_path / "outputs").exists() and not (tmp_path / ".hydra").exists()  # Hydra wrote nothing here
+
+
+def test_resume_reuses_only_episodes_of_the_same_code_settings_and_checkpoint(tmp_path):
+    from hydra import compose, initialize_config_dir
+
+    from vs_lightning.errors import VSLightningError
+    from vs_lightning.servo.evaluate import evaluate
+
+    def cfg(*extra):
+        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+            return compose("evaluate", overrides=["scene=vssd/objects", "controller=oracle", "tier=easy", "episodes=1",
+                                                  f"out_dir={tmp_path}", "progress=false", "camera.width=48",
+                                                  "camera.height=36", "max_iterations=10", f"paths.root_dir={ROOT}",
+                                                  *extra])
+
+    evaluate(cfg())
+    first = (tmp_path / "episodes.csv").read_text()
+    evaluate(cfg("episodes=2"))  # same settings: episode 0 reused, episode 1 added
+    rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
+    assert len(rows) == 2 and (tmp_path / "episodes.csv").read_text().startswith(first)
+    with pytest.raises(VSLightningError, match="oracle run with other code, settings or checkpoint"):
+        evaluate(cfg("controller.gain=0.5"))
+    assert (tmp_path / "episodes.csv").read_text() == (tmp_path / "episodes.csv").read_text()  # untouched
+    assert len(list(csv.DictReader((tmp_path / "episodes.csv").open()))) == 2
+    evaluate(cfg("controller.gain=0.5", "restart_stale=true"))  # rerun with the new gain
+    rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
+    assert len(rows) == 1 and rows[0]["iterations"] != ""

@@ -7,6 +7,7 @@ under ``cache/``), so a killed run keeps what it finished and a rerun skips it.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -82,6 +83,65 @@ def build_scene(kind: str, name: str, cfg):
     return r, build_vssd_scene(name, r)
 
 
+def _code_digest() -> str:
+    """SHA-256 of the package's source: a finished episode is only reused by the same code."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _file_digest(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def controller_fingerprints(cfg, ccfgs, controllers) -> dict[str, str]:
+    """Per controller: a digest of everything an episode row depends on besides its key —
+    the controller's config, the camera, ``max_iterations``, the robot, the package's code and,
+    for the CNN, the checkpoint's content."""
+    from omegaconf import OmegaConf
+
+    code = _code_digest()
+    shared = {"camera": OmegaConf.to_container(cfg.camera, resolve=True), "max_iterations": int(cfg.max_iterations),
+              "robot": str(cfg.robot.name), "code": code}
+    out = {}
+    for cc, ctrl in zip(ccfgs, controllers):
+        d = {**shared, "controller": OmegaConf.to_container(cc, resolve=True)}
+        if getattr(ctrl, "checkpoint", None):
+            d["checkpoint"] = _file_digest(ctrl.checkpoint)
+        out[ctrl.name] = hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return out
+
+
+def _check_resume(out: Path, log: "EpisodeLog", cfg, ccfgs, controllers, restart_stale: bool) -> None:
+    """A rerun skips finished episodes only if the same code, settings and checkpoint produced
+    them (``out/run.json``). Stale rows are an error naming the controller, or, with
+    ``restart_stale=true`` (what ``dvc repro`` passes: its outputs persist across runs so a killed
+    stage resumes), are dropped with their cached images and run again."""
+    path = out / "run.json"
+    now = controller_fingerprints(cfg, ccfgs, controllers)
+    old = json.loads(path.read_text()).get("fingerprints", {}) if path.is_file() else {}
+    stale = sorted(n for n in now if any(r["controller"] == n for r in log.rows) and old.get(n) != now[n])
+    if stale and not restart_stale:
+        raise VSLightningError(
+            f"{out} holds episodes of {', '.join(stale)} run with other code, settings or checkpoint; "
+            "use another out_dir, or restart_stale=true to rerun them")
+    for name in stale:
+        for r in log.rows:
+            if r["controller"] == name:
+                cache_file(out / "cache", name, r["key"]).unlink(missing_ok=True)
+        log.drop(name)
+    if stale and (out / "cache" / VIDEO_CACHE).is_file():
+        (out / "cache" / VIDEO_CACHE).unlink()
+    _write_json(path, {"fingerprints": {**old, **now}})
+
+
 class EpisodeLog:
     """Append-only ``episodes.csv``; knows which (controller, episode key) pairs are done."""
 
@@ -92,6 +152,21 @@ class EpisodeLog:
             with path.open(newline="") as f:
                 self.rows = list(csv.DictReader(f))
         self.done = {(r["controller"], r["key"]) for r in self.rows}
+
+    def drop(self, controller: str) -> None:
+        """Remove a controller's rows (rewrites the file atomically)."""
+        keep = [r for r in self.rows if r["controller"] != controller]
+        if len(keep) == len(self.rows):
+            return
+        tmp = self.path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            if keep:
+                w = csv.DictWriter(f, fieldnames=list(keep[0]))
+                w.writeheader()
+                w.writerows(keep)
+        tmp.replace(self.path)
+        self.rows = keep
+        self.done = {(r["controller"], r["key"]) for r in keep}
 
     def append(self, row: dict) -> None:
         new = not self.path.is_file() or self.path.stat().st_size == 0
@@ -176,6 +251,7 @@ def evaluate(cfg) -> dict[str, Any]:
         controllers.append(make_controller(cc))
         startup[controllers[-1].name] = time.perf_counter() - t0
     log = EpisodeLog(out / "episodes.csv")
+    _check_resume(out, log, cfg, ccfgs, controllers, bool(cfg.get("restart_stale", False)))
     scenes = _scenes(cfg)
     total = len(scenes) * len(controllers) * n_eps
     bar = tqdm(total=total, desc="servo episodes", unit="ep", disable=not cfg.get("progress", True))
