@@ -163,6 +163,23 @@ def test_non_unit_quaternions_are_normalised():
     np.testing.assert_allclose(g.pose_to_matrix(p)[:, :3, :3], rot.as_matrix(), atol=TOL)
 
 
+def test_quaternion_product_conjugate_normalize_and_angle_match_scipy():
+    a, b = random_rotations(500, seed=20), random_rotations(500, seed=21)
+    qa, qb = to_wxyz(a.as_quat()), to_wxyz(b.as_quat())
+    np.testing.assert_allclose(canonical(g.quaternion_multiply(qa, qb)), canonical(to_wxyz((a * b).as_quat())), atol=TOL)
+    np.testing.assert_allclose(g.quaternion_to_matrix(g.quaternion_conjugate(qa)), a.inv().as_matrix(), atol=TOL)
+    scale = rng(22).uniform(1e-3, 1e3, size=(500, 1)) * rng(23).choice([-1.0, 1.0], size=(500, 1))
+    unit = g.normalize_quaternion(qa * scale)
+    np.testing.assert_allclose(unit, canonical(qa), atol=TOL)
+    assert np.all(unit[:, 0] >= 0)
+    assert np.array_equal(g.normalize_quaternion(np.zeros(4)), np.zeros(4))  # eps: zero stays finite
+    # the angle ignores the sign and the norm of either quaternion
+    np.testing.assert_allclose(g.quaternion_angle(qa * scale, -qb), (a.inv() * b).magnitude(), atol=1e-7)
+    t = g.quaternion_angle(torch.as_tensor(qa, dtype=torch.float32), torch.as_tensor(qb, dtype=torch.float32))
+    assert t.dtype == torch.float32 and t.shape == (500,)
+    np.testing.assert_allclose(t.numpy(), (a.inv() * b).magnitude(), atol=1e-5)
+
+
 @pytest.mark.parametrize("batch", [(), (5,), (2, 3)])
 @pytest.mark.parametrize("backend", ["numpy", "torch"])
 def test_batch_shapes(batch, backend):

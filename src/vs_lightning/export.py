@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from vs_lightning.errors import VSLightningError
+from vs_lightning.models.head import normalize_pose
 
 __all__ = ["PoseExportWrapper", "export_onnx", "main"]
 
@@ -33,11 +34,7 @@ class PoseExportWrapper(nn.Module):
         self.net = net
 
     def forward(self, current: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
-        pose = self.net(current, desired)
-        t, q = pose[:, :3], pose[:, 3:]
-        q = q / torch.clamp(torch.sqrt((q * q).sum(dim=1, keepdim=True)), min=1e-8)
-        sign = torch.where(q[:, :1] < 0, -torch.ones_like(q[:, :1]), torch.ones_like(q[:, :1]))
-        return torch.cat([t, q * sign], dim=1)
+        return normalize_pose(self.net(current, desired))
 
 
 def export_onnx(

@@ -33,6 +33,10 @@ from vs_lightning.errors import VSLightningError
 __all__ = [
     "quaternion_to_matrix",
     "matrix_to_quaternion",
+    "quaternion_multiply",
+    "quaternion_conjugate",
+    "normalize_quaternion",
+    "quaternion_angle",
     "axis_angle_to_matrix",
     "matrix_to_axis_angle",
     "quaternion_to_axis_angle",
@@ -79,6 +83,11 @@ class _NumpyOps:
 
     def sum(self, x: np.ndarray, axis: int = -1) -> np.ndarray:
         return np.sum(x, axis=axis)
+
+    def norm(self, x: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(x, axis=-1)
+
+    abs = staticmethod(np.abs)
 
     sqrt = staticmethod(np.sqrt)
     sin = staticmethod(np.sin)
@@ -138,6 +147,12 @@ class _TorchOps:
 
     def sum(self, x: Any, axis: int = -1) -> Any:
         return self.t.sum(x, dim=axis)
+
+    def norm(self, x: Any) -> Any:
+        return self.t.linalg.vector_norm(x, dim=-1)
+
+    def abs(self, x: Any) -> Any:
+        return self.t.abs(x)
 
     def maximum(self, x: Any, v: float) -> Any:
         return self.t.clamp(x, min=v)
@@ -328,6 +343,85 @@ def matrix_to_quaternion(R: Array) -> Array:
     q = ops.take_rows(cand, ops.argmax(d))
     q = _canonical(ops, _normalize(ops, q))
     return ops.out(q)
+
+
+def quaternion_multiply(q_a: Array, q_b: Array) -> Array:
+    """Hamilton product ``q_a ⊗ q_b`` (the rotation ``q_b`` first, then ``q_a``).
+
+    Args:
+        q_a: quaternions ``(w, x, y, z)``, shape :math:`(..., 4)`; not normalised here.
+        q_b: the same, broadcastable against ``q_a``.
+
+    Returns:
+        The products, shape :math:`(..., 4)` (unit if both inputs are).
+    """
+    ops, q_a, q_b = _prep(q_a, q_b)
+    _check(q_a, (4,), "q_a", "quaternion_multiply")
+    _check(q_b, (4,), "q_b", "quaternion_multiply")
+    aw, ax, ay, az = q_a[..., 0], q_a[..., 1], q_a[..., 2], q_a[..., 3]
+    bw, bx, by, bz = q_b[..., 0], q_b[..., 1], q_b[..., 2], q_b[..., 3]
+    q = ops.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+    return ops.out(q)
+
+
+def quaternion_conjugate(q: Array) -> Array:
+    """Conjugate ``(w, −x, −y, −z)``: the inverse rotation of a unit quaternion.
+
+    Args:
+        q: quaternions ``(w, x, y, z)``, shape :math:`(..., 4)`.
+
+    Returns:
+        The conjugates, shape :math:`(..., 4)`.
+    """
+    ops, q = _prep(q)
+    _check(q, (4,), "q", "quaternion_conjugate")
+    return ops.out(ops.cat([q[..., :1], -q[..., 1:]]))
+
+
+def normalize_quaternion(q: Array, eps: float = 1e-8) -> Array:
+    """Unit quaternions with canonical sign ``w >= 0``: ``±q / max(‖q‖, eps)``.
+
+    For raw network outputs: ``eps`` keeps a (near-)zero quaternion finite instead of
+    raising or dividing by zero.
+
+    Args:
+        q: quaternions ``(w, x, y, z)`` of any norm, shape :math:`(..., 4)`.
+        eps: floor of the norm.
+
+    Returns:
+        Unit quaternions with ``w >= 0`` (zero stays zero), shape :math:`(..., 4)`.
+    """
+    ops, q = _prep(q)
+    _check(q, (4,), "q", "normalize_quaternion")
+    return ops.out(_canonical(ops, q / ops.maximum(ops.norm(q)[..., None], eps)))
+
+
+def quaternion_angle(q_a: Array, q_b: Array) -> Array:
+    """Angle of the rotation between two orientations, ``2·atan2(‖v‖, |w|)`` of ``q̄_a ⊗ q_b``.
+
+    Sign-invariant (``q`` and ``−q`` are the same rotation) and accurate at 0 and near π.
+    The ratio inside ``atan2`` does not depend on the norms of ``q_a`` and ``q_b``, so they
+    need not be unit (they are not normalised here).
+
+    Args:
+        q_a: quaternions ``(w, x, y, z)``, shape :math:`(..., 4)`.
+        q_b: the same, broadcastable against ``q_a``.
+
+    Returns:
+        Angles in radians in ``[0, π]``, shape :math:`(...)`.
+    """
+    ops, q_a, q_b = _prep(q_a, q_b)
+    _check(q_a, (4,), "q_a", "quaternion_angle")
+    _check(q_b, (4,), "q_b", "quaternion_angle")
+    r = quaternion_multiply(quaternion_conjugate(q_a), q_b)
+    return ops.out(2.0 * ops.atan2(ops.norm(r[..., 1:]), ops.abs(r[..., 0])))
 
 
 def quaternion_to_axis_angle(q: Array) -> Array:

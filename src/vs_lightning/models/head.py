@@ -6,6 +6,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from vs_lightning.geometry import normalize_quaternion
+
 __all__ = ["PoseHead", "normalize_pose"]
 
 
@@ -39,8 +41,6 @@ class PoseHead(nn.Module):
 
 
 def normalize_pose(pose: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
-    """Unit-normalise the quaternion of a ``(..., 7)`` pose and make ``w >= 0``."""
-    t, q = pose[..., :3], pose[..., 3:]
-    q = q / q.norm(dim=-1, keepdim=True).clamp_min(eps)
-    sign = torch.where(q[..., :1] < 0, -torch.ones_like(q[..., :1]), torch.ones_like(q[..., :1]))
-    return torch.cat([t, q * sign], dim=-1)
+    """The inference pose of a raw output: ``(..., 7) = [t, q wxyz]`` with ``q`` made unit
+    and ``w >= 0`` (:func:`vs_lightning.geometry.normalize_quaternion`; ``eps`` floors ``‖q‖``)."""
+    return torch.cat([pose[..., :3], normalize_quaternion(pose[..., 3:], eps)], dim=-1)

@@ -15,6 +15,7 @@ from typing import Any
 import lightning as L
 import torch
 
+from vs_lightning.geometry import normalize_quaternion, quaternion_angle
 from vs_lightning.models.head import normalize_pose
 from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target, to_plain
 
@@ -24,33 +25,15 @@ DEFAULT_LOSS = {"_target_": "vs_lightning.models.losses.PoseNetLoss", "beta": 1.
                 "translation_unit": "m", "norm": "l2"}
 DEFAULT_OPTIMIZER = {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 1e-4, "betas": [0.9, 0.99]}
 
-# Keys of a model config that are not constructor arguments of the network.
-
-
-def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
-
 
 def pose_errors(pred: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-sample translation error (m) and rotation error (deg) of the *normalised*
-    prediction ``(B, 7)`` against the target ``(B, 7)``. Sign-invariant in q."""
+    prediction ``(B, 7)`` against the target ``(B, 7)``, both ``[t (m), q wxyz]``.
+    Sign-invariant in q (:func:`vs_lightning.geometry.quaternion_angle`)."""
     pred = normalize_pose(pred.detach().float())
     target = target.detach().float()
     t_err = (pred[:, :3] - target[:, :3]).norm(dim=1)
-    q = target[:, 3:] / target[:, 3:].norm(dim=1, keepdim=True).clamp_min(1e-12)
-    conj = pred[:, 3:] * torch.tensor([1.0, -1.0, -1.0, -1.0], device=pred.device)
-    r = _quat_mul(conj, q)
-    angle = 2.0 * torch.atan2(r[:, 1:].norm(dim=1), r[:, 0].abs())
+    angle = quaternion_angle(pred[:, 3:], normalize_quaternion(target[:, 3:], eps=1e-12))
     return t_err, angle * (180.0 / math.pi)
 
 
