@@ -63,11 +63,11 @@ def _step_cost(ckpt: Path, steps: int = 3) -> float:
     import torch
 
     from vs_lightning.models.estimator import load_checkpoint
-    from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target
+    from vs_lightning.models.utils import build_net
 
     torch.set_num_threads(1)
     hp = load_checkpoint(ckpt)["hyper_parameters"]
-    net = instantiate_target(dict(hp["net"]), drop=NON_NET_KEYS).train()
+    net = build_net(hp["net"]).train()
     H, W = hp["image_size"]
     x = torch.randn(32, 3, H, W)
     opt = torch.optim.Adam(net.parameters())

@@ -65,9 +65,9 @@ def _median_ms(fn, reps: int, warmup: int = 2) -> float:
 def bench_inference(net_cfg: dict, image_size, reps: int) -> dict:
     import torch
 
-    from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target
+    from vs_lightning.models.utils import build_net
 
-    net = instantiate_target(net_cfg, drop=NON_NET_KEYS).eval()
+    net = build_net(net_cfg).eval()
     h, w = image_size
     x = torch.randn(1, 3, h, w)
     with torch.no_grad():
@@ -81,10 +81,10 @@ def bench_training(model_cfg, loss_cfg, optim_cfg, image_size, batch: int, reps:
     import torch
 
     from vs_lightning.models.module import PoseRegressor
-    from vs_lightning.models.utils import instantiate_target
+    from vs_lightning.models.utils import instantiate_plain
 
     m = PoseRegressor(net=model_cfg, loss=loss_cfg, optimizer=optim_cfg).train()
-    opt = instantiate_target(optim_cfg, m.parameters())
+    opt = instantiate_plain(optim_cfg, m.parameters())
     h, w = image_size
     g = torch.Generator().manual_seed(0)
     b = {"current": torch.randn(batch, 3, h, w, generator=g), "desired": torch.randn(batch, 3, h, w, generator=g),

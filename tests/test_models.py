@@ -365,9 +365,9 @@ def test_configs_compose_and_instantiate(group, option, tmp_path):
         opt = instantiate(cfg.optim)(m.parameters())
         assert isinstance(opt, torch.optim.Optimizer)
         sch, _, _, _ = resolve_scheduler_config(cfg.scheduler, 100)
-        from vs_lightning.models.utils import instantiate_target
+        from vs_lightning.models.utils import instantiate_plain
 
-        assert instantiate_target(sch, opt) is not None
+        assert instantiate_plain(sch, opt) is not None
     elif group == "trainer":
         if option != "cpu":  # no GPU here: same preset, CPU accelerator
             ov += ["trainer.accelerator=cpu", "trainer.precision=32-true"]

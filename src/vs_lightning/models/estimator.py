@@ -3,8 +3,8 @@
 Loads a training checkpoint (``checkpoints/best.ckpt`` or ``last.ckpt``), rebuilds the
 network from the checkpoint's ``hyper_parameters`` and preprocesses images exactly as
 training did (:func:`vs_lightning.models.preprocess.preprocess_array` with the stored
-``image_size`` and ``mean``). Imports only torch/numpy (+ OpenCV through the
-preprocessing), so start-up stays short.
+``image_size`` and ``mean``). Imports torch/numpy (+ OpenCV through the preprocessing and
+Hydra's ``instantiate`` for the network), not Lightning, so start-up stays short.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from torch import nn
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.models.head import normalize_pose
-from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target
+from vs_lightning.models.utils import build_net
 
 __all__ = ["PoseEstimator", "load_checkpoint", "build_net_from_hparams"]
 
@@ -52,7 +52,7 @@ def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> dict[
 
 
 def build_net_from_hparams(hparams: Mapping[str, Any]) -> nn.Module:
-    return instantiate_target(dict(hparams["net"]), drop=NON_NET_KEYS)
+    return build_net(hparams["net"])
 
 
 class PoseEstimator:

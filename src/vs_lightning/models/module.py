@@ -17,7 +17,7 @@ import torch
 
 from vs_lightning.geometry import normalize_quaternion, quaternion_angle
 from vs_lightning.models.head import normalize_pose
-from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target, to_plain
+from vs_lightning.models.utils import build_net, instantiate_plain, to_plain
 
 __all__ = ["PoseRegressor", "pose_errors", "resolve_scheduler_config", "DEFAULT_LOSS", "DEFAULT_OPTIMIZER"]
 
@@ -114,7 +114,7 @@ class PoseRegressor(L.LightningModule):
                 "mean": [float(m) for m in mean],
             }
         )
-        self.net = instantiate_target(net, drop=NON_NET_KEYS)
+        self.net = build_net(net)
         #: weight of the auxiliary flow loss (0: the paper's pose-only loss); needs depth in batches
         self.flow_weight = float(net.get("flow_weight") or 0.0)
         #: weight of the auxiliary inverse-depth loss of networks that predict depth (forward_with_aux)
@@ -128,7 +128,7 @@ class PoseRegressor(L.LightningModule):
             raise VSLightningError(
                 f"model.flow_scale_weights={list(self.flow_scale_weights)}: expected 1 to 5 weights ≥ 0 "
                 "for [flow2, flow3, flow4, flow5, flow6]")
-        self.loss_fn = instantiate_target(self.hparams.loss)
+        self.loss_fn = instantiate_plain(self.hparams.loss)
         self._val_t: list[torch.Tensor] = []
         self._val_r: list[torch.Tensor] = []
         self._val_loss: list[torch.Tensor] = []
@@ -258,7 +258,7 @@ class PoseRegressor(L.LightningModule):
 
     # ------------------------------------------------------------------ optimisers
     def configure_optimizers(self) -> Any:
-        optimizer = instantiate_target(self.hparams.optimizer, self.parameters())
+        optimizer = instantiate_plain(self.hparams.optimizer, self.parameters())
         sch = self.hparams.scheduler
         if not sch or sch.get("_target_") is None:
             return optimizer
@@ -269,7 +269,7 @@ class PoseRegressor(L.LightningModule):
         else:
             total = int(self.trainer.max_epochs or 1)
         sch, interval, frequency, monitor = resolve_scheduler_config(sch, total)
-        scheduler = instantiate_target(sch, optimizer)
+        scheduler = instantiate_plain(sch, optimizer)
         cfg: dict[str, Any] = {"scheduler": scheduler, "interval": interval, "frequency": frequency}
         if monitor:
             cfg["monitor"] = monitor

@@ -1,26 +1,14 @@
-"""Small helpers shared by the model modules (no Hydra/Lightning import)."""
+"""Small helpers shared by the model modules: plain configs and building a network from one."""
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Mapping
 from typing import Any
 
 #: model-config keys that configure training, not the network constructor (module and estimator share it)
 NON_NET_KEYS = ("pretrained", "name", "flow_weight", "flow_scale_weights", "depth_weight")
 
-__all__ = ["instantiate_target", "to_plain", "locate"]
-
-
-def locate(path: str) -> Any:
-    """Import ``"pkg.mod.Name"`` and return ``Name``."""
-    module_name, _, attr = path.rpartition(".")
-    if not module_name:
-        raise ImportError(f"_target_={path!r}: expected a dotted path 'package.module.Name'")
-    obj = importlib.import_module(module_name)
-    for part in attr.split("."):
-        obj = getattr(obj, part)
-    return obj
+__all__ = ["NON_NET_KEYS", "build_net", "instantiate_plain", "to_plain"]
 
 
 def to_plain(obj: Any) -> Any:
@@ -38,18 +26,16 @@ def to_plain(obj: Any) -> Any:
     return obj
 
 
-def instantiate_target(cfg: Mapping, *args: Any, drop: tuple[str, ...] = (), **kwargs: Any) -> Any:
-    """Build ``cfg["_target_"](*args, **cfg_kwargs, **kwargs)``.
+def instantiate_plain(cfg: Mapping, *args: Any) -> Any:
+    """``cfg["_target_"](*args, **rest of cfg)`` by :func:`hydra.utils.instantiate`, called at
+    once (a ``_partial_: true`` in the config is overridden: ``args`` supply what it left out)
+    and with nested mappings/lists passed as plain dicts/lists, not instantiated."""
+    from hydra.utils import instantiate
 
-    Hydra's private keys (``_target_``, ``_partial_``, ``_recursive_``, ``_convert_``)
-    and the keys in ``drop`` are not passed on. Nested mappings are passed as plain
-    dicts (not instantiated). Used instead of ``hydra.utils.instantiate`` so that
-    loading a checkpoint for inference needs neither Hydra nor Lightning.
-    """
-    cfg = to_plain(cfg)
-    if "_target_" not in cfg:
-        raise KeyError(f"config has no _target_: {cfg}")
-    target = locate(cfg["_target_"])
-    params = {k: v for k, v in cfg.items() if not (k.startswith("_") and k.endswith("_")) and k not in drop}
-    params.update(kwargs)
-    return target(*args, **params)
+    return instantiate(cfg, *args, _partial_=False, _recursive_=False, _convert_="all")
+
+
+def build_net(net_cfg: Mapping) -> Any:
+    """The network of a model config (``cfg.model`` or a checkpoint's ``hyper_parameters["net"]``),
+    without the training-only keys :data:`NON_NET_KEYS`."""
+    return instantiate_plain({k: v for k, v in to_plain(net_cfg).items() if k not in NON_NET_KEYS})
