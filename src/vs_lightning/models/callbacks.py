@@ -95,32 +95,75 @@ class SafeModelCheckpoint(ModelCheckpoint):
 
     - skips saving once a non-finite loss was seen or when any weight is non-finite
       (so ``best.ckpt`` / ``last.ckpt`` are never overwritten with NaNs);
-    - with ``save_last``, also writes ``last.ckpt`` at the end of training when the
-      final step was not a multiple of ``every_n_train_steps`` (a resumed run then
-      sees the true final step).
+    - with ``save_last``, also writes ``last.ckpt`` at the end of training when it does not
+      hold the final step (e.g. the final step was not a multiple of ``every_n_train_steps``),
+      so a resumed run sees the true final step.
+
+    Only Lightning's public hooks are overridden: each saving hook runs the stock one unless
+    the weights are bad; the end-of-training ``last.ckpt`` goes through ``trainer.save_checkpoint``.
     """
+
+    def __init__(self, *args: Any, every_n_train_steps: int | None = None, train_time_interval: Any = None,
+                 **kwargs: Any) -> None:
+        super().__init__(*args, every_n_train_steps=every_n_train_steps, train_time_interval=train_time_interval,
+                         **kwargs)
+        #: the triggers of on_train_batch_end saves (weights are only checked when one may fire)
+        self.save_every_n_train_steps = int(every_n_train_steps or 0)
+        self.save_on_time = train_time_interval is not None
 
     def _weights_bad(self, trainer: L.Trainer) -> bool:
         module = trainer.lightning_module
         if getattr(module, "nonfinite", None) is not None:
             return True
-        return not parameters_finite(module)
+        if parameters_finite(module):
+            return False
+        rank_zero_warn("SafeModelCheckpoint: not writing a checkpoint: the weights are non-finite")
+        return True
 
-    def _save_checkpoint(self, trainer: L.Trainer, filepath: str) -> None:
-        if self._weights_bad(trainer):
-            rank_zero_warn(f"SafeModelCheckpoint: not writing {filepath}: the weights or the loss are non-finite")
+    def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any,
+                           batch_idx: int) -> None:
+        may_save = self.save_on_time or (
+            self.save_every_n_train_steps > 0 and trainer.global_step % self.save_every_n_train_steps == 0)
+        if may_save and self._weights_bad(trainer):
             return
-        super()._save_checkpoint(trainer, filepath)
+        super().on_train_batch_end(trainer, pl_module, outputs, batch, batch_idx)
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if not self._weights_bad(trainer):
+            super().on_train_epoch_end(trainer, pl_module)
+
+    def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if trainer.sanity_checking or not self._weights_bad(trainer):
+            super().on_validation_end(trainer, pl_module)
+
+    def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
+        if not self._weights_bad(trainer):
+            super().on_exception(trainer, pl_module, exception)
 
     def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        if (
-            self.save_last
-            and not trainer.fast_dev_run
-            and self._last_global_step_saved != trainer.global_step
-        ):
-            self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
+        if self._weights_bad(trainer):
             return
         super().on_train_end(trainer, pl_module)
+        if not self.save_last or trainer.fast_dev_run or self.dirpath is None:
+            return
+        path = self.format_checkpoint_name({}, self.CHECKPOINT_NAME_LAST)
+        # rank 0 decides (it wrote the file) so that every rank makes the same save call
+        stale = trainer.strategy.broadcast(_saved_step(path) != trainer.global_step if trainer.is_global_zero else None)
+        if stale:
+            trainer.save_checkpoint(path, self.save_weights_only)
+            self.last_model_path = path
+
+
+def _saved_step(path: str) -> int | None:
+    """``global_step`` stored in a checkpoint file, else None (missing or unreadable)."""
+    import os
+
+    if not os.path.isfile(path):
+        return None
+    try:
+        return int(torch.load(path, map_location="cpu", weights_only=True, mmap=True)["global_step"])
+    except Exception:
+        return None
 
 
 class TrainingCurves(Callback):
