@@ -1,6 +1,6 @@
 """Ablation table of training runs: contraction rows + validation errors + cost per step.
 
-For each run directory (a `python train.py` output: checkpoints/best.ckpt, training_curves.csv)
+For each run directory (a `python train.py` output: checkpoints/best.ckpt, csv/metrics.csv)
 it runs the estimator contraction diagnostic (`vs_lightning.servo.contraction`, the benchmark's
 scenes and camera, its own seeds) and reads the last validation row; with `--both-directions`
 it also measures the symmetric estimate (both image orders averaged: the flownetc_rigid
@@ -47,7 +47,7 @@ class _BothDirections:
 
 
 def _last_val(run: Path) -> dict:
-    f = run / "training_curves.csv"
+    f = run / "csv" / "metrics.csv"
     if not f.is_file():
         return {}
     rows = [r for r in csv.DictReader(f.open()) if r.get("val/trans_err_median_cm")]

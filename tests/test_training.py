@@ -77,7 +77,7 @@ def tiny_overrides(data_root: Path, out: Path, **extra) -> list[str]:
         "paths.output_dir": str(out), "model.width": 0.125, "model.fc_dim": 32,
         "trainer.enable_progress_bar": "false", "trainer.enable_model_summary": "false",
         "trainer.num_sanity_val_steps": 0, "trainer.log_every_n_steps": 1,
-        "max_minutes": "null", "callbacks.training_curves.every_n_steps": 1,
+        "max_minutes": "null",
         "data.return_depth": "false",  # fake trees here carry no depth: no flow supervision
     }
     ov.update(extra)
@@ -228,11 +228,15 @@ def test_resume_after_crash_reaches_max_steps(data_root, tmp_path):
         assert rec.lrs[s] == pytest.approx(rec2.lrs[s])
     assert (run / "checkpoints" / "best.ckpt").is_file()
     assert not list((run / "checkpoints").glob("*-v*.ckpt"))
-    # the curve keeps the first part's validation (step 5) and the resumed one's (step 10)
+    # one curve: the first part's rows up to its checkpoint (step 6, the crash at 7 dropped), then
+    # the resumed part's; every (step, metric) once, with the train loss, lr and validation columns
     import csv
 
-    rows = {int(r["step"]): r for r in csv.DictReader((run / "training_curves.csv").open())}
-    assert rows[5]["val/pose_err"] and rows[10]["val/pose_err"]
+    rows = list(csv.DictReader((run / "csv" / "metrics.csv").open()))
+    cells = [(int(r["step"]), k) for r in rows for k, v in r.items() if k != "step" and v != ""]
+    assert len(cells) == len(set(cells))
+    for col, steps in (("train/loss", range(1, 11)), ("lr", range(0, 10)), ("val/pose_err", (5, 10))):
+        assert sorted(s for s, k in cells if k == col) == list(steps), col
 
 
 def test_max_minutes_stops_cleanly(data_root, tmp_path):
@@ -350,7 +354,7 @@ def test_multirun_each_run_writes_metrics(data_root, tmp_path):
         assert m["metrics"]["val/pose_err"] is not None
         assert (sweep / job / "checkpoints" / "best.ckpt").is_file()
     assert "beta: 100" in (sweep / "1" / "config.yaml").read_text()
-    hp = next((sweep / "1" / "csv").glob("version_*/hparams.yaml")).read_text()
+    hp = (sweep / "1" / "csv" / "hparams.yaml").read_text()
     assert "beta: 100" in hp  # the resolved config is logged as hyperparameters
 
 

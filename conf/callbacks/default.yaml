@@ -36,8 +36,3 @@ lr_monitor:
 progress_bar:
   _target_: lightning.pytorch.callbacks.TQDMProgressBar
   refresh_rate: 10
-# <run_dir>/training_curves.csv: step, train/loss, lr, val/* (dvc plots; kept across resumes)
-training_curves:
-  _target_: vs_lightning.models.callbacks.TrainingCurves
-  path: ${paths.output_dir}/training_curves.csv
-  every_n_steps: 20

@@ -223,12 +223,12 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
     traj = sorted((med / "plots").glob("*_cnn_*.png")) or sorted((med / "plots").glob("*.png"))
     if traj:
         shutil.copyfile(traj[0], fig_dir / "trajectory.png")
-    csvs = sorted(train_dir.rglob("metrics.csv"))
-    if csvs:
+    curves = train_dir / "csv" / "metrics.csv"  # the training's CSVLogger (conf/logger/csv.yaml)
+    if curves.is_file():
         try:
             from vs_lightning.viz.plots import training_curves
 
-            training_curves(csvs[0], fig_dir / "training_curves.png")
+            training_curves(curves, fig_dir / "training_curves.png")
         except Exception as exc:  # a figure must not fail the report
             print(f"warning: training curves not drawn: {exc}", file=sys.stderr)
     return report

@@ -12,7 +12,7 @@ from lightning.pytorch.utilities import rank_zero_warn
 
 from vs_lightning.errors import VSLightningError
 
-__all__ = ["NonFiniteLossError", "FiniteLossGuard", "SafeModelCheckpoint", "TrainingCurves", "parameters_finite"]
+__all__ = ["NonFiniteLossError", "FiniteLossGuard", "SafeModelCheckpoint", "parameters_finite", "saved_step"]
 
 
 class NonFiniteLossError(VSLightningError):
@@ -148,13 +148,13 @@ class SafeModelCheckpoint(ModelCheckpoint):
             return
         path = self.format_checkpoint_name({}, self.CHECKPOINT_NAME_LAST)
         # rank 0 decides (it wrote the file) so that every rank makes the same save call
-        stale = trainer.strategy.broadcast(_saved_step(path) != trainer.global_step if trainer.is_global_zero else None)
+        stale = trainer.strategy.broadcast(saved_step(path) != trainer.global_step if trainer.is_global_zero else None)
         if stale:
             trainer.save_checkpoint(path, self.save_weights_only)
             self.last_model_path = path
 
 
-def _saved_step(path: str) -> int | None:
+def saved_step(path: str) -> int | None:
     """``global_step`` stored in a checkpoint file, else None (missing or unreadable)."""
     import os
 
@@ -164,85 +164,3 @@ def _saved_step(path: str) -> int | None:
         return int(torch.load(path, map_location="cpu", weights_only=True, mmap=True)["global_step"])
     except Exception:
         return None
-
-
-class TrainingCurves(Callback):
-    """Write ``training_curves.csv`` (one row per logged step: ``step``, train loss, LR,
-    and the validation metrics at validation steps) for ``dvc plots`` and quick looks.
-
-    Rewritten at every validation and at the end (so a killed run keeps its curve);
-    on resume, rows of the earlier part (``step <=`` the resumed step) are kept.
-    """
-
-    VAL_COLUMNS = ("val/pose_err", "val/trans_err_median_cm", "val/trans_err_mean_cm",
-                   "val/rot_err_median_deg", "val/rot_err_mean_deg", "val/loss", "val/flow_epe")
-    # flow end-point errors stay empty for pose-only training (model.flow_weight=0)
-    COLUMNS = ("step", "train/loss", "lr", "train/flow_epe") + VAL_COLUMNS
-
-    def __init__(self, path: str, every_n_steps: int = 20) -> None:
-        self.path = str(path)
-        self.every_n_steps = max(1, int(every_n_steps))
-        self.rows: dict[int, dict[str, float]] = {}
-
-    def _load_previous(self, upto: int) -> None:
-        import csv
-        from pathlib import Path
-
-        p = Path(self.path)
-        if not p.is_file():
-            return
-        with p.open() as f:
-            for row in csv.DictReader(f):
-                try:
-                    step = int(row["step"])
-                except (KeyError, ValueError):
-                    continue
-                if step <= upto:
-                    self.rows[step] = {k: float(v) for k, v in row.items() if k != "step" and v not in ("", None)}
-
-    def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self.rows = {}
-        if trainer.global_step > 0:
-            self._load_previous(trainer.global_step)
-
-    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
-        step = int(trainer.global_step)
-        if step % self.every_n_steps:
-            return
-        row = self.rows.setdefault(step, {})
-        for key in ("train/loss", "train/flow_epe"):
-            value = trainer.callback_metrics.get(key)
-            if value is not None:
-                row[key] = float(value)
-        if trainer.optimizers:
-            row["lr"] = float(trainer.optimizers[0].param_groups[0]["lr"])
-
-    def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        if trainer.sanity_checking:
-            return
-        row = self.rows.setdefault(int(trainer.global_step), {})
-        for key in self.VAL_COLUMNS:
-            if key in trainer.callback_metrics:
-                row[key] = float(trainer.callback_metrics[key])
-        self._write(trainer)
-
-    def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self._write(trainer)
-
-    def _write(self, trainer: L.Trainer) -> None:
-        import csv
-        import os
-        from pathlib import Path
-
-        if not trainer.is_global_zero or not self.rows:
-            return
-        p = Path(self.path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(self.COLUMNS)
-            for step in sorted(self.rows):
-                r = self.rows[step]
-                w.writerow([step] + ["" if r.get(k) is None else f"{r[k]:.6g}" for k in self.COLUMNS[1:]])
-        os.replace(tmp, p)

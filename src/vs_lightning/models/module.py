@@ -204,6 +204,9 @@ class PoseRegressor(L.LightningModule):
                 return sum((p * 0.0).sum() for p in self.parameters() if p.requires_grad)
             return None
         bs = batch["current"].shape[0]
+        # the loggers' x-axis: optimiser steps done once this one is (the checkpoints' global_step),
+        # not Lightning's 0-based batch index
+        self.log("step", float(self.global_step + 1), on_step=True, on_epoch=False, batch_size=bs)
         self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=False, batch_size=bs)
         for key in ("loss_t", "loss_q", "s_x", "s_q", "flow_epe", "depth_err"):
             if key in out:
@@ -254,6 +257,7 @@ class PoseRegressor(L.LightningModule):
         sync = self.trainer.world_size > 1
         self.log_dict(metrics, prog_bar=False, sync_dist=sync)
         self.log("val/pose_err", pose_err, prog_bar=True, sync_dist=sync)
+        self.log("step", float(self.global_step))  # the loggers' x-axis (see training_step)
         self._val_t, self._val_r, self._val_loss, self._val_epe = [], [], [], []
 
     # ------------------------------------------------------------------ optimisers
@@ -270,7 +274,8 @@ class PoseRegressor(L.LightningModule):
             total = int(self.trainer.max_epochs or 1)
         sch, interval, frequency, monitor = resolve_scheduler_config(sch, total)
         scheduler = instantiate_plain(sch, optimizer)
-        cfg: dict[str, Any] = {"scheduler": scheduler, "interval": interval, "frequency": frequency}
+        # name: LearningRateMonitor's column ("lr", not "lr-Adam")
+        cfg: dict[str, Any] = {"scheduler": scheduler, "interval": interval, "frequency": frequency, "name": "lr"}
         if monitor:
             cfg["monitor"] = monitor
         return {"optimizer": optimizer, "lr_scheduler": cfg}

@@ -196,10 +196,11 @@ def train(cfg: DictConfig, callbacks: list[Any] | None = None) -> float | None:
         extra["max_time"] = datetime.timedelta(minutes=float(cfg.max_minutes))
     trainer: L.Trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False, **extra)
 
+    ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), run_dir)
+    earlier = _earlier_curves(trainer.loggers, ckpt_path)  # read before a CSVLogger starts afresh
     for lg in trainer.loggers:
         lg.log_hyperparams(hparams)
-
-    ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), run_dir)
+    _log_earlier_curves(earlier)
     status = "finished"
     message = None
     try:
@@ -281,6 +282,37 @@ def _finish_loggers(trainer) -> None:
                 log.warning("wandb.finish() failed: %s", exc)
 
 
+def _earlier_curves(loggers, ckpt_path: str | None) -> list[tuple[Any, list[dict[str, str]]]]:
+    """For a resumed run: each CSVLogger's earlier ``metrics.csv`` rows up to the checkpoint's
+    step (rows of steps it re-runs are dropped, and so is the learning rate of its first step,
+    which LearningRateMonitor logs again), so the curve stays one coherent run."""
+    import csv
+
+    from lightning.pytorch.loggers import CSVLogger
+
+    from vs_lightning.models.callbacks import saved_step
+
+    step = saved_step(ckpt_path) if ckpt_path else None
+    out = []
+    for lg in loggers:
+        path = Path(lg.log_dir) / "metrics.csv" if isinstance(lg, CSVLogger) else None
+        if step is None or path is None or not path.is_file():
+            continue
+        with path.open(newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r.get("step", "").isdigit()]
+        keep = [r for r in rows if int(r["step"]) < step or (
+            int(r["step"]) == step and any(v != "" for k, v in r.items() if k != "step" and not k.startswith("lr")))]
+        out.append((lg, keep))
+    return out
+
+
+def _log_earlier_curves(earlier) -> None:
+    for lg, rows in earlier:
+        for r in rows:
+            lg.log_metrics({k: float(v) for k, v in r.items() if k != "step" and v != ""}, step=int(r["step"]))
+        lg.save()
+
+
 def _has_val(datamodule) -> bool:
     """Whether the datamodule defines a validation loader."""
     from lightning.pytorch.core.hooks import DataHooks
@@ -302,18 +334,15 @@ def _final_global_step(trainer) -> int:
     step = int(trainer.global_step)
     if step > 0 or trainer.world_size <= 1:
         return step
-    import torch
     from lightning.pytorch.callbacks import ModelCheckpoint
+
+    from vs_lightning.models.callbacks import saved_step
 
     for cb in trainer.callbacks:
         if isinstance(cb, ModelCheckpoint) and cb.save_last and cb.dirpath:
-            p = Path(cb.dirpath) / f"{cb.CHECKPOINT_NAME_LAST}{cb.FILE_EXTENSION}"
-            if p.is_file():
-                try:
-                    ck = torch.load(p, map_location="cpu", weights_only=True, mmap=True)
-                    return int(ck.get("global_step", step))
-                except Exception:  # pragma: no cover
-                    pass
+            saved = saved_step(cb.format_checkpoint_name({}, cb.CHECKPOINT_NAME_LAST))
+            if saved is not None:
+                return saved
     return step
 
 
