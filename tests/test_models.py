@@ -568,13 +568,19 @@ def tiny_ckpt_rigid(tmp_path_factory) -> Path:
 def test_onnx_export_parity(which, request, tmp_path, capsys):
     import onnxruntime as ort
 
-    from vs_lightning.export import main
+    from hydra import compose, initialize_config_dir
+
+    from vs_lightning.export import export_from_config
     from vs_lightning.models.estimator import PoseEstimator
+
+    def export_cfg(*overrides):  # `python -m vs_lightning.export ...`'s config (conf/export.yaml)
+        with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
+            return compose("export", overrides=list(overrides))
 
     tiny_ckpt = request.getfixturevalue(which)
     out = tmp_path / "model.onnx"
-    assert main([f"ckpt={tiny_ckpt}", f"out={out}"]) == 0
-    assert out.is_file() and '"max_abs_diff"' in capsys.readouterr().out
+    info = export_from_config(export_cfg(f"ckpt={tiny_ckpt}", f"out={out}"))
+    assert out.is_file() and info["max_abs_diff"] <= 1e-4 and '"max_abs_diff"' in capsys.readouterr().out
     est = PoseEstimator.from_checkpoint(tiny_ckpt)
     rng = np.random.default_rng(1)
     imgs = [rng.integers(0, 256, (30, 40, 3), dtype=np.uint8) for _ in range(4)]
@@ -584,9 +590,11 @@ def test_onnx_export_parity(which, request, tmp_path, capsys):
     got = sess.run(["pose"], {"current": cur, "desired": des})[0]
     ref = est.predict_pose_batch(imgs[:2], imgs[2:])
     assert np.abs(got - ref).max() < 1e-4
-    # bad usage: a clear message, exit code 2
-    assert main(["out=x.onnx"]) == 2
-    assert main([f"ckpt={tmp_path / 'none.ckpt'}"]) == 2
+    # bad usage: our error (the CLI prints it as one line and exits 2: tests/test_cli_errors.py)
+    with pytest.raises(VSLightningError, match="ckpt=PATH is required"):
+        export_from_config(export_cfg("out=x.onnx"))
+    with pytest.raises(VSLightningError, match="not found"):
+        export_from_config(export_cfg(f"ckpt={tmp_path / 'none.ckpt'}"))
 
 
 def test_models_package_is_light_and_exports_lazily():

@@ -1,4 +1,4 @@
-"""Export a trained checkpoint to ONNX.
+"""Export a trained checkpoint to ONNX (a Hydra app; settings in ``conf/export.yaml``).
 
     python -m vs_lightning.export ckpt=outputs/train/checkpoints/best.ckpt [out=model.onnx] [opset=17]
 
@@ -12,18 +12,20 @@ is checked against PyTorch with onnxruntime when it is installed (``check=false`
 from __future__ import annotations
 
 import json
-import sys
 import warnings
 from pathlib import Path
 from typing import Any
 
+import hydra
 import torch
+from omegaconf import DictConfig
 from torch import nn
 
+from vs_lightning.cli import exits_on_user_error
 from vs_lightning.errors import VSLightningError
 from vs_lightning.models.head import normalize_pose
 
-__all__ = ["PoseExportWrapper", "export_onnx", "main"]
+__all__ = ["PoseExportWrapper", "export_onnx", "export_from_config", "main"]
 
 
 class PoseExportWrapper(nn.Module):
@@ -84,39 +86,23 @@ def export_onnx(
     return info
 
 
-def _parse(argv: list[str]) -> dict[str, str]:
-    args: dict[str, str] = {}
-    for a in argv:
-        if "=" not in a:
-            raise VSLightningError(f"argument {a!r}: expected key=value (ckpt=PATH [out=PATH] [opset=N] [check=true])")
-        k, v = a.split("=", 1)
-        args[k.lstrip("-").strip()] = v.strip()
-    return args
-
-
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    try:
-        args = _parse(argv)
-        if "ckpt" not in args:
-            raise VSLightningError("ckpt=PATH is required: python -m vs_lightning.export ckpt=PATH [out=PATH]")
-        unknown = set(args) - {"ckpt", "out", "opset", "check", "atol"}
-        if unknown:
-            raise VSLightningError(f"unknown argument(s) {sorted(unknown)}; expected ckpt, out, opset, check, atol")
-        info = export_onnx(
-            args["ckpt"],
-            args.get("out") or None,
-            opset=int(args.get("opset", 17)),
-            check=args.get("check", "true").lower() not in ("0", "false", "no"),
-            atol=float(args.get("atol", 1e-4)),
-        )
-    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import status_or_raise
-
-        return status_or_raise(exc)
+def export_from_config(cfg: DictConfig) -> dict[str, Any]:
+    """:func:`export_onnx` with the settings of ``conf/export.yaml``; prints and returns its result."""
+    if not cfg.get("ckpt"):
+        raise VSLightningError("ckpt=PATH is required: python -m vs_lightning.export ckpt=PATH [out=PATH]")
+    if not isinstance(cfg.check, (bool, int)):
+        raise VSLightningError(f"check={cfg.check!r}: expected true or false")
+    info = export_onnx(str(cfg.ckpt), str(cfg.out) if cfg.get("out") else None, opset=int(cfg.opset),
+                       check=bool(cfg.check), atol=float(cfg.atol))
     print(json.dumps(info))
-    return 0
+    return info
+
+
+@hydra.main(version_base="1.3", config_path="../../conf", config_name="export")
+@exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
+def main(cfg: DictConfig) -> None:
+    export_from_config(cfg)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()
