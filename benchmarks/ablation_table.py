@@ -1,6 +1,6 @@
 """Ablation table of training runs: contraction rows + validation errors + cost per step.
 
-For each run directory (a `python train.py` output: checkpoints/best.ckpt, training_curves.csv)
+For each run directory (a `python train.py` output: checkpoints/best.ckpt, csv/metrics.csv)
 it runs the estimator contraction diagnostic (`vs_lightning.servo.contraction`, the benchmark's
 scenes and camera, its own seeds) and reads the last validation row; with `--both-directions`
 it also measures the symmetric estimate (both image orders averaged: the flownetc_rigid
@@ -47,7 +47,7 @@ class _BothDirections:
 
 
 def _last_val(run: Path) -> dict:
-    f = run / "training_curves.csv"
+    f = run / "csv" / "metrics.csv"
     if not f.is_file():
         return {}
     rows = [r for r in csv.DictReader(f.open()) if r.get("val/trans_err_median_cm")]
@@ -63,11 +63,11 @@ def _step_cost(ckpt: Path, steps: int = 3) -> float:
     import torch
 
     from vs_lightning.models.estimator import load_checkpoint
-    from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target
+    from vs_lightning.models.utils import build_net
 
     torch.set_num_threads(1)
     hp = load_checkpoint(ckpt)["hyper_parameters"]
-    net = instantiate_target(dict(hp["net"]), drop=NON_NET_KEYS).train()
+    net = build_net(hp["net"]).train()
     H, W = hp["image_size"]
     x = torch.randn(32, 3, H, W)
     opt = torch.optim.Adam(net.parameters())

@@ -15,8 +15,9 @@ from typing import Any
 import lightning as L
 import torch
 
+from vs_lightning.geometry import normalize_quaternion, quaternion_angle
 from vs_lightning.models.head import normalize_pose
-from vs_lightning.models.utils import NON_NET_KEYS, instantiate_target, to_plain
+from vs_lightning.models.utils import build_net, instantiate_plain, to_plain
 
 __all__ = ["PoseRegressor", "pose_errors", "resolve_scheduler_config", "DEFAULT_LOSS", "DEFAULT_OPTIMIZER"]
 
@@ -24,33 +25,15 @@ DEFAULT_LOSS = {"_target_": "vs_lightning.models.losses.PoseNetLoss", "beta": 1.
                 "translation_unit": "m", "norm": "l2"}
 DEFAULT_OPTIMIZER = {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 1e-4, "betas": [0.9, 0.99]}
 
-# Keys of a model config that are not constructor arguments of the network.
-
-
-def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
-
 
 def pose_errors(pred: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-sample translation error (m) and rotation error (deg) of the *normalised*
-    prediction ``(B, 7)`` against the target ``(B, 7)``. Sign-invariant in q."""
+    prediction ``(B, 7)`` against the target ``(B, 7)``, both ``[t (m), q wxyz]``.
+    Sign-invariant in q (:func:`vs_lightning.geometry.quaternion_angle`)."""
     pred = normalize_pose(pred.detach().float())
     target = target.detach().float()
     t_err = (pred[:, :3] - target[:, :3]).norm(dim=1)
-    q = target[:, 3:] / target[:, 3:].norm(dim=1, keepdim=True).clamp_min(1e-12)
-    conj = pred[:, 3:] * torch.tensor([1.0, -1.0, -1.0, -1.0], device=pred.device)
-    r = _quat_mul(conj, q)
-    angle = 2.0 * torch.atan2(r[:, 1:].norm(dim=1), r[:, 0].abs())
+    angle = quaternion_angle(pred[:, 3:], normalize_quaternion(target[:, 3:], eps=1e-12))
     return t_err, angle * (180.0 / math.pi)
 
 
@@ -131,7 +114,7 @@ class PoseRegressor(L.LightningModule):
                 "mean": [float(m) for m in mean],
             }
         )
-        self.net = instantiate_target(net, drop=NON_NET_KEYS)
+        self.net = build_net(net)
         #: weight of the auxiliary flow loss (0: the paper's pose-only loss); needs depth in batches
         self.flow_weight = float(net.get("flow_weight") or 0.0)
         #: weight of the auxiliary inverse-depth loss of networks that predict depth (forward_with_aux)
@@ -145,7 +128,7 @@ class PoseRegressor(L.LightningModule):
             raise VSLightningError(
                 f"model.flow_scale_weights={list(self.flow_scale_weights)}: expected 1 to 5 weights ≥ 0 "
                 "for [flow2, flow3, flow4, flow5, flow6]")
-        self.loss_fn = instantiate_target(self.hparams.loss)
+        self.loss_fn = instantiate_plain(self.hparams.loss)
         self._val_t: list[torch.Tensor] = []
         self._val_r: list[torch.Tensor] = []
         self._val_loss: list[torch.Tensor] = []
@@ -221,6 +204,9 @@ class PoseRegressor(L.LightningModule):
                 return sum((p * 0.0).sum() for p in self.parameters() if p.requires_grad)
             return None
         bs = batch["current"].shape[0]
+        # the loggers' x-axis: optimiser steps done once this one is (the checkpoints' global_step),
+        # not Lightning's 0-based batch index
+        self.log("step", float(self.global_step + 1), on_step=True, on_epoch=False, batch_size=bs)
         self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=False, batch_size=bs)
         for key in ("loss_t", "loss_q", "s_x", "s_q", "flow_epe", "depth_err"):
             if key in out:
@@ -271,11 +257,12 @@ class PoseRegressor(L.LightningModule):
         sync = self.trainer.world_size > 1
         self.log_dict(metrics, prog_bar=False, sync_dist=sync)
         self.log("val/pose_err", pose_err, prog_bar=True, sync_dist=sync)
+        self.log("step", float(self.global_step))  # the loggers' x-axis (see training_step)
         self._val_t, self._val_r, self._val_loss, self._val_epe = [], [], [], []
 
     # ------------------------------------------------------------------ optimisers
     def configure_optimizers(self) -> Any:
-        optimizer = instantiate_target(self.hparams.optimizer, self.parameters())
+        optimizer = instantiate_plain(self.hparams.optimizer, self.parameters())
         sch = self.hparams.scheduler
         if not sch or sch.get("_target_") is None:
             return optimizer
@@ -286,8 +273,9 @@ class PoseRegressor(L.LightningModule):
         else:
             total = int(self.trainer.max_epochs or 1)
         sch, interval, frequency, monitor = resolve_scheduler_config(sch, total)
-        scheduler = instantiate_target(sch, optimizer)
-        cfg: dict[str, Any] = {"scheduler": scheduler, "interval": interval, "frequency": frequency}
+        scheduler = instantiate_plain(sch, optimizer)
+        # name: LearningRateMonitor's column ("lr", not "lr-Adam")
+        cfg: dict[str, Any] = {"scheduler": scheduler, "interval": interval, "frequency": frequency, "name": "lr"}
         if monitor:
             cfg["monitor"] = monitor
         return {"optimizer": optimizer, "lr_scheduler": cfg}
