@@ -7,16 +7,23 @@ stages:
       test_frames_per_sequence=${render.test_frames_per_sequence} train_sequences=1 test_sequences=1
       width=${render.width} height=${render.height} seed=${render.seed} trajectory=${render.trajectory} overwrite=true
       stats_out=outputs/prepare/motion_stats.json
+    # the renderer resumes a killed run scene by scene; it starts over itself when its settings or
+    # code changed (overwrite=true, generator.json), so dvc keeps the folder between runs (persist)
     deps:
       - src/vs_lightning/data/render.py
-      - src/vs_lightning/sim/builders.py
-      - src/vs_lightning/sim/textures.py
-      - src/vs_lightning/sim/render.py
-      - src/vs_lightning/sim/camera.py
+      - src/vs_lightning/data/files.py
+      - src/vs_lightning/data/layout.py
+      - src/vs_lightning/sim
+      - src/vs_lightning/camera.py
+      - src/vs_lightning/geometry.py
+      - src/vs_lightning/provenance.py
+      - src/vs_lightning/cli.py
+      - src/vs_lightning/errors.py
     params:
       - render
     outs:
-      - data/synthetic
+      - data/synthetic:
+          persist: true
     metrics:
       - outputs/prepare/motion_stats.json:
           cache: false
@@ -25,6 +32,7 @@ stages:
     cmd: >-
       python train.py experiment=${train.experiment} hydra.run.dir=outputs/train
       data.root=data/synthetic trainer.max_steps=${train.max_steps} seed=${train.seed} ${train.extra}
+    # starts from scratch: checkpoints of other data or settings must not be resumed
     deps:
       - data/synthetic
       - train.py
@@ -38,8 +46,14 @@ stages:
       - conf/trainer
       - src/vs_lightning/models
       - src/vs_lightning/data/datamodule.py
-      - src/vs_lightning/data/seven_scenes.py
+      - src/vs_lightning/data/files.py
+      - src/vs_lightning/data/layout.py
+      - src/vs_lightning/data/pairs.py
       - src/vs_lightning/data/transforms.py
+      - src/vs_lightning/camera.py
+      - src/vs_lightning/geometry.py
+      - src/vs_lightning/cli.py
+      - src/vs_lightning/errors.py
     params:
       - train
     outs:
@@ -48,9 +62,11 @@ stages:
       - outputs/train/metrics.json:
           cache: false
     plots:
-      - outputs/train/training_curves.csv:
+      # Lightning's CSVLogger: train, lr and val metrics in separate rows at the same step
+      - outputs/train/csv/metrics.csv:
           cache: false
           x: step
+          y: val/pose_err     # the checkpoint monitor; `dvc plots show -y train/loss` for the loss
 
   evaluate:
     cmd:
@@ -59,50 +75,62 @@ stages:
         'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
         tier=${evaluate.tier} episodes=${evaluate.episodes} seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/medium progress=false ${evaluate.extra}
+        out_dir=outputs/evaluate/medium progress=false restart_stale=true ${evaluate.extra}
       - >-
         python evaluate.py scene=vssd/house episode=paper_house controller=all
         'controller.names=${evaluate.controllers}' seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/paper_house progress=false ${evaluate.extra}
+        out_dir=outputs/evaluate/paper_house progress=false restart_stale=true ${evaluate.extra}
       # breadth (report tables beside the medium headline): lighting change, the other tiers, the quadrotor
       - >-
         python evaluate.py scene=all controller=all episode.lighting=mixed
         'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
         tier=${evaluate.tier} episodes=${evaluate.lighting_episodes} seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/lighting progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
+        out_dir=outputs/evaluate/lighting progress=false restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
       - >-
         python evaluate.py scene=all controller=all
         'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
         tier=easy episodes=${evaluate.tier_episodes} seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/easy progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
+        out_dir=outputs/evaluate/easy progress=false restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
       - >-
         python evaluate.py scene=all controller=all
         'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
         tier=hard episodes=${evaluate.tier_episodes} seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/hard progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
+        out_dir=outputs/evaluate/hard progress=false restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
       - >-
         python evaluate.py scene=all controller=all robot=quadrotor
         'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.quadrotor_scenes}'
         tier=${evaluate.tier} episodes=${evaluate.quadrotor_episodes} seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/quadrotor progress=false outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
+        out_dir=outputs/evaluate/quadrotor progress=false restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
+    # each run resumes from its out_dir (episodes.csv): episodes made by other code, settings or
+    # checkpoint are run again (restart_stale=true, run.json), so dvc keeps the folder (persist)
     deps:
       - outputs/train/checkpoints
       - evaluate.py
       - conf/evaluate.yaml
       - conf/controller
       - conf/scene
+      - conf/robot
+      - conf/episode
+      - conf/paths
       - src/vs_lightning/servo
       - src/vs_lightning/sim
       - src/vs_lightning/models
+      - src/vs_lightning/viz
+      - src/vs_lightning/camera.py
+      - src/vs_lightning/geometry.py
+      - src/vs_lightning/provenance.py
+      - src/vs_lightning/cli.py
+      - src/vs_lightning/errors.py
     params:
       - evaluate
     outs:
-      - outputs/evaluate
+      - outputs/evaluate:
+          persist: true
 
   diagnose:
     # estimator contraction: error ratio per displacement size on held-out views (a fast proxy
@@ -116,8 +144,14 @@ stages:
       - diagnose.py
       - conf/diagnose.yaml
       - src/vs_lightning/servo/contraction.py
+      - src/vs_lightning/servo/episodes.py
+      - src/vs_lightning/servo/evaluate.py
       - src/vs_lightning/sim
       - src/vs_lightning/models
+      - src/vs_lightning/camera.py
+      - src/vs_lightning/geometry.py
+      - src/vs_lightning/cli.py
+      - src/vs_lightning/errors.py
     params:
       - diagnose
       - evaluate.scenes
@@ -143,6 +177,8 @@ stages:
       - outputs/train/metrics.json
       - src/vs_lightning/report.py
       - src/vs_lightning/viz
+      - src/vs_lightning/geometry.py
+      - src/vs_lightning/cli.py
     outs:
       - outputs/report/figures:
           cache: false

@@ -568,14 +568,13 @@ def tiny_ckpt_rigid(tmp_path_factory) -> Path:
 def test_onnx_export_parity(which, request, tmp_path, capsys):
     import onnxruntime as ort
 
-    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
 
-    from vs_lightning.export import export_from_config
+    from vs_lightning.export import ExportConfig, export_from_config
     from vs_lightning.models.estimator import PoseEstimator
 
-    def export_cfg(*overrides):  # `python -m vs_lightning.export ...`'s config (conf/export.yaml)
-        with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
-            return compose("export", overrides=list(overrides))
+    def export_cfg(*overrides):  # `python -m vs_lightning.export ...`'s config
+        return OmegaConf.merge(OmegaConf.structured(ExportConfig), OmegaConf.from_dotlist(list(overrides)))
 
     tiny_ckpt = request.getfixturevalue(which)
     out = tmp_path / "model.onnx"

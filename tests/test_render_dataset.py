@@ -92,18 +92,22 @@ def test_bad_settings(tiny_dataset, capsys):
     assert exit_.value.code == 2 and "error: render: need num_scenes >= 1" in capsys.readouterr().err
 
 
-def test_an_older_dataset_with_the_retired_texture_size_is_the_same_dataset(tiny_dataset):
-    """generator.json of renders made before texture_size was removed (it was never read) still
-    matches: a rerun resumes instead of refusing (or, with overwrite, re-rendering) the data."""
+def test_a_dataset_from_other_rendering_code_is_not_resumed(tiny_dataset):
+    """generator.json records the rendering code's digest (before the first scene, so a killed
+    run too): a changed renderer refuses to resume the old data, or re-renders it with overwrite."""
     out, cfg, _ = tiny_dataset
     path = out / "generator.json"
     summary = json.loads(path.read_text())
-    assert "texture_size" not in summary["settings"]
-    summary["settings"]["texture_size"] = 256
+    assert len(summary["settings"]["code"]) == 16
+    summary["settings"]["code"] = "0" * 16  # as if data/render.py or sim/ had changed since
     path.write_text(json.dumps(summary))
-    before = (out / "train_scene_000" / "seq-01" / "frame-000002.color.png").stat().st_mtime_ns
-    render_dataset(cfg, progress=False)
-    assert (out / "train_scene_000" / "seq-01" / "frame-000002.color.png").stat().st_mtime_ns == before
+    frame = out / "train_scene_000" / "seq-01" / "frame-000002.color.png"
+    before = frame.stat().st_mtime_ns
+    with pytest.raises(VSLightningError, match="other settings"):
+        render_dataset(cfg, progress=False)
+    assert frame.stat().st_mtime_ns == before  # refused before touching anything
+    render_dataset(RenderConfig(**{**cfg.__dict__, "overwrite": True}), progress=False)
+    assert frame.stat().st_mtime_ns != before and json.loads(path.read_text())["settings"]["code"] != "0" * 16
 
 
 def test_cli_is_a_hydra_app_that_writes_nothing_but_out_dir(tmp_path):

@@ -1,4 +1,4 @@
-"""Export a trained checkpoint to ONNX (a Hydra app; settings in ``conf/export.yaml``).
+"""Export a trained checkpoint to ONNX (a structured Hydra app: :class:`ExportConfig`).
 
     python -m vs_lightning.export ckpt=outputs/train/checkpoints/best.ckpt [out=model.onnx] [opset=17]
 
@@ -13,15 +13,14 @@ from __future__ import annotations
 
 import json
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
-import hydra
 import torch
-from omegaconf import DictConfig
 from torch import nn
 
-from vs_lightning.cli import exits_on_user_error
+from vs_lightning.cli import structured_app
 from vs_lightning.errors import VSLightningError
 from vs_lightning.models.head import normalize_pose
 
@@ -86,22 +85,29 @@ def export_onnx(
     return info
 
 
-def export_from_config(cfg: DictConfig) -> dict[str, Any]:
-    """:func:`export_onnx` with the settings of ``conf/export.yaml``; prints and returns its result."""
-    if not cfg.get("ckpt"):
+@dataclass
+class ExportConfig:
+    """``python -m vs_lightning.export ckpt=PATH [out=PATH] [opset=17] [check=true] [atol=1e-4]``"""
+
+    ckpt: Optional[str] = None  # the checkpoint (required)
+    out: Optional[str] = None  # the .onnx file; None: the checkpoint's path with .onnx
+    opset: int = 17
+    check: bool = True  # compare with PyTorch on random inputs through onnxruntime (when installed)
+    atol: float = 1e-4  # largest |onnx − torch| pose difference the check accepts
+    debug: bool = False  # our errors with their traceback too
+
+
+def export_from_config(cfg: Any) -> dict[str, Any]:
+    """:func:`export_onnx` with the settings of :class:`ExportConfig`; prints and returns its result."""
+    if not cfg.ckpt:
         raise VSLightningError("ckpt=PATH is required: python -m vs_lightning.export ckpt=PATH [out=PATH]")
-    if not isinstance(cfg.check, (bool, int)):
-        raise VSLightningError(f"check={cfg.check!r}: expected true or false")
-    info = export_onnx(str(cfg.ckpt), str(cfg.out) if cfg.get("out") else None, opset=int(cfg.opset),
+    info = export_onnx(str(cfg.ckpt), str(cfg.out) if cfg.out else None, opset=int(cfg.opset),
                        check=bool(cfg.check), atol=float(cfg.atol))
     print(json.dumps(info))
     return info
 
 
-@hydra.main(version_base="1.3", config_path="../../conf", config_name="export")
-@exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
-def main(cfg: DictConfig) -> None:
-    export_from_config(cfg)
+main = structured_app("export", ExportConfig)(export_from_config)
 
 
 if __name__ == "__main__":

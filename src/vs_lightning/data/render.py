@@ -45,7 +45,8 @@ SCENE_PREFIX = "train_scene_"
 RUN_SETTINGS = ("out_dir", "workers", "overwrite", "stats_out", "debug")
 #: settings an older generator.json may hold that no longer exist (they were never read, so a
 #: dataset rendered with them is the same dataset)
-RETIRED_SETTINGS = ("texture_size",)
+#: the sources (relative to the package) whose change makes an existing dataset stale
+RENDER_SOURCES = ("data/render.py", "data/files.py", "data/layout.py", "sim", "camera.py", "geometry.py")
 
 
 @dataclass
@@ -424,11 +425,13 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
         if not 0 < float(a) <= float(b):
             raise VSLightningError(f"render: {name}={[a, b]}: expected 0 < min <= max")
     settings_path = out / "generator.json"
+    from vs_lightning.provenance import source_digest
+
     settings = {k: v for k, v in asdict(cfg).items() if k not in RUN_SETTINGS}
+    # the code that draws the frames: a changed renderer must not resume an old dataset
+    settings["code"] = source_digest(*RENDER_SOURCES)
     if out.exists() and any(out.iterdir()):
         old = json.loads(settings_path.read_text()).get("settings") if settings_path.is_file() else None
-        if old is not None:
-            old = {k: v for k, v in old.items() if k not in RETIRED_SETTINGS}
         if old is not None and old != settings and not cfg.overwrite:
             raise VSLightningError(
                 f"{out} holds a dataset rendered with other settings ({settings_path}); pass overwrite=true "
@@ -437,6 +440,8 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
             for d in out.glob(f"{SCENE_PREFIX}*"):
                 shutil.rmtree(d)
     out.mkdir(parents=True, exist_ok=True)
+    # recorded before the first scene: a killed run resumes only with the same settings and code
+    settings_path.write_text(json.dumps({"settings": settings, "status": "rendering"}, indent=2))
     t0 = time.time()
     jobs = [(asdict(cfg), i) for i in range(cfg.num_scenes)]
     descs = []

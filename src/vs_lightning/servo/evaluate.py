@@ -83,38 +83,22 @@ def build_scene(kind: str, name: str, cfg):
     return r, build_vssd_scene(name, r)
 
 
-def _code_digest() -> str:
-    """SHA-256 of the package's source: a finished episode is only reused by the same code."""
-    root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256()
-    for f in sorted(root.rglob("*.py")):
-        h.update(f.relative_to(root).as_posix().encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
-
-
-def _file_digest(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def controller_fingerprints(cfg, ccfgs, controllers) -> dict[str, str]:
     """Per controller: a digest of everything an episode row depends on besides its key —
     the controller's config, the camera, ``max_iterations``, the robot, the package's code and,
     for the CNN, the checkpoint's content."""
     from omegaconf import OmegaConf
 
-    code = _code_digest()
+    from vs_lightning.provenance import file_digest, source_digest
+
+    code = source_digest()
     shared = {"camera": OmegaConf.to_container(cfg.camera, resolve=True), "max_iterations": int(cfg.max_iterations),
               "robot": str(cfg.robot.name), "code": code}
     out = {}
     for cc, ctrl in zip(ccfgs, controllers):
         d = {**shared, "controller": OmegaConf.to_container(cc, resolve=True)}
         if getattr(ctrl, "checkpoint", None):
-            d["checkpoint"] = _file_digest(ctrl.checkpoint)
+            d["checkpoint"] = file_digest(ctrl.checkpoint)
         out[ctrl.name] = hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
     return out
 
