@@ -1,4 +1,4 @@
-# Servo benchmark (DESIGN.md protocol).
+# Servo benchmark (the protocol: docs/benchmark.md).
 #
 #   python evaluate.py scene=vssd/house                       # CNN, medium tier, 10 episodes
 #   python evaluate.py scene=all controller=oracle tier=easy episodes=20 seed=1

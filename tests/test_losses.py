@@ -50,7 +50,7 @@ def test_posenet_matches_hand_computation(unit, norm):
 
 
 def test_paper_setting_balances_50mm_against_007():
-    # DESIGN.md: 1/2 * 50^2 = 1250  ~  5e5 * 1/2 * 0.07^2 = 1225
+    # docs/paper.md: 1/2 * 50^2 = 1250  ~  5e5 * 1/2 * 0.07^2 = 1225
     pred = torch.tensor([[0.05, 0.0, 0.0, 1.0, 0.07, 0.0, 0.0]])
     target = torch.tensor([[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
     out = PoseNetLoss(beta=5e5, translation_unit="mm", norm="squared")(pred, target)

@@ -31,7 +31,7 @@ def _compose(overrides=()):
 # --------------------------------------------------------------------------- FlowNetS
 
 
-# (name, in, out, kernel, stride) — DESIGN.md's layer table
+# (name, in, out, kernel, stride) — the layer table of docs/paper.md
 ENCODER = [
     ("conv1", 6, 64, 7, 2), ("conv2", 64, 128, 5, 2), ("conv3", 128, 256, 5, 2),
     ("conv3_1", 256, 256, 3, 1), ("conv4", 256, 512, 3, 2), ("conv4_1", 512, 512, 3, 1),

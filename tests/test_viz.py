@@ -61,12 +61,32 @@ def test_plot_episode(tmp_path):
     out = plots.plot_episode(r, r.traces["position"][-1], tmp_path / "sub" / "episode.png")
     img = read_png(out)
     assert img.shape[:2] == (900, 1600)
+    # what is drawn: velocities in mm/iter and deg/iter, the three error traces (errors on log
+    # axes), the trajectory with its start, end and goal, and the outcome in the title
+    fig = plots.episode_figure(r, r.traces["position"][-1])
+    v, w, photo, t_err, r_err, traj = fig.axes
+    for ax, block, scale in ((v, r.traces["twist"][:, :3], 1000.0), (w, r.traces["twist"][:, 3:], 180 / np.pi)):
+        assert len(ax.lines) == 3 + 1  # three components and the zero line
+        for k in range(3):
+            np.testing.assert_allclose(ax.lines[k].get_ydata(), scale * block[:, k])
+    for ax, name in ((photo, "photometric"), (t_err, "t_err_mm"), (r_err, "r_err_deg")):
+        np.testing.assert_allclose(ax.lines[0].get_ydata(), r.traces[name])
+    assert t_err.get_yscale() == r_err.get_yscale() == "log" and photo.get_yscale() == "log"  # spans 6 decades
+    x, y, z = traj.lines[0].get_data_3d()
+    np.testing.assert_allclose(np.stack([x, y, z], 1), r.traces["position"])
+    assert [t.get_text() for t in traj.get_legend().get_texts()] == ["camera", "start", "end", "goal"]
+    title = fig._suptitle.get_text()
+    assert title.startswith("chess / dvs / episode 0 — precise") and f"{r.final_translation_mm:.1f} mm" in title
 
 
 def test_plot_episode_empty_traces(tmp_path):
     r = fake_result(n=0, success=False)
     r.traces = {k: np.zeros((0,) + v.shape[1:]) for k, v in r.traces.items()}
     read_png(plots.plot_episode(r, np.zeros(3), tmp_path / "empty.png"))
+    fig = plots.episode_figure(r, np.zeros(3))
+    for ax in fig.axes[:5]:  # every trace panel says so instead of drawing an empty axis
+        assert not ax.lines and [t.get_text() for t in ax.texts] == ["no data"]
+    assert [t.get_text() for t in fig.axes[5].get_legend().get_texts()] == ["goal"]
 
 
 def test_save_episode_images(tmp_path):
@@ -172,11 +192,27 @@ def test_bar_chart(tmp_path):
     read_png(plots.bar_chart(metrics, tmp_path / "bars.png", needs=needs, title="benchmark"))
     assert np.isnan(plots._lookup(metrics["partial"], "ms_per_iteration.total"))
     assert plots._lookup(metrics["dvs"], "ms_per_iteration.total") == 12.0
+    fig = plots.bar_figure(metrics, needs=needs, title="benchmark")
+    assert len(fig.axes) == len(plots.BAR_METRICS)
+    by_title = {ax.get_title(): ax for ax in fig.axes}
+    for (key, label, scale), ax in zip(plots.BAR_METRICS, fig.axes):
+        heights = [b.get_height() for b in ax.patches]
+        expected = [np.nan_to_num(plots._lookup(metrics[n], key) * scale) for n in metrics]
+        np.testing.assert_allclose(heights, expected)  # one bar per controller, in order
+        # the controller without this metric says so
+        assert ax.texts[-1].get_text() == ("20" if key == "success_rate" else "n/a")
+    assert "(images/intrinsics/depth)" in by_title[plots.BAR_METRICS[0][1]].get_xticklabels()[0].get_text()
+    assert len(fig.axes[0].texts) == 3 and fig.axes[0].texts[0].get_text() == "80"
 
 
 def test_success_by_scene_chart(tmp_path):
     table = {"chess": {"dvs": 0.9, "learned": 0.7}, "fire": {"dvs": 0.5}, "heads": {"learned": 1.0, "pbvs": 1.0}}
     read_png(plots.success_by_scene_chart(table, tmp_path / "scenes.png"))
+    ax = plots.success_by_scene_figure(table).axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["chess", "fire", "heads"]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["dvs", "learned", "pbvs"]
+    heights = np.array([b.get_height() for b in ax.patches]).reshape(3, 3)  # controller × scene
+    np.testing.assert_allclose(heights, [[90, 50, 0], [70, 0, 100], [0, 0, 100]])  # gaps where a controller is missing
 
 
 def test_training_curves(tmp_path):

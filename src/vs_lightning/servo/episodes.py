@@ -1,6 +1,6 @@
 """Servo episodes: a desired pose looking at content and an initial pose displaced from it.
 
-Tiers (DESIGN.md): the initial pose is the desired pose moved by a random translation (uniform
+Tiers (docs/benchmark.md): the initial pose is the desired pose moved by a random translation (uniform
 direction) and rotation (uniform axis) whose sizes are uniform in
 
     easy   2–10 cm,  1–5°      medium 10–20 cm, 5–15°      hard 20–40 cm, 15–30°

@@ -1,6 +1,6 @@
 """The servo loop: render → estimate → control → move, until the controller stops or 200 iterations.
 
-Outcome against ground truth (DESIGN.md): **success** when the final translation error is below
+Outcome against ground truth (docs/benchmark.md): **success** when the final translation error is below
 10 % of the desired camera's distance to the scene point at its image centre and the rotation
 error below 10°; **precise** when below 1 cm and 1°. Leaving the scene bounds, a non-finite
 command or an exception inside the controller end the episode as failed, with its reason:

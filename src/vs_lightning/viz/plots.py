@@ -160,6 +160,11 @@ def _episode_label(result) -> str:
 
 
 def plot_episode(result, goal_position, path, dpi: int = 100) -> Path:
+    """:func:`episode_figure` saved as PNG at ``path``."""
+    return _save(episode_figure(result, goal_position, dpi), path, dpi)
+
+
+def episode_figure(result, goal_position, dpi: int = 100):
     """2×3 figure of one episode: translational velocity (mm/iter), rotational velocity (deg/iter),
     photometric error (log scale when it spans ≥ 2 decades), translation error (mm, log),
     rotation error (deg, log) per iteration, and the 3-D camera trajectory with its start (green
@@ -229,7 +234,7 @@ def plot_episode(result, goal_position, path, dpi: int = 100) -> Path:
                  f"{result.final_translation_mm:.1f} mm, {result.final_rotation_deg:.2f}° "
                  f"after {result.iterations} iterations", fontsize=12)
     fig.subplots_adjust(left=0.06, right=0.97, bottom=0.07, top=0.9, wspace=0.3, hspace=0.35)
-    return _save(fig, path, dpi)
+    return fig
 
 
 # ----------------------------------------------------------------------------------------------
@@ -383,6 +388,12 @@ def _annotate(ax, bars, values, fmt="{:.1f}"):
 
 def bar_chart(metrics_by_controller: Mapping[str, Mapping], path, needs: Mapping[str, str] | None = None,
               title: str | None = None, dpi: int = 100) -> Path:
+    """:func:`bar_figure` saved as PNG at ``path``."""
+    return _save(bar_figure(metrics_by_controller, needs, title, dpi), path, dpi)
+
+
+def bar_figure(metrics_by_controller: Mapping[str, Mapping], needs: Mapping[str, str] | None = None,
+               title: str | None = None, dpi: int = 100):
     """One subplot per metric (units differ): success and precise rate (%), median translation
     (mm) and rotation (deg) error, ms per iteration (``ms_per_iteration.total``), one coloured bar
     per controller. ``metrics_by_controller`` maps a controller name to its ``summarize`` dict
@@ -415,11 +426,16 @@ def bar_chart(metrics_by_controller: Mapping[str, Mapping], path, needs: Mapping
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return fig
 
 
 def success_by_scene_chart(table: Mapping[str, Mapping[str, float]], path, title: str | None = None,
                            dpi: int = 100) -> Path:
+    """:func:`success_by_scene_figure` saved as PNG at ``path``."""
+    return _save(success_by_scene_figure(table, title, dpi), path, dpi)
+
+
+def success_by_scene_figure(table: Mapping[str, Mapping[str, float]], title: str | None = None, dpi: int = 100):
     """Grouped bars: one group per scene, one bar per controller, height = success rate.
 
     ``table[scene][controller]`` is a fraction in [0, 1], drawn as %; a controller missing from a
@@ -451,7 +467,7 @@ def success_by_scene_chart(table: Mapping[str, Mapping[str, float]], path, title
               if len(scenes) > 4 else (0.5, 1.0), frameon=False)
     ax.set_title(title or "success rate by scene")
     fig.tight_layout()
-    return _save(fig, path, dpi)
+    return fig
 
 
 # ----------------------------------------------------------------------------------------------
