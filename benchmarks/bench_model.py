@@ -146,7 +146,6 @@ _CHILD_ONNX = _CHILD.format(module="onnx_estimator", cls="OnnxPoseEstimator")
 
 def bench_startup(model_cfg, loss_cfg, optim_cfg, threads: int, reps: int) -> dict:
     import lightning as L
-    import torch
 
     from vs_lightning.models.module import PoseRegressor
 

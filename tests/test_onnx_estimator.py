@@ -99,7 +99,7 @@ def test_cnn_controller_backends_agree(ckpts, tmp_path, monkeypatch, one_torch_t
     for backend in ("onnx", "torch"):
         c = CNNController(ckpt=str(ckpts["rigid"]), backend=backend)
         c.reset(desired)
-        out[backend] = c.estimate(current)
+        out[backend] = c.estimate(current).error  # the PBVS feature (t, θu) of the network's T_c_cs
     np.testing.assert_allclose(out["onnx"], out["torch"], atol=1e-5)
     with pytest.raises(VSLightningError, match="controller.backend"):
         CNNController(ckpt=str(ckpts["rigid"]), backend="tensorrt")

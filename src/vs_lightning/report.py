@@ -164,7 +164,7 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
                 if ps and ps.get("episodes"):
                     f.write(f"{s},{c},{ps['success_rate']:.4f},{ps['precise_rate']:.4f}\n")
 
-    lines = [f"# vs_lightning benchmark report", "",
+    lines = ["# vs_lightning benchmark report", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; tier **{meta.get('tier')}**, "
              f"{meta.get('episodes_per_scene')} episodes per scene, seed {meta.get('seed')}, robot {meta.get('robot')}.", "",
              "| controller | needs | success | precise | median t (mm) | median r (deg) | iterations | ms/iter (render / estimate / control) |",

@@ -12,13 +12,13 @@ after the report). ``python train.py data.validate=true`` runs the same check fi
 """
 from __future__ import annotations
 
-import sys
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from vs_lightning.cli import MISSING, structured_app
 from vs_lightning.errors import VSLightningError
 
 #: valid depth below this everywhere in a frame (millimetre units) means metres written as integers
@@ -117,30 +117,33 @@ def check_tree(root: str | Path, scenes="all", splits=("train", "test"), depth: 
     return report
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] in ("-h", "--help"):
-        print(__doc__)
-        return 0 if argv else 2
-    root, opts = argv[0], {"scenes": "all", "splits": "train,test", "depth": "auto", "workers": "2"}
-    try:
-        for a in argv[1:]:
-            k, _, v = a.partition("=")
-            if k not in opts or not v:
-                raise VSLightningError(f"unknown argument {a!r}; expected {', '.join(k + '=…' for k in opts)}")
-            opts[k] = v
-        scenes = opts["scenes"] if opts["scenes"] == "all" else opts["scenes"].split(",")
-        report = check_tree(root, scenes, tuple(opts["splits"].split(",")), opts["depth"], int(opts["workers"]))
-        print(report.text())
-        if not report.ok:
-            raise VSLightningError(f"{len(report.bad)} bad file(s) under {root} (listed above)")
-    except Exception as exc:  # ours: one line, exit 2 (see vs_lightning.cli); others: traceback
-        from vs_lightning.cli import status_or_raise
+@dataclass
+class CheckConfig:
+    """``python -m vs_lightning.data.check ROOT [scenes=all] [splits=train,test] [depth=auto] [workers=2]``"""
 
-        return status_or_raise(exc)
+    root: str = MISSING  # the tree (ROOT: the first argument, or root=ROOT)
+    scenes: str = "all"  # all, or comma-separated scene names
+    splits: str = "train,test"
+    depth: str = "auto"  # auto | true | false
+    workers: int = 2
+    debug: bool = False
+
+
+def _root_first(argv: list[str]) -> list[str]:
+    """``ROOT key=value ...`` → ``root=ROOT key=value ...``."""
+    return [f"root={argv[0]}", *argv[1:]] if argv and "=" not in argv[0] and not argv[0].startswith("-") else argv
+
+
+@structured_app("data_check", CheckConfig, shorthand=_root_first)
+def main(cfg: CheckConfig) -> None:
+    scenes = cfg.scenes if cfg.scenes == "all" else cfg.scenes.split(",")
+    depth = str(cfg.depth).lower()  # Hydra reads depth=true as a boolean: "True"
+    report = check_tree(cfg.root, scenes, tuple(cfg.splits.split(",")), depth, int(cfg.workers))
+    print(report.text())
+    if not report.ok:
+        raise VSLightningError(f"{len(report.bad)} bad file(s) under {cfg.root} (listed above)")
     print("all frames decode")
-    return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

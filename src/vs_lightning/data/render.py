@@ -99,7 +99,6 @@ def build_training_scene(renderer, index: int, seed: int, outdoor: bool):
     """Populate ``renderer`` with training scene ``index`` (a room or a yard); returns SceneInfo."""
     from vs_lightning.sim.builders import (SceneInfo, TextureSource, add_random_lights, add_room,
                                            box_top_and_faces, obstacle_box, yaw_matrix)
-    from vs_lightning.sim.render import Material
     from vs_lightning.sim.textures import TRAIN_DOMAIN
 
     rng = np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index]))

@@ -16,13 +16,12 @@ a per-image encoder and the rest (``encode`` / ``pose_from_features``: the CPU p
 
 Other networks export as one graph ``(current, desired) -> pose``. The graphs are exported from
 a checkpoint on first use into a cache folder keyed by the checkpoint's content
-(``$VS_LIGHTNING_CACHE`` or ``~/.cache/vs_lightning``, ``onnx/<sha256[:16]>/``) and checked
+(``$VS_LIGHTNING_CACHE`` or ``~/.cache/vs_lightning``, ``onnx/<sha256[:16]>-<code digest>/``) and checked
 against the eager network there (``max_abs_diff`` in its ``servo.json``); later loads import
 only numpy, OpenCV and onnxruntime. Preprocessing is :mod:`vs_lightning.models.preprocess`'s.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
@@ -38,16 +37,19 @@ __all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for"]
 
 #: bump when the exported graphs change meaning (invalidates every cache entry)
 GRAPH_VERSION = 2
+#: the sources (relative to the package) the exported graphs come from
+NETWORK_SOURCES = ("models/flownet.py", "models/rigid.py", "models/resnet.py", "models/head.py",
+                   "models/estimator.py", "models/preprocess.py", "models/onnx_estimator.py", "geometry.py")
 
 
 def cache_dir_for(ckpt: str | os.PathLike) -> Path:
-    """Where the servo graphs of ``ckpt`` are cached (keyed by the file's SHA-256)."""
-    h = hashlib.sha256()
-    with open(ckpt, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
+    """Where the servo graphs of ``ckpt`` are cached: keyed by the file's SHA-256, the digest of
+    the network's code (:data:`NETWORK_SOURCES`: a changed network must not run an old graph)
+    and :data:`GRAPH_VERSION`."""
+    from vs_lightning.provenance import file_digest, source_digest
+
     root = Path(os.environ.get("VS_LIGHTNING_CACHE") or Path.home() / ".cache" / "vs_lightning")
-    return root / "onnx" / f"{h.hexdigest()[:16]}-v{GRAPH_VERSION}"
+    return root / "onnx" / f"{file_digest(ckpt)[:16]}-{source_digest(*NETWORK_SOURCES)}-v{GRAPH_VERSION}"
 
 
 def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, opset: int = 17,
