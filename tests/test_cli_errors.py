@@ -26,13 +26,18 @@ def _env(**extra) -> dict:
     return env
 
 
-def _train(tmp_path, *args, env=None):
+def _train_cmd(tmp_path, *args) -> list[str]:
     cmd = [sys.executable, str(REPO / "train.py"), "data=sevenscenes", "data.num_workers=0", "data.batch_size=2",
            "data.image_size=[24,32]", "trainer.fast_dev_run=true", "logger=none", f"hydra.run.dir={tmp_path}/run",
            *args]
     if not any(a.startswith("data.scenes=") for a in args):
         cmd.append("data.scenes=all")
-    return subprocess.run(cmd, cwd=tmp_path, env=env or _env(), capture_output=True, text=True, timeout=300)
+    return cmd
+
+
+def _train(tmp_path, *args, env=None):
+    return subprocess.run(_train_cmd(tmp_path, *args), cwd=tmp_path, env=env or _env(), capture_output=True,
+                          text=True, timeout=300)
 
 
 def _assert_one_line(p, *expected):
@@ -54,9 +59,12 @@ def _pose(root: Path) -> Path:
     return root / "chess" / "seq-01" / "frame-000001.pose.txt"
 
 
-@pytest.mark.parametrize("case", ["beta", "lr", "image_size", "missing_root", "unknown_scene", "nan_pose",
-                                  "non_rigid_pose", "depth_8bit", "empty_split"])
-def test_train_bad_input_is_one_line_and_touches_nothing(tmp_path, case):
+BAD_TRAIN_INPUTS = ("beta", "lr", "image_size", "missing_root", "unknown_scene", "nan_pose", "non_rigid_pose",
+                    "depth_8bit", "empty_split")
+
+
+def _bad_train_case(tmp_path: Path, case: str) -> tuple[list[str], tuple[str, ...]]:
+    """A tree broken the way ``case`` says; the train.py arguments and the words the error must name."""
     root = _tree(tmp_path)
     args = [f"data.root={root}"]
     expected: tuple[str, ...] = ()
@@ -83,13 +91,30 @@ def test_train_bad_input_is_one_line_and_touches_nothing(tmp_path, case):
     elif case == "empty_split":
         (root / "fire" / "TrainSplit.txt").write_text("# nothing\n")
         expected = ("TrainSplit.txt", "empty")
-    run = tmp_path / "run"
-    run.mkdir()
-    (run / "config.yaml").write_text("an earlier run's config\n")
-    p = _train(tmp_path, *args)
-    _assert_one_line(p, *expected)
-    assert (run / "config.yaml").read_text() == "an earlier run's config\n"  # not overwritten
-    assert sorted(x.name for x in run.iterdir() if x.name not in (".hydra", "train.log")) == ["config.yaml"]
+    return args, expected
+
+
+def test_train_bad_input_is_one_line_and_touches_nothing(tmp_path):
+    """Nine bad inputs through the CLI (run side by side: each is a separate train.py process)."""
+    procs = {}
+    for case in BAD_TRAIN_INPUTS:
+        work = tmp_path / case
+        work.mkdir()
+        args, expected = _bad_train_case(work, case)
+        run = work / "run"
+        run.mkdir()
+        (run / "config.yaml").write_text("an earlier run's config\n")
+        procs[case] = (subprocess.Popen(_train_cmd(work, *args), cwd=work, env=_env(), stdout=subprocess.PIPE,
+                                        stderr=subprocess.PIPE, text=True), expected, run)
+    for case, (proc, expected, run) in procs.items():
+        out, err = proc.communicate(timeout=300)
+        p = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+        try:
+            _assert_one_line(p, *expected)
+            assert (run / "config.yaml").read_text() == "an earlier run's config\n"  # not overwritten
+            assert sorted(x.name for x in run.iterdir() if x.name not in (".hydra", "train.log")) == ["config.yaml"]
+        except AssertionError as exc:
+            raise AssertionError(f"case {case}: {exc}") from exc
 
 
 def test_debug_switch_shows_the_traceback(tmp_path):

@@ -10,6 +10,7 @@ import csv
 import hashlib
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -202,32 +203,50 @@ def _table(metrics_by_ctrl: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class RunSelection:
+    """Which episodes a benchmark config runs: scenes, tier, episodes per scene, seed, lighting."""
+
+    scenes: list[tuple[str, str]]
+    tier: str
+    n_episodes: int
+    seed: int
+    lighting: str
+
+    @classmethod
+    def from_config(cls, cfg) -> "RunSelection":
+        """Checked before anything loads (bad tier / episodes / lighting / mesh path fail here)."""
+        from vs_lightning.servo.episodes import episode_lighting
+
+        tier = "paper_house" if cfg.episode.name == "paper_house" else str(cfg.tier)
+        scenes = _scenes(cfg)
+        if tier == "paper_house" and scenes != [("vssd", "house")]:
+            raise VSLightningError("episode=paper_house runs in scene=vssd/house only")
+        n_eps = 1 if tier == "paper_house" else int(cfg.episodes)
+        if n_eps < 1:
+            raise VSLightningError(f"episodes={cfg.episodes}: expected a positive number of episodes per scene")
+        lighting = str(cfg.episode.get("lighting", "same"))
+        episode_lighting(lighting, 0)
+        for kind, name in scenes:
+            if kind == "mesh":
+                from vs_lightning.sim.mesh_scene import check_mesh_path
+
+                check_mesh_path(name)
+        return cls(scenes, tier, n_eps, int(cfg.seed), lighting)
+
+    def keys(self) -> set[str]:
+        """The episode keys of this run (empty for mesh scenes, whose names come from the file)."""
+        return _expected_keys(self.scenes, self.tier, self.n_episodes, self.seed, self.lighting)
+
+
 def evaluate(cfg) -> dict[str, Any]:
     """Run the benchmark described by ``cfg`` (conf/evaluate.yaml); returns metrics by controller."""
-    from tqdm import tqdm
-
-    from vs_lightning.servo.episodes import PAPER_HOUSE_DELTA, PAPER_HOUSE_FINAL, make_episodes
     from vs_lightning.servo.robots import make_robot
-    from vs_lightning.servo.runner import run_episode, summarize
 
     out = Path(str(cfg.out_dir))
-    out.mkdir(parents=True, exist_ok=True)
-    tier = "paper_house" if cfg.episode.name == "paper_house" else str(cfg.tier)
-    if tier == "paper_house" and _scenes(cfg) != [("vssd", "house")]:
-        raise VSLightningError("episode=paper_house runs in scene=vssd/house only")
-    n_eps = 1 if tier == "paper_house" else int(cfg.episodes)
-    if n_eps < 1:
-        raise VSLightningError(f"episodes={cfg.episodes}: expected a positive number of episodes per scene")
+    run = RunSelection.from_config(cfg)
     robot = make_robot(str(cfg.robot.name))
-    lighting = str(cfg.episode.get("lighting", "same"))
-    from vs_lightning.servo.episodes import episode_lighting
-
-    episode_lighting(lighting, 0)  # a bad name fails before anything loads
-    for kind, name in _scenes(cfg):
-        if kind == "mesh":  # fail on a bad path before the controllers load
-            from vs_lightning.sim.mesh_scene import check_mesh_path
-
-            check_mesh_path(name)
+    out.mkdir(parents=True, exist_ok=True)
     ccfgs = _controller_cfgs(cfg)
     controllers, startup = [], {}
     for cc in ccfgs:
@@ -236,17 +255,42 @@ def evaluate(cfg) -> dict[str, Any]:
         startup[controllers[-1].name] = time.perf_counter() - t0
     log = EpisodeLog(out / "episodes.csv")
     _check_resume(out, log, cfg, ccfgs, controllers, bool(cfg.get("restart_stale", False)))
-    scenes = _scenes(cfg)
-    total = len(scenes) * len(controllers) * n_eps
-    bar = tqdm(total=total, desc="servo episodes", unit="ep", disable=not cfg.get("progress", True))
-    bar.update(sum(1 for r in log.rows if r["tier"] == tier))
-    for kind, name in scenes:
-        pending = [(c, i) for c in controllers for i in range(n_eps)]
+    _run_episodes(cfg, run, controllers, robot, log, out, startup)
+    keys = run.keys()
+    rows = [r for r in log.rows if r["tier"] == run.tier and (r["key"] in keys or not keys)]
+    metrics_by_ctrl = {c.name: _controller_metrics(c, [r for r in rows if r["controller"] == c.name], run.tier, startup)
+                       for c in controllers}
+    meta = {"tier": run.tier, "episodes_per_scene": run.n_episodes, "seed": run.seed, "robot": str(cfg.robot.name),
+            "lighting": run.lighting, "scenes": [n for _, n in run.scenes], "camera": dict(cfg.camera)}
+    if len(controllers) == 1:
+        metrics = {**metrics_by_ctrl[controllers[0].name], "controller": controllers[0].name, **meta}
+    else:
+        metrics = {**metrics_by_ctrl, "_meta": meta}
+        _write_json(out / "metrics_by_controller.json", metrics)
+        _write_comparison_csv(out, metrics_by_ctrl)
+    _write_json(out / "metrics.json", metrics)
+    print(_table(metrics_by_ctrl))
+    print(f"results in {out}")
+    return metrics_by_ctrl
+
+
+def _run_episodes(cfg, run: RunSelection, controllers, robot, log: "EpisodeLog", out: Path, startup: dict) -> None:
+    """Every (scene, controller, episode) not yet in the log, scene by scene (one renderer each);
+    each finished episode is logged and cached at once."""
+    from tqdm import tqdm
+
+    from vs_lightning.servo.episodes import make_episodes
+    from vs_lightning.servo.runner import run_episode
+
+    bar = tqdm(total=len(run.scenes) * len(controllers) * run.n_episodes, desc="servo episodes", unit="ep",
+               disable=not cfg.get("progress", True))
+    bar.update(sum(1 for r in log.rows if r["tier"] == run.tier))
+    for kind, name in run.scenes:
         renderer = info = episodes = None
-        for ctrl, i in pending:
+        for ctrl, i in [(c, i) for c in controllers for i in range(run.n_episodes)]:
             if renderer is None:
                 renderer, info = build_scene(kind, name, cfg)
-                episodes = make_episodes(info, renderer, tier, n_eps, int(cfg.seed), robot, lighting)
+                episodes = make_episodes(info, renderer, run.tier, run.n_episodes, run.seed, robot, run.lighting)
             ep = episodes[i]
             if (ctrl.name, ep.key) in log.done:
                 continue
@@ -269,47 +313,38 @@ def evaluate(cfg) -> dict[str, Any]:
             bar.update()
     bar.close()
 
-    keys = _expected_keys(scenes, tier, n_eps, int(cfg.seed), lighting)
-    rows = [r for r in log.rows if r["tier"] == tier and (r["key"] in keys or not keys)]
-    metrics_by_ctrl: dict[str, dict] = {}
-    for ctrl in controllers:
-        mine = [r for r in rows if r["controller"] == ctrl.name]
-        m = summarize(mine, startup.get(ctrl.name))
-        m["needs"] = "/".join(sorted(ctrl.needs))
-        m["per_scene"] = {s: summarize([r for r in mine if r["scene"] == s]) for s in sorted({r["scene"] for r in mine})}
-        lights = sorted({r.get("lighting") or "same" for r in mine})
-        if lights != ["same"]:
-            m["per_lighting"] = {lt: summarize([r for r in mine if (r.get("lighting") or "same") == lt]) for lt in lights}
-        if tier == "paper_house" and mine:
-            r = mine[0]
-            final = [float(r[f"final_{k}"]) for k in ("tx_mm", "ty_mm", "tz_mm", "rx_deg", "ry_deg", "rz_deg")]
-            ini_t = float(r["initial_translation_mm"])
-            ini_r = float(r["initial_rotation_deg"])
-            m["paper_house"] = {
-                "initial_delta": [1000 * v for v in PAPER_HOUSE_DELTA[:3]] + list(PAPER_HOUSE_DELTA[3:]),
-                "final_delta": final,
-                "paper_final_delta": [1000 * v for v in PAPER_HOUSE_FINAL[:3]] + list(PAPER_HOUSE_FINAL[3:]),
-                "residual_translation_pct": 100 * float(r["final_translation_mm"]) / ini_t,
-                "residual_rotation_pct": 100 * float(r["final_rotation_deg"]) / ini_r,
-            }
-            m["paper_house"]["residual_pct"] = max(m["paper_house"]["residual_translation_pct"],
-                                                   m["paper_house"]["residual_rotation_pct"])
-        if "cnn_first_episode_s" in startup and ctrl.name == "cnn":
-            m["startup_first_episode_s"] = startup["cnn_first_episode_s"]
-        metrics_by_ctrl[ctrl.name] = m
-    meta = {"tier": tier, "episodes_per_scene": n_eps, "seed": int(cfg.seed), "robot": str(cfg.robot.name),
-            "lighting": lighting,
-            "scenes": [n for _, n in scenes], "camera": dict(cfg.camera)}
-    if len(controllers) == 1:
-        metrics = {**metrics_by_ctrl[controllers[0].name], "controller": controllers[0].name, **meta}
-    else:
-        metrics = {**metrics_by_ctrl, "_meta": meta}
-        _write_json(out / "metrics_by_controller.json", metrics)
-        _write_comparison_csv(out, metrics_by_ctrl)
-    _write_json(out / "metrics.json", metrics)
-    print(_table(metrics_by_ctrl))
-    print(f"results in {out}")
-    return metrics_by_ctrl
+
+def _controller_metrics(ctrl, mine: list[dict], tier: str, startup: dict) -> dict[str, Any]:
+    """One controller's summary over its rows, per scene and per lighting; the paper's House case."""
+    from vs_lightning.servo.runner import summarize
+
+    m = summarize(mine, startup.get(ctrl.name))
+    m["needs"] = "/".join(sorted(ctrl.needs))
+    m["per_scene"] = {s: summarize([r for r in mine if r["scene"] == s]) for s in sorted({r["scene"] for r in mine})}
+    lights = sorted({r.get("lighting") or "same" for r in mine})
+    if lights != ["same"]:
+        m["per_lighting"] = {lt: summarize([r for r in mine if (r.get("lighting") or "same") == lt]) for lt in lights}
+    if tier == "paper_house" and mine:
+        m["paper_house"] = _paper_house_metrics(mine[0])
+    if "cnn_first_episode_s" in startup and ctrl.name == "cnn":
+        m["startup_first_episode_s"] = startup["cnn_first_episode_s"]
+    return m
+
+
+def _paper_house_metrics(r: dict) -> dict[str, Any]:
+    """The House case beside the paper's: initial and final Δr (mm, deg) and the residuals (%)."""
+    from vs_lightning.servo.episodes import PAPER_HOUSE_DELTA, PAPER_HOUSE_FINAL
+
+    final = [float(r[f"final_{k}"]) for k in ("tx_mm", "ty_mm", "tz_mm", "rx_deg", "ry_deg", "rz_deg")]
+    out = {
+        "initial_delta": [1000 * v for v in PAPER_HOUSE_DELTA[:3]] + list(PAPER_HOUSE_DELTA[3:]),
+        "final_delta": final,
+        "paper_final_delta": [1000 * v for v in PAPER_HOUSE_FINAL[:3]] + list(PAPER_HOUSE_FINAL[3:]),
+        "residual_translation_pct": 100 * float(r["final_translation_mm"]) / float(r["initial_translation_mm"]),
+        "residual_rotation_pct": 100 * float(r["final_rotation_deg"]) / float(r["initial_rotation_deg"]),
+    }
+    out["residual_pct"] = max(out["residual_translation_pct"], out["residual_rotation_pct"])
+    return out
 
 
 def _expected_keys(scenes, tier: str, n: int, seed: int, lighting: str) -> set[str]:
@@ -329,11 +364,9 @@ def draw_figures(cfg) -> list[Path]:
     wrote into ``cfg.out_dir`` (see :func:`vs_lightning.viz.benchmark.draw_benchmark`)."""
     from vs_lightning.viz.benchmark import draw_benchmark
 
-    tier = "paper_house" if cfg.episode.name == "paper_house" else str(cfg.tier)
-    n_eps = 1 if tier == "paper_house" else int(cfg.episodes)
-    keys = _expected_keys(_scenes(cfg), tier, n_eps, int(cfg.seed), str(cfg.episode.get("lighting", "same")))
+    run = RunSelection.from_config(cfg)
     return draw_benchmark(cfg.out_dir, int(cfg.outputs.plot_episodes), int(cfg.outputs.grid_rows),
-                          bool(cfg.outputs.video), keys=keys, tier=tier)
+                          bool(cfg.outputs.video), keys=run.keys(), tier=run.tier)
 
 
 def _write_json(path: Path, obj) -> None:

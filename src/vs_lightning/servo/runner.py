@@ -84,6 +84,22 @@ def _gray(rgb: np.ndarray) -> np.ndarray:
     return rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
 
 
+def judge_outcome(failure: str, t_err_m: float, r_err_deg: float, desired_distance_m: float) -> tuple[bool, bool, str]:
+    """``(success, precise, failure)`` of an episode that ended with ``failure`` ("" when the stop
+    test fired; "max iterations"; or the reason it was cut short) at the given final errors
+    (docs/benchmark.md)."""
+    success = (not failure.startswith(("non-finite", "left", "controller error", "unexpected error"))
+               and t_err_m < SUCCESS_FRACTION * desired_distance_m and r_err_deg < SUCCESS_ROT_DEG)
+    precise = success and t_err_m < PRECISE_T_M and r_err_deg < PRECISE_ROT_DEG
+    if failure == "max iterations" and success:
+        failure = ""  # reached the goal but the stop test never fired: not a failure of outcome
+    elif failure == "max iterations":
+        failure = "did not converge in max iterations"
+    elif not failure and not success:
+        failure = "stopped away from the goal"
+    return success, precise, failure
+
+
 def run_episode(renderer, info, episode, controller: Controller, robot, max_iterations: int = 200,
                 record_images: bool = True, record_frames: bool = False) -> EpisodeResult:
     """Servo ``controller`` from ``episode.T_w_c0`` towards ``episode.T_w_cs`` in a built scene."""
@@ -157,15 +173,7 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
     if lighting != "same":
         renderer.set_lighting()  # as built, for the next episode's desired view
     e_t, e_r = pose_error(T, episode.T_w_cs)
-    success = (not failure.startswith(("non-finite", "left", "controller error", "unexpected error"))
-               and e_t < SUCCESS_FRACTION * episode.desired_distance and e_r < SUCCESS_ROT_DEG)
-    precise = success and e_t < PRECISE_T_M and e_r < PRECISE_ROT_DEG
-    if failure == "max iterations" and success:
-        failure = ""  # reached the goal but the stop test never fired: not a failure of outcome
-    elif failure == "max iterations":
-        failure = "did not converge in max iterations"
-    elif not failure and not success:
-        failure = "stopped away from the goal"
+    success, precise, failure = judge_outcome(failure, e_t, e_r, episode.desired_distance)
     n = max(it, 1)
     result = EpisodeResult(
         key=episode.key, scene=episode.scene, controller=controller.name, index=episode.index, tier=episode.tier,
