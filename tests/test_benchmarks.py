@@ -47,3 +47,17 @@ def test_summary_table_lists_every_benchmark():
                  "200 pairs/s", "6.6 ms/frame", "12.0 s", "servo cnn (vssd/house, easy)", "render 8.0 / estimate 15.5"):
         assert text in table, text
     assert summary_table({"date": "d", "machine": "m"}).count("\n") == 4  # nothing ran: header only
+
+
+def test_compare_rows_ignores_timings_and_names_what_differs(tmp_path):
+    import compare_rows
+
+    header = "key,scene,controller,index,iterations,success,ms_render\n"
+    for run, iters, ms in (("a", 12, 5.0), ("b", 12, 7.5), ("c", 13, 5.0)):
+        (tmp_path / run / "medium").mkdir(parents=True)
+        (tmp_path / run / "medium" / "episodes.csv").write_text(
+            header + f"house|0,house,cnn,0,{iters},True,{ms}\nhouse|1,house,cnn,1,9,False,1.0\n")
+    assert compare_rows.main([str(tmp_path / "a"), str(tmp_path / "b")]) == 0  # only a timing differs
+    diffs = compare_rows.compare(tmp_path / "a", tmp_path / "c")
+    assert diffs == ["medium ('cnn', 'house|0'): {'iterations': ('12', '13')}"]
+    assert compare_rows.main([str(tmp_path / "a"), str(tmp_path / "nothing")]) == 2
