@@ -5,7 +5,6 @@ import json
 
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 
 from vs_lightning.data.render import RenderConfig, load_config, main, render_dataset
 from vs_lightning.errors import VSLightningError
@@ -87,8 +86,8 @@ def test_bad_settings(tiny_dataset, capsys):
         load_config(["width=abc"])  # the ConfigStore schema types every setting
     assert load_config(["num_scenes=3", "overwrite=true", "stats_out=m.json"]) == \
         RenderConfig(num_scenes=3, overwrite=True, stats_out="m.json")
-    with pytest.raises(SystemExit) as exit_:  # hydra.main passes a given config straight through
-        main(OmegaConf.structured(RenderConfig(num_scenes=0, out_dir=f"{out}_x")))
+    with pytest.raises(SystemExit) as exit_:  # the command line, in process
+        main(["num_scenes=0", f"out_dir={out}_x"])
     assert exit_.value.code == 2 and "error: render: need num_scenes >= 1" in capsys.readouterr().err
 
 

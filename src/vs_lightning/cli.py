@@ -90,20 +90,35 @@ def exits_on_user_error(fn: Callable) -> Callable:
 #: a mandatory value of a structured config (OmegaConf's ``MISSING``, without importing it)
 MISSING = "???"
 
-#: Hydra overrides of every structured-config app: nothing is written to the working directory
-#: (no outputs/<date>/ folder, no .hydra/, no log file); the working directory is not changed.
-QUIET_HYDRA = ("hydra.run.dir=.", "hydra.output_subdir=null", "hydra/job_logging=none", "hydra/hydra_logging=none")
+
+def register_structured_config(name: str, schema: type, doc: str = "") -> None:
+    """Store ``schema`` in Hydra's ConfigStore as the primary config ``name``: its fields are the
+    settings; Hydra writes nothing (no outputs/<date>/ folder, no .hydra/, no log file) and does
+    not change directory; ``--help`` prints ``doc`` and the settings. A YAML preset can start
+    ``defaults: [NAME, _self_]`` (``--config-dir DIR --config-name PRESET``)."""
+    from hydra.core.config_store import ConfigStore
+
+    store = ConfigStore.instance()
+    store.store(name=f"{name}_settings", node=schema)
+    template = (doc.strip() + "\n\n" if doc else "") + "== Settings (key=value) ==\n\n$CONFIG\nHydra's own options: --hydra-help\n"
+    store.store(name=name, node={
+        "defaults": [f"{name}_settings", "_self_",
+                     {"override hydra/job_logging": "none"}, {"override hydra/hydra_logging": "none"}],
+        "hydra": {"run": {"dir": "."}, "output_subdir": None, "job": {"chdir": False},
+                  "help": {"app_name": name, "template": template}},
+    })
 
 
 def structured_app(name: str, schema: type, shorthand: Callable[[list[str]], list[str]] | None = None) -> Callable:
     """Decorator: ``fn(cfg)`` becomes a Hydra app on the dataclass ``schema``.
 
-    The schema is registered in Hydra's ConfigStore as ``name`` (no YAML file needed, so it works
-    from an installed package): ``key=value`` overrides are type-checked, ``--help`` and
-    ``--cfg job`` work, nothing is written to the working directory (:data:`QUIET_HYDRA`), and
-    our errors print one line and exit 2 (:func:`exits_on_user_error`). The returned
-    ``main(argv=None)`` takes the overrides (default ``sys.argv[1:]``); ``shorthand`` may first
-    rewrite them (e.g. a positional ``ROOT`` → ``root=ROOT``).
+    The schema is registered in Hydra's ConfigStore as ``name`` (:func:`register_structured_config`:
+    no YAML file needed, so it works from an installed package): ``key=value`` overrides are
+    type-checked, ``--help`` shows the module's docstring and the settings, ``--cfg job`` works,
+    nothing is written to the working directory, missing mandatory settings are named, and our
+    errors print one line and exit 2 (:func:`exits_on_user_error`). The returned ``main(argv=None)``
+    takes the overrides (default ``sys.argv[1:]``); ``shorthand`` may first rewrite them (e.g. a
+    positional ``ROOT`` → ``root=ROOT``).
     """
 
     def decorate(fn: Callable) -> Callable:
@@ -119,15 +134,14 @@ def structured_app(name: str, schema: type, shorthand: Callable[[list[str]], lis
         @functools.wraps(fn)
         def main(argv: list[str] | None = None) -> int:
             import hydra  # here, not at import: importing the module stays light
-            from hydra.core.config_store import ConfigStore
 
-            ConfigStore.instance().store(name=name, node=schema)
+            register_structured_config(name, schema, sys.modules[fn.__module__].__doc__ or "")
             app = hydra.main(version_base="1.3", config_path=None, config_name=name)(exits_on_user_error(checked))
             args = sys.argv[1:] if argv is None else list(argv)
             if shorthand is not None:
                 args = shorthand(args)
             saved = sys.argv
-            sys.argv = [saved[0] if saved else name, *args, *QUIET_HYDRA]
+            sys.argv = [saved[0] if saved else name, *args]
             try:
                 app()
             finally:

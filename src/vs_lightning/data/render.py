@@ -32,12 +32,10 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import hydra
 import numpy as np
-from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 
-from vs_lightning.cli import exits_on_user_error
+from vs_lightning.cli import register_structured_config, structured_app
 from vs_lightning.errors import VSLightningError
 
 SCENE_PREFIX = "train_scene_"
@@ -501,25 +499,13 @@ def pipeline_config(params: str | Path = "params.yaml", out_dir: str | Path = "d
 
 # ----------------------------------------------------------------------------- command line
 
-_HELP = (__doc__ or "").strip() + "\n\n== Settings (key=value, e.g. num_scenes=3) ==\n\n$CONFIG\n" \
-    "Hydra's own options: --hydra-help\n"
-
-ConfigStore.instance().store(name="render_settings", node=RenderConfig)
-ConfigStore.instance().store(name="render", node={
-    "defaults": ["render_settings", "_self_",
-                 # no log files, no output folder, no chdir: the renderer writes out_dir only
-                 {"override hydra/job_logging": "none"}, {"override hydra/hydra_logging": "none"}],
-    "hydra": {"run": {"dir": "."}, "output_subdir": None, "job": {"chdir": False},
-              "help": {"app_name": "vs_lightning.data.render", "template": _HELP}},
-})
-
-
 def load_config(overrides: list[str]) -> RenderConfig:
     """The :class:`RenderConfig` the command line ``overrides`` (``key=value``) give, composed by
     Hydra as ``python -m vs_lightning.data.render`` composes it."""
     from hydra import compose, initialize
     from hydra.errors import HydraException
 
+    register_structured_config("render", RenderConfig, __doc__ or "")
     try:
         with initialize(version_base="1.3", config_path=None):
             cfg = compose(config_name="render", overrides=list(overrides))
@@ -529,9 +515,8 @@ def load_config(overrides: list[str]) -> RenderConfig:
     return OmegaConf.to_object(cfg)
 
 
-@hydra.main(version_base="1.3", config_path=None, config_name="render")
-@exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
-def main(cfg: DictConfig) -> None:
+@structured_app("render", RenderConfig)
+def main(cfg) -> None:
     settings: RenderConfig = OmegaConf.to_object(cfg)
     summary = render_dataset(settings)
     stats = json.loads((Path(settings.out_dir) / "motion_stats.json").read_text())
