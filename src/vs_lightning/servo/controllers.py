@@ -119,14 +119,14 @@ class GroundTruthPose(Feature):
 class NetworkPose(Feature):
     """``T_c_cs`` regressed by the network from the current and the desired image."""
 
-    def __init__(self, estimator: Any, encode_desired: bool):
-        self.estimator, self.encode_desired = estimator, encode_desired
+    def __init__(self, estimator: Any):
+        self.estimator = estimator
         self._desired_rgb = None
 
     def set_desired(self, desired: Observation) -> None:
         self._desired_rgb = desired.rgb
-        if self.encode_desired:
-            self.estimator.set_desired(desired.rgb)  # preprocessed and encoded once per episode
+        if hasattr(self.estimator, "set_desired"):  # ONNX: preprocessed and encoded once per episode
+            self.estimator.set_desired(desired.rgb)
 
     def measure(self, current: Observation) -> Measurement:
         return pose_measurement(self.estimator.predict(current.rgb, self._desired_rgb))
@@ -188,4 +188,4 @@ class CNNController(FeatureController):
             from vs_lightning.models import PoseEstimator
 
             self.estimator = PoseEstimator.from_checkpoint(path, device=device)
-        super().__init__(NetworkPose(self.estimator, encode_desired=backend == "onnx"), task)
+        super().__init__(NetworkPose(self.estimator), task)

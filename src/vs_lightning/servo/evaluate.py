@@ -235,8 +235,14 @@ class RunSelection:
         return cls(scenes, tier, n_eps, int(cfg.seed), lighting)
 
     def keys(self) -> set[str]:
-        """The episode keys of this run (empty for mesh scenes, whose names come from the file)."""
-        return _expected_keys(self.scenes, self.tier, self.n_episodes, self.seed, self.lighting)
+        """The episode keys this run covers (its rows, when an out_dir also holds other runs');
+        empty for mesh scenes, whose names come from the file."""
+        from vs_lightning.servo.episodes import Episode, episode_lighting
+
+        if any(kind == "mesh" for kind, _ in self.scenes):
+            return set()
+        return {Episode(name, i, self.tier, self.seed, None, None, 0.0, episode_lighting(self.lighting, i)).key
+                for _, name in self.scenes for i in range(self.n_episodes)}
 
 
 def evaluate(cfg) -> dict[str, Any]:
@@ -345,18 +351,6 @@ def _paper_house_metrics(r: dict) -> dict[str, Any]:
     }
     out["residual_pct"] = max(out["residual_translation_pct"], out["residual_rotation_pct"])
     return out
-
-
-def _expected_keys(scenes, tier: str, n: int, seed: int, lighting: str) -> set[str]:
-    """The episode keys this run covers (its rows, when an out_dir also holds other runs'); empty
-    for mesh scenes, whose names come from the file."""
-    from vs_lightning.servo.episodes import Episode, episode_lighting
-
-    if any(kind == "mesh" for kind, _ in scenes):
-        return set()
-    idx = [0] if tier == "paper_house" else range(n)
-    return {Episode(name, i, tier, seed, None, None, 0.0, episode_lighting(lighting, i)).key
-            for _, name in scenes for i in idx}
 
 
 def draw_figures(cfg) -> list[Path]:

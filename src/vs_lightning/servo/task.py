@@ -237,17 +237,15 @@ class ServoTask:
         quantities = dict(m.sizes)
         if m.cost is not None:
             quantities["cost_rel_change"] = self._track_cost(m.cost)
+        weights = None
         if m.L is None:  # a pose error in twist coordinates: PBVS
-            twist, weights = self.gain * m.error, None
+            twist = self.gain * m.error
+        elif self.robust_iterations > 0:
+            weights = tukey_point_weights(m.error, m.L, self.mu, self.robust_iterations, self.tukey_c)
+            W = np.repeat(np.sqrt(weights), 2)
+            twist = levenberg_marquardt_twist(W * m.error, W[:, None] * m.L, self.gain, self.mu)
         else:
-            weights = None
-            if self.robust_iterations > 0:
-                weights = tukey_point_weights(m.error, m.L, self.mu, self.robust_iterations, self.tukey_c)
-            if weights is None:
-                twist = levenberg_marquardt_twist(m.error, m.L, self.gain, self.mu)
-            else:
-                W = np.repeat(np.sqrt(weights), 2)
-                twist = levenberg_marquardt_twist(W * m.error, W[:, None] * m.L, self.gain, self.mu)
+            twist = levenberg_marquardt_twist(m.error, m.L, self.gain, self.mu)
         twist = saturate(twist, self.max_step_m, self.max_step_deg)
         quantities["step_m"] = float(np.linalg.norm(twist[:3]))
         quantities["step_deg"] = float(np.degrees(np.linalg.norm(twist[3:])))
