@@ -16,6 +16,9 @@ estimator: cnn          # cnn | oracle (ground truth: ratio 0) | zero (no motion
 scenes: [house, kitchen, outdoor, office, objects, tabletop]
 views_per_scene: 6      # desired views per scene; each gets 6 translations, 6 rotations and 1 mixed displacement
 seed: 1                 # the diagnostic's own seed space, disjoint from evaluate.py's episodes
+# the current views' lighting (the desired view keeps the scene's own): same | dim | bright | moved |
+# tinted | mixed (view v gets dim, bright, moved, tinted in turn), as evaluate.py's episode.lighting
+lighting: same
 camera:                 # the benchmark's rendered camera (conf/evaluate.yaml)
   width: 160
   height: 120

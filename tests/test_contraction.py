@@ -161,3 +161,27 @@ def test_cli_bad_checkpoint_is_a_one_line_error(tmp_path, bad):
     if bad == "missing":
         assert "checkpoint not found" in lines[0] and "train.py" in lines[0]
     assert not (tmp_path / "o" / "contraction.json").exists()
+
+
+def test_lighting_relights_the_current_views_only():
+    """lighting=mixed: view v's current images are lit MIXED[v % 4] (dim first), the desired
+    view keeps the scene's own lights, and the next view's desired image is unaffected."""
+    seen = []
+
+    class Brightness:
+        def predict_batch(self, currents, desireds):
+            seen.append((float(np.mean(currents[0])), float(np.mean(desireds[0]))))
+            return np.tile(np.eye(4), (len(currents), 1, 1))
+
+    same = contraction_diagnostic(Brightness(), scenes=["objects"], views_per_scene=2, camera_width=64,
+                                  camera_height=48, progress=False)
+    mixed = contraction_diagnostic(Brightness(), scenes=["objects"], views_per_scene=2, camera_width=64,
+                                   camera_height=48, progress=False, lighting="mixed")
+    (cur_same0, des_same0), (cur_same1, des_same1), (cur_dim, des_dim), (cur_bright, des_bright) = seen
+    assert des_dim == des_same0 and des_bright == des_same1  # desired views: the scene's own lights
+    assert cur_dim < 0.8 * cur_same0 and cur_bright > cur_same1  # view 0 dim, view 1 bright
+    assert {s["lighting"] for s in same["samples"]} == {"same"}
+    assert [s["lighting"] for s in mixed["samples"] if s["kind"] == "mixed"] == ["dim", "bright"]
+    assert mixed["meta"]["lighting"] == "mixed" and "current views lit mixed" in format_tables(mixed)
+    with pytest.raises(VSLightningError, match="lighting"):
+        contraction_diagnostic(NoMotionEstimator(), scenes=["objects"], lighting="disco", progress=False)

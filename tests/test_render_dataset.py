@@ -176,3 +176,28 @@ def test_pipeline_config_is_what_dvc_prepare_renders(tmp_path):
     (tmp_path / "bad.yaml").write_text("render:\n  num_scene: 3\n")
     with pytest.raises(VSLightningError, match="unknown render settings"):
         pipeline_config(tmp_path / "bad.yaml")
+
+
+def test_relit_frames_change_the_light_not_the_geometry(tiny_dataset, tmp_path):
+    """relight_fraction=1: every frame under other lights than its scene's own — other colours,
+    the same poses and depth as relight_fraction=0 (the lighting draws have their own stream)."""
+    out, cfg, _ = tiny_dataset
+    from vs_lightning.data.files import read_color, read_depth_raw
+
+    relit = RenderConfig(**{**cfg.__dict__, "out_dir": str(tmp_path / "relit"), "num_scenes": 1,
+                            "relight_fraction": 1.0})
+    render_dataset(relit, progress=False)
+    a, b = out / "train_scene_000" / "seq-01", tmp_path / "relit" / "train_scene_000" / "seq-01"
+    changed = 0
+    for k in range(cfg.frames_per_sequence):
+        stem = f"frame-{k:06d}"
+        assert (a / f"{stem}.pose.txt").read_text() == (b / f"{stem}.pose.txt").read_text()
+        assert np.array_equal(read_depth_raw(a / f"{stem}.depth.png"), read_depth_raw(b / f"{stem}.depth.png"))
+        diff = np.abs(read_color(a / f"{stem}.color.png").astype(int) - read_color(b / f"{stem}.color.png")).mean()
+        changed += diff > 2.0
+    assert changed >= 0.8 * cfg.frames_per_sequence
+    desc = json.loads((tmp_path / "relit" / "train_scene_000" / "scene.json").read_text())
+    assert desc["relit_frames"] == cfg.frames_per_sequence + cfg.test_frames_per_sequence
+    with pytest.raises(VSLightningError, match="relight_fraction"):
+        render_dataset(RenderConfig(**{**relit.__dict__, "out_dir": str(tmp_path / "x"), "relight_fraction": 1.5}),
+                       progress=False)

@@ -249,6 +249,14 @@ def test_max_minutes_stops_cleanly(data_root, tmp_path):
     assert m["metrics"]["val/pose_err"] is not None  # final validation of the last weights
     ck = torch.load(tmp_path / "checkpoints" / "last.ckpt", weights_only=False)
     assert ck["global_step"] == m["global_step"]
+    # the benchmark report says the CNN is not the preset's network (a slower machine's demo)
+    from vs_lightning.report import training_status_line
+
+    line = training_status_line(m, "experiment=cpu")
+    assert "**time_limit**" in line and f"time limit (max_minutes) at step {m['global_step']} of 100000" in line
+    assert "not the preset's network" in line
+    done = training_status_line({**m, "status": "finished", "global_step": 100000}, "experiment=cpu")
+    assert "**finished**, 100000 of 100000 planned steps" in done and "Warning" not in done
 
 
 def test_resume_missing_explicit_path_is_an_error(data_root, tmp_path):

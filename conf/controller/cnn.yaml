@@ -9,9 +9,13 @@ gain: 0.25
 # onnx: ONNX Runtime, desired image encoded once per episode (fast); torch: the eager network (any device)
 backend: onnx
 device: cpu
-stop_translation_m: 0.004
+# stop when the estimate says < 1 mm and < 0.3° for 8 iterations in a row. Chosen on CNN runs in
+# training-family scenes, never the benchmark's (benchmarks/stop_rule_study.py, docs/model.md): the
+# estimate underestimates translation (gain ≈ 0.65), so the former 4 mm ×3 stopped runs with ≈ 1 cm
+# left (precise 47 %, median 10.6 mm there) where the loop, left to go on, reaches ≈ 1 mm
+stop_translation_m: 0.001
 stop_rotation_deg: 0.3
-stop_patience: 3
+stop_patience: 8
 max_step_m: 0.05
 max_step_deg: 5.0
 threads: 1

@@ -72,6 +72,26 @@ def _experiment(train_dir: Path) -> str:
     return "training run"
 
 
+def training_status_line(train_metrics: dict, experiment: str) -> str:
+    """One line saying which network the CNN rows measure: the training's status and steps.
+
+    A run that stopped before its planned steps (``status`` ``time_limit``: ``max_minutes``
+    reached; ``interrupted``; ``failed``; ``non_finite_loss``) is a different, weaker network
+    than the preset's, and the line says so in bold."""
+    status = str(train_metrics.get("status", "unknown"))
+    step, planned = train_metrics.get("global_step"), train_metrics.get("max_steps")
+    wall = train_metrics.get("wall_time_s")
+    steps = f"{step} of {planned} planned steps" if planned else f"{step} steps"
+    minutes = f", {wall / 60:.1f} min" if isinstance(wall, (int, float)) else ""
+    line = f"Training ({experiment}): **{status}**, {steps}{minutes}."
+    if status != "finished" or (planned and step is not None and int(step) < int(planned)):
+        why = {"time_limit": "it reached its time limit (max_minutes)", "interrupted": "it was interrupted",
+               "failed": "it failed", "non_finite_loss": "its loss became non-finite"}.get(status, f"status {status}")
+        line += (f" **Warning: the CNN below is not the preset's network: {why} at step {step}"
+                 + (f" of {planned}" if planned else "") + ".**")
+    return line
+
+
 def _cell(m: dict | None) -> str:
     return f"{100 * m['success_rate']:.0f} / {100 * m['precise_rate']:.0f}" if m and m.get("episodes") else "–"
 
@@ -153,6 +173,9 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
     if (train_dir / "metrics.json").is_file():
         train_metrics = json.loads((train_dir / "metrics.json").read_text())
     out_dir.mkdir(parents=True, exist_ok=True)
+    if train_metrics and "cnn" in report:  # which network the CNN rows measure
+        report["cnn"]["training"] = {k: train_metrics.get(k) for k in ("status", "global_step", "max_steps",
+                                                                        "wall_time_s", "message")}
     (out_dir / "metrics.json").write_text(json.dumps(report, indent=2))
 
     scenes = sorted({s for m in report.values() for s in m.get("per_scene", {})})
@@ -167,6 +190,7 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
     lines = ["# vs_lightning benchmark report", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; tier **{meta.get('tier')}**, "
              f"{meta.get('episodes_per_scene')} episodes per scene, seed {meta.get('seed')}, robot {meta.get('robot')}.", "",
+             *([training_status_line(train_metrics, _experiment(train_dir)), ""] if train_metrics else []),
              "| controller | needs | success | precise | median t (mm) | median r (deg) | iterations | ms/iter (render / estimate / control) |",
              "|---|---|---|---|---|---|---|---|"]
     for c, m in report.items():

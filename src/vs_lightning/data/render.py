@@ -81,6 +81,9 @@ class RenderConfig:
     #: centre (translation + the compensating rotation: the CNN's former failure state)
     orbit_fraction: float = 0.3
     outdoor_fraction: float = 0.3
+    #: fraction of frames rendered under other lights than their scene's own (relit pairs: the
+    #: network learns that a change of light is not a motion); see :func:`random_relighting`
+    relight_fraction: float = 0.0
     seed: int = 0
     workers: int = 2
     overwrite: bool = False
@@ -301,6 +304,22 @@ def _roll_angle(R: np.ndarray) -> float:
 # ----------------------------------------------------------------------------- writing
 
 
+def random_relighting(rng: np.random.Generator) -> dict:
+    """Keyword arguments of :meth:`~vs_lightning.sim.render.Renderer.set_lighting` for one relit
+    frame: every light's intensity ×[0.5, 1.7] (log-uniform); with probability 1/2 a recolouring
+    (each RGB factor uniform in [0.6, 1]); with probability 1/2 the point and spot lights moved
+    up to 2 m horizontally and every light turned up to ±90° about the vertical. The benchmark's
+    four conditions (:data:`vs_lightning.servo.episodes.LIGHTING`) lie inside these ranges; the
+    scenes they are applied to are the training generators' only."""
+    kwargs: dict = {"scale": float(np.exp(rng.uniform(np.log(0.5), np.log(1.7))))}
+    if rng.random() < 0.5:
+        kwargs["tint"] = tuple(float(x) for x in rng.uniform(0.6, 1.0, 3))
+    if rng.random() < 0.5:
+        kwargs["offset"] = (float(rng.uniform(-2.0, 2.0)), float(rng.uniform(-2.0, 2.0)), 0.0)
+        kwargs["yaw_deg"] = float(rng.uniform(-90.0, 90.0))
+    return kwargs
+
+
 def _render_scene(args) -> dict:
     cfg_dict, index = args
     cfg = RenderConfig(**cfg_dict)
@@ -325,6 +344,9 @@ def _render_scene(args) -> dict:
     renderer = Renderer(cam, background=sky)
     info = build_training_scene(renderer, index, cfg.seed, outdoor)
     n_seq = cfg.train_sequences + cfg.test_sequences
+    # its own stream: relight_fraction=0 draws nothing from it, so such a dataset is unchanged
+    light_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 11]))
+    relit_frames = 0
     for s in range(1, n_seq + 1):
         n = cfg.frames_per_sequence if s <= cfg.train_sequences else cfg.test_frames_per_sequence
         servo = cfg.trajectory == "servo" or (cfg.trajectory == "mixed" and rng.random() < cfg.servo_fraction)
@@ -336,7 +358,13 @@ def _render_scene(args) -> dict:
         seq = tmp / sequence_dir_name(s)
         seq.mkdir()
         for i, T in enumerate(poses):
+            relit = cfg.relight_fraction > 0 and light_rng.random() < cfg.relight_fraction
+            if relit:
+                renderer.set_lighting(**random_relighting(light_rng))
+                relit_frames += 1
             rgb, depth = renderer.render(T)
+            if relit:
+                renderer.set_lighting()  # the scene's own lights again
             stem = seq / f"frame-{i:06d}"
             write_color(f"{stem}.color.png", rgb)
             write_depth(f"{stem}.depth.png", depth)
@@ -344,7 +372,8 @@ def _render_scene(args) -> dict:
     write_split(tmp / "TrainSplit.txt", range(1, cfg.train_sequences + 1))
     write_split(tmp / "TestSplit.txt", range(cfg.train_sequences + 1, n_seq + 1))
     write_intrinsics(tmp, cam)
-    desc = {"name": name, **info.meta, "objects": renderer.n_objects, "seconds": round(time.time() - t0, 2)}
+    desc = {"name": name, **info.meta, "objects": renderer.n_objects, "relit_frames": relit_frames,
+            "seconds": round(time.time() - t0, 2)}
     (tmp / "scene.json").write_text(json.dumps(desc, indent=2))
     os.replace(tmp, final)
     return desc
@@ -415,6 +444,8 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
                                f"{cfg.num_scenes}, {cfg.frames_per_sequence}, {cfg.train_sequences}")
     if cfg.trajectory not in ("handheld", "servo", "mixed"):
         raise VSLightningError(f"render: trajectory={cfg.trajectory!r}: expected handheld, servo or mixed")
+    if not 0.0 <= cfg.relight_fraction <= 1.0:
+        raise VSLightningError(f"render: relight_fraction={cfg.relight_fraction} must lie in [0, 1]")
     if not 0.0 <= cfg.servo_fraction <= 1.0 or not 0.0 <= cfg.orbit_fraction <= 1.0:
         raise VSLightningError(f"render: servo_fraction={cfg.servo_fraction} and orbit_fraction={cfg.orbit_fraction} "
                                "must lie in [0, 1]")

@@ -147,6 +147,11 @@ class FlowNetCRigidPose(nn.Module):
             network cost. Training (``forward_with_aux``) runs one direction.
         robust_px: scale (input pixels) of Cauchy re-weighting of the flow residuals in the
             Gauss–Newton steps (0: plain least squares): occluded or blank cells count less.
+        refine_iterations: pose-level refinement (DeepIM-style) after the first solve: the
+            rigid flow of the current pose and inverse-depth estimate initialises the 1/4
+            matching stage again (desired features warped by it, correlated, soft-argmax residual
+            and learned refinement), and the pose is solved again from that flow; needs
+            ``fine_displacement > 0``. The same modules run each time (no new weights).
     """
 
     def __init__(
@@ -164,6 +169,7 @@ class FlowNetCRigidPose(nn.Module):
         init_inverse_depth: float = 0.5,
         robust_px: float = 0.0,
         symmetric: bool = True,
+        refine_iterations: int = 0,
     ) -> None:
         super().__init__()
         self.image_size = (int(image_size[0]), int(image_size[1]))
@@ -180,6 +186,10 @@ class FlowNetCRigidPose(nn.Module):
             raise ValueError(f"robust_px must be >= 0, got {robust_px}")
         self.robust_px = float(robust_px)
         self.symmetric = bool(symmetric)
+        if int(refine_iterations) < 0 or (int(refine_iterations) > 0 and not int(fine_displacement)):
+            raise ValueError(f"refine_iterations={refine_iterations}: expected >= 0, and fine_displacement > 0 "
+                             "when > 0 (the refinement re-runs the 1/4 matching stage)")
+        self.refine_iterations = int(refine_iterations)
         self.damping = float(damping)
         H, W = self.image_size
         h, w = flow_map_size(self.image_size)
@@ -267,8 +277,30 @@ class FlowNetCRigidPose(nn.Module):
             xi = xi + solve_spd(A, torch.einsum("bn,bnki,bnk->bi", w, Lm, r))
         return xi
 
-    def _pose(self, flows, inv_depth, confidence) -> torch.Tensor:
+    def rigid_flow_cells(self, xi: torch.Tensor, inv_depth: torch.Tensor) -> torch.Tensor:
+        """Flow ``(B, 2, h, w)`` in map cells of the rigid motion ``xi (B, 6)`` over the inverse
+        depth ``(B, 1, h, w)``: what :meth:`solve` fits, as a flow map."""
+        B, _, h, w = inv_depth.shape
+        f = self.focal
+        xy = (self.grid_uv / f).flatten(2).expand(B, -1, -1)
+        disp = rigid_point_flow(xy[:, 0], xy[:, 1], inv_depth.flatten(1), xi)  # (B, N, 2) normalised
+        scale = torch.tensor(self.cell, dtype=xi.dtype, device=xi.device).flip(0)  # (x, y) px per cell
+        return (disp * f / scale).transpose(1, 2).reshape(B, 2, h, w)
+
+    def _solve_refined(self, a2: torch.Tensor, b2: torch.Tensor, flows, inv_depth, confidence) -> torch.Tensor:
+        """``ξ (B, 6)``: the least-squares solve, then ``refine_iterations`` rounds of matching
+        again around the rigid flow of the estimate and solving again."""
         xi = self.solve(flows[0], inv_depth, confidence)
+        for _ in range(self.refine_iterations):
+            flow2, _ = self.flownet._fine_match(a2, b2, self.rigid_flow_cells(xi, inv_depth))
+            xi = self.solve(flow2, inv_depth, confidence)
+        return xi
+
+    def _pose(self, flows, inv_depth, confidence, a2=None, b2=None) -> torch.Tensor:
+        if self.refine_iterations and a2 is not None:
+            xi = self._solve_refined(a2, b2, flows, inv_depth, confidence)
+        else:
+            xi = self.solve(flows[0], inv_depth, confidence)
         q = rotvec_to_quaternion(xi[:, 3:])
         return torch.cat([xi[:, :3], q], dim=1)
 
@@ -277,14 +309,14 @@ class FlowNetCRigidPose(nn.Module):
         """The pose ``(B, 7)`` from both images' :meth:`encode` outputs (everything after the
         encoder; symmetric inference included)."""
         if not self.symmetric:
-            return self._pose(*self._maps_from(cur2, cur3, des2, des3))
+            return self._pose(*self._maps_from(cur2, cur3, des2, des3), a2=cur2, b2=des2)
         # both directions in one batch: (current, desired) gives T_c_cs, (desired, current) its
         # inverse; their mean cancels the estimator's content-dependent bias, and two identical
         # images give zero rotation and a second-order-small translation (the end of a servo run)
         B = cur2.shape[0]
-        flows, inv_depth, confidence = self._maps_from(torch.cat([cur2, des2]), torch.cat([cur3, des3]),
-                                                       torch.cat([des2, cur2]), torch.cat([des3, cur3]))
-        xi = self.solve(flows[0], inv_depth, confidence)
+        a2, b2 = torch.cat([cur2, des2]), torch.cat([des2, cur2])
+        flows, inv_depth, confidence = self._maps_from(a2, torch.cat([cur3, des3]), b2, torch.cat([des3, cur3]))
+        xi = self._solve_refined(a2, b2, flows, inv_depth, confidence)
         fwd, bwd = xi[:B], xi[B:]
         R_b = quaternion_to_rotmat(rotvec_to_quaternion(bwd[:, 3:]))
         t = 0.5 * (fwd[:, :3] - torch.einsum("bji,bj->bi", R_b, bwd[:, :3]))  # inv(T): t' = −Rᵀt

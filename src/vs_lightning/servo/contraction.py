@@ -238,7 +238,7 @@ def _summary(agg: dict) -> dict[str, Any]:
 def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen", "outdoor", "office", "objects"),
                            views_per_scene: int = 6, seed: int = 1, camera_width: int = 160,
                            camera_height: int = 120, progress: bool = True, *, camera_fovy_deg: float = 60.0,
-                           name: str | None = None) -> dict[str, Any]:
+                           name: str | None = None, lighting: str = "same") -> dict[str, Any]:
     """Error ratios of ``estimator`` per displacement size on held-out VSSD views.
 
     Args:
@@ -256,6 +256,10 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
         camera_width, camera_height, camera_fovy_deg: the rendered pinhole camera (pixels, degrees).
         progress: a tqdm bar over the views.
         name: the estimator's name in the result (default: its ``name`` attribute or class name).
+        lighting: the current views' lighting relative to the desired view's, as the benchmark's
+            ``episode.lighting`` (:data:`~vs_lightning.servo.episodes.LIGHTING`): ``same``, ``dim``,
+            ``bright``, ``moved``, ``tinted``, or ``mixed`` (view ``v`` of every scene gets
+            ``MIXED[v % 4]``). The desired view is always rendered under the scene's own lights.
 
     Returns:
         A JSON-ready dict: ``translation`` keyed ``"5mm"`` … ``"200mm"`` (``ratio_median``,
@@ -269,7 +273,7 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
     """
     from tqdm import tqdm
 
-    from vs_lightning.servo.episodes import TIERS, sample_desired
+    from vs_lightning.servo.episodes import LIGHTING, TIERS, episode_lighting, sample_desired
     from vs_lightning.servo.evaluate import build_scene
     from vs_lightning.sim.vssd import BUILDERS, SCENES
 
@@ -284,6 +288,8 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
     if int(camera_width) < 8 or int(camera_height) < 8:
         raise VSLightningError(f"camera {camera_width}x{camera_height}: expected at least 8x8 pixels")
     views_per_scene, seed = int(views_per_scene), int(seed)
+    lighting = str(lighting)
+    episode_lighting(lighting, 0)  # validate before building anything
     needs_truth = bool(getattr(estimator, "needs_truth", False))
     name = name or getattr(estimator, "name", None) or type(estimator).__name__
     cam = SimpleNamespace(width=int(camera_width), height=int(camera_height), fovy_deg=float(camera_fovy_deg))
@@ -306,12 +312,17 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
             secs["sample_views"] += time.perf_counter() - t0
             disp = _displacements(info, rng, T_w_cs)
             t0 = time.perf_counter()
-            desired, _ = renderer.render(T_w_cs)
+            desired, _ = renderer.render(T_w_cs)  # under the scene's own lights, as the benchmark's
+            light = episode_lighting(lighting, view)
+            if light != "same":
+                renderer.set_lighting(**LIGHTING[light])
             currents, truth = [], []
             for _, _, D in disp:
                 T_w_c = T_w_cs @ D
                 currents.append(renderer.render(T_w_c)[0])
                 truth.append(relative_pose(T_w_c, T_w_cs))  # = inv(D): the label of the pair
+            if light != "same":
+                renderer.set_lighting()  # back to the scene's own lights for the next desired view
             secs["render"] += time.perf_counter() - t0
             truth = np.stack(truth)
             desireds = [desired] * len(currents)
@@ -325,7 +336,8 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
                                        f"{len(currents)} pairs; expected ({len(currents)}, 4, 4) T_c_cs")
             n_pairs += len(currents)
             for (kind, size, _), Tt, Te in zip(disp, truth, est):
-                samples.append({"scene": scene, "view": view, "kind": kind, "size": size, **_sample_metrics(Tt, Te)})
+                samples.append({"scene": scene, "view": view, "lighting": light, "kind": kind, "size": size,
+                                **_sample_metrics(Tt, Te)})
             bar.set_postfix_str(scene)
             bar.update()
         del renderer, info
@@ -337,7 +349,7 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
     total = time.perf_counter() - t_start
     t_range, r_range = TIERS[MIXED_TIER]
     result["meta"] = {
-        "estimator": name, "scenes": scenes, "views_per_scene": views_per_scene, "seed": seed,
+        "estimator": name, "scenes": scenes, "views_per_scene": views_per_scene, "seed": seed, "lighting": lighting,
         "seed_space": SEED_SPACE, "camera": {"width": cam.width, "height": cam.height, "fovy_deg": cam.fovy_deg},
         "translation_sizes_mm": list(TRANSLATION_SIZES_MM), "rotation_sizes_deg": list(ROTATION_SIZES_DEG),
         "mixed": {"tier": MIXED_TIER, "translation_m": list(t_range), "rotation_deg": list(r_range)},
@@ -368,7 +380,9 @@ def format_tables(result: dict) -> str:
     tr, ro, mx, meta = result["translation"], result["rotation"], result["mixed"], result["meta"]
     cam = meta["camera"]
     lines = [f"Estimator **{result['estimator']}**: {len(meta['scenes'])} scenes × {meta['views_per_scene']} views, "
-             f"seed {meta['seed']}, camera {cam['width']}×{cam['height']}. Error ratio 0 = oracle, "
+             f"seed {meta['seed']}, camera {cam['width']}×{cam['height']}"
+             + (f", current views lit {meta['lighting']}" if meta.get("lighting", "same") != "same" else "")
+             + ". Error ratio 0 = oracle, "
              "1 = no motion; PBVS shrinks the error at a size when the ratio is < 1.", ""]
     lines += _md_table(["pure translation", *(f"{v['size_mm']:g} mm" for v in tr.values())], [
         ["translation error ratio (median)", *(_fmt(v["ratio_median"], ".3f") for v in tr.values())],
@@ -532,7 +546,8 @@ def diagnose(cfg) -> dict[str, Any]:
     result = contraction_diagnostic(estimator, scenes=list(scenes), views_per_scene=int(cfg.views_per_scene),
                                     seed=int(cfg.seed), camera_width=int(cfg.camera.width),
                                     camera_height=int(cfg.camera.height), progress=bool(cfg.get("progress", True)),
-                                    camera_fovy_deg=float(cfg.camera.get("fovy_deg", 60.0)), name=estimator_kind)
+                                    camera_fovy_deg=float(cfg.camera.get("fovy_deg", 60.0)), name=estimator_kind,
+                                    lighting=str(cfg.get("lighting", "same")))
     result["meta"]["ckpt"] = str(cfg.ckpt) if estimator_kind == "cnn" else None
     result["meta"]["seconds"]["load_estimator"] = load_s
     paths = write_outputs(result, cfg.out_dir)

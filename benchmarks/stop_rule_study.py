@@ -1,0 +1,168 @@
+"""Which stop rule ends the CNN's servo runs where they are precise, without cutting others short?
+
+Runs the CNN controller with its stop test switched off for ``--max-iterations`` iterations on
+episodes in *training-family* scenes (:mod:`vs_lightning.servo.onpolicy`: the renderer's
+generators at scene indices no dataset uses; never the benchmark's VSSD or table-top scenes),
+records per iteration the measured ``‖t̂‖`` / rotation and the true errors, then replays stop rules
+on the recorded runs: a rule stops at the first iteration where it holds, and the episode's
+outcome is the true error there (the camera does not move after a stop, so this equals running
+the rule in the loop). Compared: the shipped rule (``conf/controller/cnn.yaml``), thresholds on
+the estimate with several patiences, and "never stop" (the floor of what the estimator allows).
+
+    python benchmarks/stop_rule_study.py                       # the shipped model, 8 scenes × 4 episodes
+    python benchmarks/stop_rule_study.py --ckpt outputs/train/checkpoints/best.ckpt --lighting mixed
+
+Writes ``runs.npz`` (the traces), ``rules.csv`` / ``rules.md`` (one row per rule) and
+``stop_rule_study.png`` (true error against the measured translation) into ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from vs_lightning.servo.runner import PRECISE_ROT_DEG, PRECISE_T_M, SUCCESS_FRACTION, SUCCESS_ROT_DEG  # noqa: E402
+
+
+def stop_iteration(meas_t_mm: np.ndarray, meas_r_deg: np.ndarray, t_mm: float, r_deg: float, patience: int) -> int | None:
+    """First iteration at which "measured ‖t̂‖ < t_mm and rotation < r_deg" has held ``patience``
+    iterations in a row (the runner's StopTest), or None when it never does."""
+    ok = (meas_t_mm < t_mm) & (meas_r_deg < r_deg)
+    run = 0
+    for k, v in enumerate(ok):
+        run = run + 1 if v else 0
+        if run >= patience:
+            return k
+    return None
+
+
+def replay(runs: list[dict], rule: dict) -> dict:
+    """Outcome of every recorded run under ``rule`` (``t_mm``, ``r_deg``, ``patience``; None:
+    never stop): success / precise rates, median final true error, mean iterations, and how
+    many runs the rule stopped while the never-stop run would have been precise later
+    ("cut short")."""
+    succ, prec, err, its, cut = [], [], [], [], 0
+    for r in runs:
+        n = len(r["t_err_mm"])
+        k = None if rule["t_mm"] is None else stop_iteration(r["meas_t_mm"], r["meas_r_deg"], rule["t_mm"],
+                                                            rule["r_deg"], rule["patience"])
+        k = n - 1 if k is None else k
+        e_t, e_r = r["t_err_mm"][k], r["r_err_deg"][k]
+        s = e_t / 1000.0 < SUCCESS_FRACTION * r["desired_distance_m"] and e_r < SUCCESS_ROT_DEG and not r["failed"]
+        p = s and e_t / 1000.0 < PRECISE_T_M and e_r < PRECISE_ROT_DEG
+        later = (r["t_err_mm"][k:] / 1000.0 < PRECISE_T_M) & (r["r_err_deg"][k:] < PRECISE_ROT_DEG)
+        cut += int(not p and bool(later[-10:].all()))  # the run ends precise if left to go on
+        succ.append(s), prec.append(p), err.append(e_t), its.append(k + 1)
+    return {"success": float(np.mean(succ)), "precise": float(np.mean(prec)), "median_t_mm": float(np.median(err)),
+            "p90_t_mm": float(np.percentile(err, 90)), "mean_iterations": float(np.mean(its)), "cut_short": cut}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--ckpt", default="shipped", help="checkpoint path or 'shipped' (default)")
+    ap.add_argument("--scenes", type=int, default=8, help="training-family scenes (default 8)")
+    ap.add_argument("--episodes", type=int, default=4, help="episodes per scene (default 4)")
+    ap.add_argument("--tier", default="medium")
+    ap.add_argument("--lighting", default="same", help="as evaluate.py's episode.lighting")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-iterations", type=int, default=150)
+    ap.add_argument("--gain", type=float, default=None, help="PBVS gain (default: conf/controller/cnn.yaml's)")
+    ap.add_argument("--out", default=str(ROOT / "outputs" / "stop_rule_study"))
+    args = ap.parse_args(argv)
+
+    import yaml
+    from tqdm import tqdm
+
+    from vs_lightning.servo.controllers import CNNController
+    from vs_lightning.servo.onpolicy import rollouts
+
+    ccfg = yaml.safe_load((ROOT / "conf" / "controller" / "cnn.yaml").read_text())
+    gain = float(args.gain if args.gain is not None else ccfg["gain"])
+    # stop test off: no size is strictly below 0
+    ctrl = CNNController(ckpt=args.ckpt, gain=gain, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
+                         max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]))
+    runs = []
+    t0 = time.perf_counter()
+    bar = tqdm(total=args.scenes * args.episodes, desc="rollouts", unit="episode")
+    for run in rollouts(ctrl, args.scenes, args.episodes, args.tier, args.seed, args.max_iterations,
+                        lighting=args.lighting):
+        res = run.result
+        runs.append({"scene_index": run.scene_index, "episode": res.index, "lighting": res.lighting,
+                     "t_err_mm": res.traces["t_err_mm"], "r_err_deg": res.traces["r_err_deg"],
+                     "meas_t_mm": run.measured_translation_mm, "meas_r_deg": run.measured_rotation_deg,
+                     "desired_distance_m": res.desired_distance_m,
+                     "failed": res.failure.startswith(("non-finite", "left", "controller error", "unexpected"))})
+        bar.update()
+    bar.close()
+    seconds = time.perf_counter() - t0
+
+    rules = [{"name": "never stop (floor)", "t_mm": None, "r_deg": None, "patience": 0},
+             {"name": f"shipped: ‖t̂‖ < {1000 * ccfg['stop_translation_m']:g} mm, {ccfg['stop_rotation_deg']:g}°, "
+                      f"×{ccfg['stop_patience']}", "t_mm": 1000 * float(ccfg["stop_translation_m"]),
+              "r_deg": float(ccfg["stop_rotation_deg"]), "patience": int(ccfg["stop_patience"])}]
+    for t_mm in (1.0, 1.5, 2.0, 3.0, 4.0):
+        for patience in (3, 5, 8):
+            rules.append({"name": f"‖t̂‖ < {t_mm:g} mm, 0.3°, ×{patience}", "t_mm": t_mm, "r_deg": 0.3,
+                          "patience": patience})
+    rows = [{**{k: v for k, v in r.items()}, **replay(runs, r)} for r in rules]
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out / "runs.npz", runs=np.array(runs, dtype=object), allow_pickle=True)
+    cols = ["name", "success", "precise", "median_t_mm", "p90_t_mm", "mean_iterations", "cut_short"]
+    with open(out / "rules.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    head = (f"Stop rules replayed on {len(runs)} CNN runs ({args.scenes} training-family scenes × {args.episodes}, "
+            f"tier {args.tier}, lighting {args.lighting}, gain {gain:g}, {args.max_iterations} iterations, "
+            f"ckpt {args.ckpt}; {seconds:.0f} s)")
+    md = [head, "", "| rule | success | precise | median final t (mm) | p90 (mm) | iterations | cut short |",
+          "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        md.append(f"| {r['name']} | {100 * r['success']:.0f} % | {100 * r['precise']:.0f} % | {r['median_t_mm']:.1f} | "
+                  f"{r['p90_t_mm']:.1f} | {r['mean_iterations']:.0f} | {r['cut_short']} |")
+    (out / "rules.md").write_text("\n".join(md) + "\n")
+    (out / "meta.json").write_text(json.dumps(vars(args) | {"gain": gain, "seconds": seconds}, indent=2))
+    _figure(runs, out / "stop_rule_study.png")
+    print("\n".join(md))
+    print(f"results in {out}")
+    return 0
+
+
+def _figure(runs: list[dict], path: Path) -> None:
+    """Left: true vs measured translation over the last half of every run (log-log); right: the
+    true error along each run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for r in runs:
+        h = len(r["t_err_mm"]) // 2
+        ax[0].scatter(np.maximum(r["meas_t_mm"][h:], 1e-2), np.maximum(r["t_err_mm"][h:], 1e-2), s=3, alpha=0.3)
+        ax[1].semilogy(r["t_err_mm"], lw=0.8, alpha=0.7)
+    lim = [1e-1, 1e2]
+    ax[0].plot(lim, lim, "k--", lw=0.8, label="true = measured")
+    ax[0].axhline(10, color="r", lw=0.8, label="precise (10 mm)")
+    ax[0].set(xscale="log", yscale="log", xlim=lim, ylim=lim, xlabel="measured ‖t̂‖ (mm)", ylabel="true ‖t‖ (mm)",
+              title="second half of each run")
+    ax[0].legend(fontsize=8)
+    ax[1].axhline(10, color="r", lw=0.8)
+    ax[1].set(xlabel="iteration", ylabel="true translation error (mm)", title="CNN runs, stop test off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

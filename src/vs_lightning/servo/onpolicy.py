@@ -1,0 +1,100 @@
+"""Servo runs on the *training* scene family: the states a controller visits, away from the benchmark.
+
+The benchmark's scenes (VSSD, the CAD table-top) are for measuring; choosing a design on them
+would tune on the test set. This module runs any controller through the same loop
+(:func:`vs_lightning.servo.runner.run_episode`) in scenes drawn by the training-data renderer's
+generators (:func:`vs_lightning.data.render.build_training_scene`) at scene indices the rendered
+datasets never use (:data:`FIRST_INDEX` on), and records, per iteration, what the controller
+*measured* (its feature's sizes: for PBVS the estimated ``‖t‖`` and rotation angle) beside the
+ground-truth error. Uses: choosing a stop rule (``benchmarks/stop_rule_study.py``) and
+collecting on-policy states.
+
+Frames and units: as :mod:`vs_lightning.servo.runner` (``T_w_c`` camera-to-world, OpenCV camera
+frame; traces in mm and degrees).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+__all__ = ["FIRST_INDEX", "TrainingSceneRun", "rollouts", "MeasuringController"]
+
+#: training scenes rendered for datasets use indices 0 … num_scenes − 1; these start far above
+FIRST_INDEX = 100_000
+
+
+class MeasuringController:
+    """Wraps a controller and keeps each iteration's measured sizes (``Measurement.sizes``).
+
+    ``measured[k]`` is the dict of sizes of iteration ``k`` (e.g. ``translation_m``,
+    ``rotation_deg`` for PBVS features); everything else is delegated unchanged."""
+
+    def __init__(self, controller):
+        self._inner = controller
+        self.measured: list[dict] = []
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+    def reset(self, desired) -> None:
+        self.measured = []
+        self._inner.reset(desired)
+
+    def estimate(self, current):
+        est = self._inner.estimate(current)
+        self.measured.append(dict(getattr(est, "sizes", {}) or {}))
+        return est
+
+    def control(self, estimate):
+        return self._inner.control(estimate)
+
+
+@dataclass
+class TrainingSceneRun:
+    """One episode in a training-family scene: the runner's result plus the measured sizes."""
+
+    scene_index: int
+    result: object  # vs_lightning.servo.runner.EpisodeResult
+    measured_translation_mm: np.ndarray  # (iterations,)
+    measured_rotation_deg: np.ndarray  # (iterations,)
+
+
+def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: str = "medium", seed: int = 0,
+             max_iterations: int = 200, camera_width: int = 160, camera_height: int = 120,
+             camera_fovy_deg: float = 60.0, lighting: str = "same", outdoor_fraction: float = 0.3,
+             robot: str = "free_flyer") -> Iterator[TrainingSceneRun]:
+    """Run ``controller`` on ``episodes_per_scene`` episodes of ``tier`` in each of ``n_scenes``
+    training-family scenes (indices ``FIRST_INDEX + k``; rooms and yards as the renderer draws
+    them), yielding one :class:`TrainingSceneRun` per episode.
+
+    ``lighting`` is the benchmark's ``episode.lighting`` (``same``, ``dim``, …, ``mixed``).
+    Episodes are drawn by :func:`vs_lightning.servo.episodes.make_episodes`, so they are a pure
+    function of (scene, tier, seed, index). Images are not kept (``record_images=False``)."""
+    from vs_lightning.camera import PinholeCamera
+    from vs_lightning.data.render import build_training_scene
+    from vs_lightning.servo.episodes import make_episodes
+    from vs_lightning.servo.robots import make_robot
+    from vs_lightning.servo.runner import run_episode
+    from vs_lightning.sim.render import Renderer
+
+    measuring = MeasuringController(controller)
+    bot = make_robot(robot)
+    cam = PinholeCamera.from_fov(int(camera_width), int(camera_height), float(camera_fovy_deg), 0.02, 80.0)
+    for k in range(int(n_scenes)):
+        index = FIRST_INDEX + k
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), index, 7]))
+        outdoor = bool(rng.random() < outdoor_fraction)
+        sky = tuple(rng.uniform([0.4, 0.5, 0.6], [0.7, 0.8, 1.0])) if outdoor else None
+        renderer = Renderer(cam, background=sky)
+        info = build_training_scene(renderer, index, int(seed), outdoor)
+        for ep in make_episodes(info, renderer, tier, int(episodes_per_scene), int(seed), bot, lighting):
+            res = run_episode(renderer, info, ep, measuring, bot, max_iterations=int(max_iterations),
+                              record_images=False)
+            m = measuring.measured
+            yield TrainingSceneRun(
+                scene_index=index, result=res,
+                measured_translation_mm=np.array([1000.0 * d.get("translation_m", np.nan) for d in m]),
+                measured_rotation_deg=np.array([d.get("rotation_deg", np.nan) for d in m]))
+        del renderer, info

@@ -1,0 +1,45 @@
+"""Servo runs on the training scene family (servo/onpolicy.py) and the stop-rule replay on them."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from vs_lightning.servo.controllers import OracleController
+from vs_lightning.servo.onpolicy import FIRST_INDEX, rollouts
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_oracle_rollouts_in_training_scenes_record_what_was_measured():
+    runs = list(rollouts(OracleController(), n_scenes=1, episodes_per_scene=2, max_iterations=25,
+                         camera_width=64, camera_height=48))
+    assert len(runs) == 2 and {r.scene_index for r in runs} == {FIRST_INDEX}
+    for r in runs:
+        res = r.result
+        n = res.iterations
+        assert len(r.measured_translation_mm) == n == len(res.traces["t_err_mm"])
+        # the oracle measures the truth: its measured sizes are the runner's true errors
+        np.testing.assert_allclose(r.measured_translation_mm, res.traces["t_err_mm"], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(r.measured_rotation_deg, res.traces["r_err_deg"], rtol=1e-6, atol=1e-6)
+        assert res.traces["t_err_mm"][-1] < 0.2 * res.traces["t_err_mm"][0]  # the loop ran and converged
+
+
+def test_stop_rule_replay_stops_where_the_rule_first_holds():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from stop_rule_study import replay, stop_iteration
+
+    meas = np.array([9.0, 5.0, 0.5, 0.5, 3.0, 0.5, 0.5, 0.5, 0.2])
+    rot = np.zeros_like(meas)
+    assert stop_iteration(meas, rot, 1.0, 0.3, 2) == 3
+    assert stop_iteration(meas, rot, 1.0, 0.3, 3) == 7  # the run at 4 breaks the first streak
+    assert stop_iteration(meas, rot, 0.1, 0.3, 1) is None
+    true = np.array([100.0, 60.0, 30.0, 20.0, 12.0, 8.0, 5.0, 3.0, 2.0])
+    run = {"t_err_mm": true, "r_err_deg": np.full(9, 0.1), "meas_t_mm": meas, "meas_r_deg": rot,
+           "desired_distance_m": 1.5, "failed": False}
+    early = replay([run], {"t_mm": 1.0, "r_deg": 0.3, "patience": 2})
+    assert early["median_t_mm"] == 20.0 and early["precise"] == 0.0 and early["mean_iterations"] == 4
+    assert early["success"] == 1.0
+    never = replay([run], {"t_mm": None, "r_deg": None, "patience": 0})
+    assert never["median_t_mm"] == 2.0 and never["precise"] == 1.0 and never["mean_iterations"] == 9
