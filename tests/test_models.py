@@ -285,6 +285,43 @@ def test_rigid_symmetric_inference_is_inverse_consistent():
         assert not torch.allclose(one_way.eval()(a, a)[:, 4:], torch.zeros(2, 3), atol=1e-6)
 
 
+def test_rigid_refinement_rematches_around_the_rigid_flow_of_the_estimate():
+    """rigid_flow_cells is the flow map the solve fits (the true motion and inverse depth give the
+    rendered rigid flow); refine_iterations re-runs the 1/4 matching around it, keeps identical
+    images at zero rotation, and needs the 1/4 matching stage."""
+    import math
+
+    from vs_lightning.models.losses import coarse_inverse_depth, rigid_flow
+    from vs_lightning.models.rigid import FlowNetCRigidPose
+
+    net = FlowNetCRigidPose(width=0.125, image_size=(48, 64))
+    depth, K, g, aa = _rigid_scene()
+    B = depth.shape[0]
+    t = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1) * 0.05
+    w = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1) * math.radians(2.0)
+    T = torch.eye(4).repeat(B, 1, 1)
+    T[:, :3, :3] = torch.as_tensor(aa(w))
+    T[:, :3, 3] = t
+    flow, valid = rigid_flow(depth, K, T, (12, 16))
+    inv, _ = coarse_inverse_depth(depth, (12, 16))
+    with torch.no_grad():
+        net.log_focal.fill_(math.log(float(K[0, 0, 0])))
+        model_flow = net.rigid_flow_cells(torch.cat([t, w], 1), inv[:, None])
+    err = (model_flow - flow).norm(dim=1)[valid]
+    assert float(err.median()) < 0.05 * float(flow.norm(dim=1)[valid].median())
+
+    torch.manual_seed(0)
+    refined = FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=1, refine_iterations=1).eval()
+    plain = FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=1).eval()
+    plain.load_state_dict(refined.state_dict())  # the refinement adds no weights
+    a, b = torch.randn(2, 3, 24, 32), torch.randn(2, 3, 24, 32)
+    with torch.no_grad():
+        assert not torch.allclose(refined(a, b), plain(a, b))
+        assert torch.allclose(refined(a, a)[:, 4:], torch.zeros(2, 3), atol=1e-6)
+    with pytest.raises(ValueError, match="refine_iterations"):
+        FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=0, refine_iterations=1)
+
+
 def test_flow_pyramid_loss_weights_and_logging():
     from vs_lightning.models.module import PoseRegressor
 
