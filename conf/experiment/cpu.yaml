@@ -19,8 +19,10 @@
 #   the same + symmetric inference (both directions)     0.85 / 0.73 / 0.72, gain 0.32; 0.64 / 0.34
 # The README's ablation table has the full rows. Cost: ~0.63 s/step with fine_displacement 2
 # (threads 1 + 1 loader worker), so 1,200 steps ~ 13 min.
-# - max_minutes: a safety net (clean stop, last.ckpt, metrics.json status "time_limit"),
-#   not the schedule; raise it (or null) with a larger trainer.max_steps.
+# - max_minutes: a safety net (clean stop, last.ckpt, metrics.json status "time_limit"), not the
+#   schedule: 45 min lets the 1,200 steps finish on a machine 3x slower than the 2-core one above
+#   (~13 min there); a run that does hit it is marked in metrics.json and in the benchmark report
+#   ("Warning: the CNN below is not the preset's network"). Raise it (or null) with more steps.
 data:
   image_size: [96, 128]
   batch_size: 32
@@ -46,4 +48,4 @@ callbacks:
     every_n_train_steps: 200
 
 threads: 1
-max_minutes: 25
+max_minutes: 45
