@@ -201,3 +201,28 @@ def test_relit_frames_change_the_light_not_the_geometry(tiny_dataset, tmp_path):
     with pytest.raises(VSLightningError, match="relight_fraction"):
         render_dataset(RenderConfig(**{**relit.__dict__, "out_dir": str(tmp_path / "x"), "relight_fraction": 1.5}),
                        progress=False)
+
+
+def test_onpolicy_sequences_are_the_controllers_visited_states(tmp_path, monkeypatch):
+    """onpolicy_fraction=1: each training sequence is the path the servo controller took (here
+    the ground-truth PBVS controller stands in for the network, so the path is known to shrink
+    geometrically), the desired view last; test sequences are not on-policy."""
+    from vs_lightning.data import render as render_mod
+    from vs_lightning.data.files import read_pose
+    from vs_lightning.geometry import relative_pose
+    from vs_lightning.servo.controllers import OracleController
+
+    monkeypatch.setattr(render_mod, "_onpolicy_controller", lambda ckpt: OracleController(gain=0.2))
+    cfg = RenderConfig(out_dir=str(tmp_path / "onpolicy"), num_scenes=1, frames_per_sequence=10,
+                       test_frames_per_sequence=4, width=64, height=48, workers=1, trajectory="servo",
+                       onpolicy_fraction=1.0, onpolicy_max_iterations=30)
+    render_dataset(cfg, progress=False)
+    scene = tmp_path / "onpolicy" / "train_scene_000"
+    assert json.loads((scene / "scene.json").read_text())["onpolicy_sequences"] == 1
+    poses = np.stack([read_pose(p) for p in sorted((scene / "seq-01").glob("frame-*.pose.txt"))])
+    assert len(poses) == 10
+    dist = np.array([np.linalg.norm(relative_pose(T, poses[-1])[:3, 3]) for T in poses])
+    assert dist[-1] == 0.0 and np.all(np.diff(dist[:-1]) < 0)  # PBVS states, closer and closer
+    assert dist[-2] < 0.05 * dist[0]  # the states near the end of the run are kept
+    generator = json.loads((tmp_path / "onpolicy" / "generator.json").read_text())
+    assert "onpolicy_ckpt_digest" in generator["settings"]  # the policy's network is provenance

@@ -84,6 +84,15 @@ class RenderConfig:
     #: fraction of frames rendered under other lights than their scene's own (relit pairs: the
     #: network learns that a change of light is not a motion); see :func:`random_relighting`
     relight_fraction: float = 0.0
+    #: on-policy data (DAgger): this fraction of the *training* sequences is the path the CNN
+    #: controller (conf/controller/cnn.yaml's law and stop rule) takes with network
+    #: ``onpolicy_ckpt`` ("shipped", "auto" or a path) from a servo-sized start, in this training
+    #: scene; the states it visits (dense near its end, where precision is decided and where it
+    #: stops short) are written with ground-truth poses and depth, the desired view last.
+    #: See :func:`onpolicy_trajectory`. Test sequences stay servo/handheld paths.
+    onpolicy_fraction: float = 0.0
+    onpolicy_ckpt: str = "shipped"
+    onpolicy_max_iterations: int = 150
     seed: int = 0
     workers: int = 2
     overwrite: bool = False
@@ -296,6 +305,79 @@ def servo_trajectory(info, rng: np.random.Generator, n_frames: int, t_range=(0.0
     return poses
 
 
+class _RecordingRobot:
+    """A free-flying camera that keeps every pose it is moved to (the on-policy states)."""
+
+    def __init__(self):
+        from vs_lightning.servo.robots import FreeFlyer
+
+        self._robot = FreeFlyer()
+        self.poses: list[np.ndarray] = []
+
+    def step(self, T_w_c: np.ndarray, twist: np.ndarray) -> np.ndarray:
+        T = self._robot.step(T_w_c, twist)
+        self.poses.append(T.copy())
+        return T
+
+
+_POLICY: dict = {}  # per process: the controller of each on-policy checkpoint (loaded once)
+
+
+def _onpolicy_controller(ckpt: str):
+    if ckpt not in _POLICY:
+        import yaml
+
+        from vs_lightning.servo.controllers import CNNController
+
+        conf = Path(__file__).resolve().parents[3] / "conf" / "controller" / "cnn.yaml"
+        c = yaml.safe_load(conf.read_text()) if conf.is_file() else {}
+        keys = ("gain", "stop_translation_m", "stop_rotation_deg", "stop_patience", "max_step_m", "max_step_deg")
+        _POLICY[ckpt] = CNNController(ckpt=ckpt, **{k: c[k] for k in keys if k in c})
+    return _POLICY[ckpt]
+
+
+def onpolicy_trajectory(info, renderer, rng: np.random.Generator, n_frames: int, controller,
+                        t_range=(0.03, 0.45), r_range_deg=(1.0, 30.0), max_iterations: int = 150) -> np.ndarray:
+    """Camera poses ``T_w_c (≤ n, 4, 4)`` of the path ``controller`` takes in this scene.
+
+    The desired view and the start are drawn as in :func:`servo_trajectory` (log-uniform sizes
+    in ``t_range`` m and ``r_range_deg``); the controller then servos from the start with the
+    renderer's images (:func:`vs_lightning.servo.runner.run_episode`, its own stop rule, at most
+    ``max_iterations``). Of the states it visits, ``n − 1`` are kept, spaced geometrically from
+    the end (every one of the last iterations, ever sparser towards the start), then the desired
+    view is the last frame. Visited states outside the scene or inside an obstacle are dropped."""
+    from vs_lightning.geometry import axis_angle_to_matrix, make_transform
+    from vs_lightning.servo.episodes import Episode
+    from vs_lightning.servo.runner import run_episode
+    from vs_lightning.sim.camera import look_at
+
+    loguni = lambda r: float(np.exp(rng.uniform(np.log(r[0]), np.log(r[1]))))  # noqa: E731
+
+    def unit():
+        v = rng.normal(size=3)
+        return v / np.linalg.norm(v)
+
+    p, target = _start_view(info, rng)
+    T_w_cs = look_at(p, target + rng.normal(size=3) * 0.05)
+    T_w_c0 = T_w_cs @ make_transform(axis_angle_to_matrix(unit() * np.radians(loguni(r_range_deg))),
+                                     unit() * loguni(t_range))
+    robot = _RecordingRobot()
+    episode = Episode(info.name, 0, "onpolicy", 0, T_w_cs, T_w_c0, float(np.linalg.norm(target - p)))
+    run_episode(renderer, info, episode, controller, robot, max_iterations=int(max_iterations), record_images=False)
+    visited = np.stack([T_w_c0, *robot.poses])
+    pos = visited[:, :3, 3]
+    keep = np.all(pos > info.scene_min, axis=1) & np.all(pos < info.scene_max, axis=1) & ~info.inside_obstacle(pos)
+    visited = visited[keep] if keep.any() else visited[:1]
+    N, want = len(visited), int(n_frames) - 1
+    back = np.unique(np.round(np.geomspace(1, N, max(want, 1))).astype(int))  # distance from the end
+    chosen = set((N - back).tolist())
+    k = N - 1
+    while len(chosen) < min(want, N) and k >= 0:  # rounding merged some: fill from the end
+        chosen.add(k)
+        k -= 1
+    return np.concatenate([visited[sorted(chosen)], T_w_cs[None]])
+
+
 def _roll_angle(R: np.ndarray) -> float:
     """Rotation about the optical axis (z) of a near-identity rotation matrix (rad)."""
     return float(np.arctan2(R[1, 0], R[0, 0]))
@@ -346,11 +428,19 @@ def _render_scene(args) -> dict:
     n_seq = cfg.train_sequences + cfg.test_sequences
     # its own stream: relight_fraction=0 draws nothing from it, so such a dataset is unchanged
     light_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 11]))
-    relit_frames = 0
+    policy_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 13]))  # likewise
+    relit_frames = onpolicy_sequences = 0
     for s in range(1, n_seq + 1):
         n = cfg.frames_per_sequence if s <= cfg.train_sequences else cfg.test_frames_per_sequence
+        onpolicy = (cfg.onpolicy_fraction > 0 and s <= cfg.train_sequences
+                    and policy_rng.random() < cfg.onpolicy_fraction)
         servo = cfg.trajectory == "servo" or (cfg.trajectory == "mixed" and rng.random() < cfg.servo_fraction)
-        if servo:
+        if onpolicy:
+            poses = onpolicy_trajectory(info, renderer, rng, n, _onpolicy_controller(cfg.onpolicy_ckpt),
+                                        tuple(cfg.servo_translation_m), tuple(cfg.servo_rotation_deg),
+                                        cfg.onpolicy_max_iterations)
+            onpolicy_sequences += 1
+        elif servo:
             poses = servo_trajectory(info, rng, n, tuple(cfg.servo_translation_m), tuple(cfg.servo_rotation_deg),
                                      cfg.orbit_fraction)
         else:
@@ -373,6 +463,7 @@ def _render_scene(args) -> dict:
     write_split(tmp / "TestSplit.txt", range(cfg.train_sequences + 1, n_seq + 1))
     write_intrinsics(tmp, cam)
     desc = {"name": name, **info.meta, "objects": renderer.n_objects, "relit_frames": relit_frames,
+            "onpolicy_sequences": onpolicy_sequences,
             "seconds": round(time.time() - t0, 2)}
     (tmp / "scene.json").write_text(json.dumps(desc, indent=2))
     os.replace(tmp, final)
@@ -446,6 +537,9 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
         raise VSLightningError(f"render: trajectory={cfg.trajectory!r}: expected handheld, servo or mixed")
     if not 0.0 <= cfg.relight_fraction <= 1.0:
         raise VSLightningError(f"render: relight_fraction={cfg.relight_fraction} must lie in [0, 1]")
+    if not 0.0 <= cfg.onpolicy_fraction <= 1.0 or cfg.onpolicy_max_iterations < 1:
+        raise VSLightningError(f"render: onpolicy_fraction={cfg.onpolicy_fraction} must lie in [0, 1] and "
+                               f"onpolicy_max_iterations={cfg.onpolicy_max_iterations} be >= 1")
     if not 0.0 <= cfg.servo_fraction <= 1.0 or not 0.0 <= cfg.orbit_fraction <= 1.0:
         raise VSLightningError(f"render: servo_fraction={cfg.servo_fraction} and orbit_fraction={cfg.orbit_fraction} "
                                "must lie in [0, 1]")
@@ -458,6 +552,15 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
     settings = {k: v for k, v in asdict(cfg).items() if k not in RUN_SETTINGS}
     # the code that draws the frames: a changed renderer must not resume an old dataset
     settings["code"] = source_digest(*RENDER_SOURCES)
+    if cfg.onpolicy_fraction > 0:  # the policy's network is part of what the frames are
+        from vs_lightning.models.release import resolve_checkpoint
+        from vs_lightning.provenance import file_digest
+
+        try:
+            ckpt, _ = resolve_checkpoint(cfg.onpolicy_ckpt, announce=False)
+        except VSLightningError as exc:
+            raise VSLightningError(f"render: onpolicy_ckpt: {exc}") from None
+        settings["onpolicy_ckpt_digest"] = file_digest(ckpt)
     if out.exists() and any(out.iterdir()):
         old = json.loads(settings_path.read_text()).get("settings") if settings_path.is_file() else None
         if old is not None and old != settings and not cfg.overwrite:
