@@ -16,9 +16,10 @@ try:  # an installed package (pip install -e .) is preferred; a plain checkout w
 except ImportError:  # pragma: no cover
     sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
 
-from vs_lightning.cli import exits_on_user_error  # noqa: E402
+from vs_lightning.cli import checks_config_groups, exits_on_user_error  # noqa: E402
 
 
+@checks_config_groups(Path(__file__).resolve().parent / "conf")  # scene=vssd/castle: `error: …`, exit 2
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
 @exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
 def main(cfg: DictConfig) -> float | None:

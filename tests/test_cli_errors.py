@@ -167,3 +167,94 @@ def test_module_clis_share_the_error_style(module, args, expected, tmp_path):
                                                               if module.endswith("render") else [])],
                        env=_env(), capture_output=True, text=True, timeout=120, cwd=tmp_path)
     _assert_one_line(p, expected)
+
+
+def _run_side_by_side(cases: dict[str, list[str]], cwd: Path) -> dict[str, subprocess.CompletedProcess]:
+    """Each command line as its own process, all at once (each fails in about a second)."""
+    procs = {case: subprocess.Popen(cmd, cwd=cwd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True) for case, cmd in cases.items()}
+    done = {}
+    for case, proc in procs.items():
+        out, err = proc.communicate(timeout=300)
+        done[case] = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+    return done
+
+
+#: evaluate.py settings refused before anything is built: (arguments, words the error line must hold)
+BAD_EVALUATE_SETTINGS = {
+    "tier": (["tier=extreme"], ("tier='extreme'", "easy")),
+    "no_episodes": (["episodes=0"], ("episodes=0",)),
+    "episodes_text": (["episodes=abc"], ("episodes='abc'",)),
+    "episodes_fraction": (["episodes=2.5"], ("episodes=2.5",)),
+    "seed": (["seed=-1"], ("seed=-1",)),
+    "camera_width": (["camera.width=1"], ("camera.width=1",)),
+    "camera_height_text": (["camera.height=abc"], ("camera.height='abc'",)),
+    "camera_fov": (["camera.fovy_deg=200"], ("camera.fovy_deg=200", "(1, 179)")),
+    "max_iterations": (["max_iterations=0"], ("max_iterations=0",)),
+    "scene_name": (["scene.name=castle"], ("scene.name", "'castle'", "house")),
+    "scene_list": (["scene=all", "scene.scenes=[house,castle]"], ("scene.scenes", "'castle'")),
+    "controller_names": (["controller=all", "controller.names=[cnn,magic]"], ("controller.names", "'magic'")),
+    "checkpoint": (["controller.ckpt=/nowhere/model.ckpt"], ("controller.ckpt", "/nowhere/model.ckpt")),
+    "lighting": (["episode.lighting=disco"], ("episode.lighting='disco'", "mixed")),
+    "robot": (["robot.name=walker"], ("robot='walker'", "quadrotor")),
+    "mesh_path_missing": (["scene=mesh"], ("scene.path=...", "required")),
+    "mesh_framing": (["scene=mesh", "scene.path={mesh}", "scene.framing=sideways"], ("scene.framing='sideways'",)),
+    "mesh_up": (["scene=mesh", "scene.path={mesh}", "scene.up=x"], ("scene.up='x'",)),
+    "figures": (["outputs.plot_episodes=-1"], ("outputs.plot_episodes=-1",)),
+    # unknown config-group options: Hydra's search-path dump (exit 1) before
+    "group_scene": (["scene=vssd/castle"], ("scene=vssd/castle", "config group 'scene'", "vssd/house, vssd/kitchen")),
+    "group_controller": (["controller=magic"], ("controller=magic", "config group 'controller'",
+                                                "all, cnn, flow_ibvs, oracle, photometric, pnp")),
+    "group_robot": (["robot=walker"], ("config group 'robot'", "free_flyer, quadrotor")),
+    "group_sweep": (["-m", "controller=oracle,magic"], ("controller=magic",)),
+}
+
+
+def test_evaluate_refuses_every_bad_setting_before_building_anything(tmp_path):
+    """Each bad setting: one `error:` line, exit 2, and out_dir never created (nothing was built
+    or written; Hydra's own run folder is elsewhere)."""
+    from mesh_files import write_textured_obj
+
+    mesh = write_textured_obj(tmp_path / "mesh")
+    cases = {case: [sys.executable, str(REPO / "evaluate.py"), *(a.format(mesh=mesh) for a in args),
+                    f"out_dir={tmp_path / case / 'out'}", f"hydra.run.dir={tmp_path / case / 'hydra'}"]
+             for case, (args, _) in BAD_EVALUATE_SETTINGS.items()}
+    for case, p in _run_side_by_side(cases, tmp_path).items():
+        try:
+            _assert_one_line(p, *BAD_EVALUATE_SETTINGS[case][1])
+            assert len(p.stderr.strip().splitlines()) == 1, p.stderr  # no search-path dump, no bar
+            assert not (tmp_path / case / "out").exists()
+        except AssertionError as exc:
+            raise AssertionError(f"case {case}: {exc}") from exc
+
+
+def test_an_error_during_the_episodes_prints_below_the_progress_bar(tmp_path):
+    """A mesh that passes every check but has no triangles fails when its scene is built, while
+    the progress bar is drawn: the error line must not be glued to the bar's line."""
+    (tmp_path / "empty.obj").write_text("# no faces\n")
+    p = subprocess.run([sys.executable, str(REPO / "evaluate.py"), "scene=mesh", f"scene.path={tmp_path / 'empty.obj'}",
+                        "controller=oracle", "progress=true", f"out_dir={tmp_path / 'out'}"], cwd=tmp_path, env=_env(),
+                       capture_output=True, text=True, timeout=300)
+    _assert_one_line(p, "scene.path=", "no triangles")
+    assert "servo episodes" in p.stderr  # the bar was drawn, and ended before the error
+
+
+def test_unknown_config_group_options_of_train_and_diagnose(tmp_path):
+    cases = {
+        "model": [sys.executable, str(REPO / "train.py"), "model=flownet_huge"],
+        "experiment": [sys.executable, str(REPO / "train.py"), "+experiment=nope"],
+        "data": [sys.executable, str(REPO / "train.py"), "data=imagenet", "model=flownet_small"],
+        "diagnose_paths": [sys.executable, str(REPO / "diagnose.py"), "paths=elsewhere"],
+    }
+    expected = {
+        "model": ("model=flownet_huge", "config group 'model'", "flownet, flownet_small, flownetc_rigid"),
+        "experiment": ("experiment=nope", "config group 'experiment'", "cpu, cpu_long, paper"),
+        "data": ("data=imagenet", "sevenscenes, synthetic"),
+        "diagnose_paths": ("paths=elsewhere", "config group 'paths'", "default"),
+    }
+    for case, p in _run_side_by_side(cases, tmp_path).items():
+        try:
+            _assert_one_line(p, *expected[case])
+            assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+        except AssertionError as exc:
+            raise AssertionError(f"case {case}: {exc}") from exc

@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
+from pathlib import Path
 from typing import Any, Callable
 
 from vs_lightning.errors import VSLightningError
@@ -85,6 +86,73 @@ def exits_on_user_error(fn: Callable) -> Callable:
             sys.exit(status)
 
     return wrapper
+
+
+def config_group_options(config_dirs: list[Path], group: str) -> list[str] | None:
+    """The options of config group ``group`` (``scene``: ``all``, ``vssd/house``, …: every YAML
+    file below ``<dir>/scene/``, without its suffix) over ``config_dirs``; ``None`` if no dir
+    has that group."""
+    options, found = set(), False
+    for root in config_dirs:
+        folder = Path(root) / group
+        if folder.is_dir():
+            found = True
+            options |= {f.relative_to(folder).with_suffix("").as_posix() for f in folder.rglob("*.yaml")}
+    return sorted(options) if found else None
+
+
+def check_config_group_overrides(config_dir: str | os.PathLike, argv: list[str]) -> None:
+    """Raise our error for a ``group=option`` override whose option does not exist (``scene=vssd/castle``,
+    ``controller=magic``): Hydra would print its search-path dump and exit 1. ``config_dir`` is
+    the app's config folder; ``--config-dir`` adds one, as it does for Hydra. What this cannot
+    judge (an unparsable line, ``--config-path``, ``hydra.searchpath``, glob sweeps) is left to Hydra."""
+    from hydra._internal.utils import get_args_parser
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        args, _ = get_args_parser().parse_known_args(argv)
+        overrides = OverridesParser.create().parse_overrides(args.overrides)
+    except BaseException:  # noqa: BLE001 - argparse exits, Hydra's grammar raises: Hydra reports both itself
+        return
+    if args.config_path or any(o.key_or_group.startswith("hydra.searchpath") for o in overrides):
+        return
+    dirs = [Path(config_dir)] + ([Path(args.config_dir)] if args.config_dir else [])
+    for o in overrides:
+        if o.is_delete() or o.is_hydra_override() or "." in o.key_or_group:
+            continue
+        options = config_group_options(dirs, o.key_or_group)
+        if options is None:  # a plain key, not a group
+            continue
+        try:
+            values = list(o.sweep_string_iterator()) if o.is_sweep_override() else [o.get_value_element_as_str()]
+        except Exception:  # noqa: BLE001 - a glob or range sweep needs Hydra's config loader
+            continue
+        bad = [v for v in values if v not in options and v != "null"]
+        if bad:
+            raise VSLightningError(f"{o.key_or_group}={bad[0]}: config group '{o.key_or_group}' has no option "
+                                   f"'{bad[0]}'; expected one of {', '.join(options)}")
+
+
+def checks_config_groups(config_dir: str | os.PathLike) -> Callable:
+    """Decorator for a ``@hydra.main`` entry point: before Hydra composes anything, an unknown
+    config-group option on the command line (:func:`check_config_group_overrides`) prints one
+    line, ``error: …``, and exits with :data:`EXIT_USER_ERROR`."""
+
+    def decorate(hydra_main: Callable) -> Callable:
+        @functools.wraps(hydra_main)
+        def wrapper(cfg_passthrough=None):
+            if cfg_passthrough is None:  # a command line (a passed config was composed already)
+                try:
+                    check_config_group_overrides(config_dir, sys.argv[1:])
+                except VSLightningError as exc:
+                    print(error_line(exc), file=sys.stderr)
+                    sys.exit(EXIT_USER_ERROR)
+                return hydra_main()
+            return hydra_main(cfg_passthrough)
+
+        return wrapper
+
+    return decorate
 
 
 #: a mandatory value of a structured config (OmegaConf's ``MISSING``, without importing it)

@@ -154,6 +154,12 @@ def episode_lighting(lighting: str, index: int) -> str:
     return lighting
 
 
+def check_tier(tier: str) -> None:
+    """Our error unless ``tier`` is one of :data:`TIERS`."""
+    if tier not in TIERS:
+        raise VSLightningError(f"tier={tier!r}: expected one of {sorted(TIERS)} or episode=paper_house")
+
+
 def make_episodes(info, renderer, tier: str, n: int, seed: int, robot=None, lighting: str = "same") -> list[Episode]:
     """``n`` episodes of ``tier`` in a scene (deterministic in (scene, tier, seed, index)); the
     poses do not depend on ``lighting``, only what the current views are lit by."""
@@ -162,8 +168,7 @@ def make_episodes(info, renderer, tier: str, n: int, seed: int, robot=None, ligh
         ep = paper_house_episode(info, renderer, seed)
         ep.lighting = episode_lighting(lighting, 0)
         return [ep]
-    if tier not in TIERS:
-        raise VSLightningError(f"tier={tier!r}: expected one of {sorted(TIERS)} or episode=paper_house")
+    check_tier(tier)
     t_range, r_range = TIERS[tier]
     t_scale = float(info.meta.get("tier_scale", 1.0))
     episodes = []

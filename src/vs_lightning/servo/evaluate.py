@@ -59,10 +59,87 @@ def make_controller(ccfg):
 def _scenes(cfg) -> list[tuple[str, str]]:
     kind = cfg.scene.get("kind", "vssd")
     if kind == "all":
-        return [("vssd", s) for s in cfg.scene.scenes]
+        return [("vssd", str(s)) for s in cfg.scene.scenes]
     if kind == "mesh":
         return [("mesh", str(cfg.scene.path))]
-    return [("vssd", cfg.scene.name)]
+    if kind != "vssd":
+        raise VSLightningError(f"scene.kind={kind!r}: expected vssd, all or mesh")
+    return [("vssd", str(cfg.scene.name))]
+
+
+def _check_scenes(cfg, scenes: list[tuple[str, str]]) -> None:
+    """Every scene name exists and a mesh scene's file and settings are usable (nothing is built)."""
+    from vs_lightning.sim.vssd import BUILDERS
+
+    unknown = [name for kind, name in scenes if kind == "vssd" and name not in BUILDERS]
+    if unknown:
+        key = "scene.scenes" if cfg.scene.get("kind") == "all" else "scene.name"
+        raise VSLightningError(f"{key}: no scene {unknown[0]!r}; expected some of {list(BUILDERS)} "
+                               "(or scene=mesh scene.path=FILE)")
+    if any(kind == "mesh" for kind, _ in scenes):
+        from vs_lightning.sim.mesh_scene import check_mesh_path
+
+        check_mesh_path(scenes[0][1])
+        scale = cfg.scene.get("scale", 1.0)
+        if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not 0 < scale < float("inf"):
+            raise VSLightningError(f"scene.scale={scale!r}: expected a positive number (file units → metres)")
+        if str(cfg.scene.get("up", "auto")) not in ("auto", "y", "z"):
+            raise VSLightningError(f"scene.up={cfg.scene.get('up')!r}: expected auto, y or z")
+        if str(cfg.scene.get("framing", "auto")) not in ("auto", "object", "environment"):
+            raise VSLightningError(f"scene.framing={cfg.scene.get('framing')!r}: expected auto, object or environment")
+
+
+def whole_number(cfg, key: str, minimum: int, expected: str) -> int:
+    """``cfg[key]`` (a dotted key) as an int ≥ ``minimum``; our error naming the setting for a
+    string, a fraction or a bool (``int()`` would truncate 2.5 or fail with a traceback)."""
+    from omegaconf import OmegaConf
+
+    value = OmegaConf.select(cfg, key)
+    try:
+        n = int(value)
+        ok = not isinstance(value, bool) and float(value) == n and n >= minimum
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise VSLightningError(f"{key}={value!r}: expected {expected}")
+    return n
+
+
+def check_settings(cfg) -> RunSelection:
+    """Every setting of a benchmark run, checked before anything is built or written: the
+    episodes (:meth:`RunSelection.from_config`: tier, episodes, seed, lighting, scene names and
+    the mesh file), the camera, ``max_iterations``, the robot, the controller configs and the
+    figures' settings (drawn after the episodes: a bad value must not wait for them)."""
+    from omegaconf import OmegaConf
+
+    from vs_lightning.camera import PinholeCamera
+    from vs_lightning.servo.robots import make_robot
+
+    missing = sorted(OmegaConf.missing_keys(cfg))
+    if missing:
+        raise VSLightningError(f"evaluate: {', '.join(k + '=...' for k in missing)} required")
+    run = RunSelection.from_config(cfg)
+    width = whole_number(cfg, "camera.width", 2, "a width of at least 2 pixels")
+    height = whole_number(cfg, "camera.height", 2, "a height of at least 2 pixels")
+    fovy = cfg.camera.get("fovy_deg")
+    if isinstance(fovy, bool) or not isinstance(fovy, (int, float)) or not 1.0 < fovy < 179.0:
+        raise VSLightningError(f"camera.fovy_deg={fovy!r}: expected a vertical field of view in (1, 179) degrees")
+    PinholeCamera.from_fov(width, height, float(fovy), 0.02, 80.0)
+    whole_number(cfg, "max_iterations", 1, "a positive number of iterations")
+    make_robot(str(cfg.robot.name))
+    for cc in _controller_cfgs(cfg):
+        if "_target_" not in cc:
+            raise VSLightningError(f"controller config {cc.get('name')!r} has no _target_")
+        if cc.get("name") == "cnn":  # a mistyped checkpoint path fails now, not after the ONNX export
+            from vs_lightning.models.release import resolve_checkpoint
+
+            try:
+                resolve_checkpoint(cc.get("ckpt"), default=cc.get("pipeline_ckpt"), announce=False)
+            except VSLightningError as exc:
+                raise VSLightningError(f"controller.ckpt: {exc}") from None
+    whole_number(cfg, "outputs.plot_episodes", 0, "a whole number ≥ 0")
+    whole_number(cfg, "outputs.grid_rows", 0, "a whole number ≥ 0")
+    return run
 
 
 def build_scene(kind: str, name: str, cfg):
@@ -215,24 +292,21 @@ class RunSelection:
 
     @classmethod
     def from_config(cls, cfg) -> "RunSelection":
-        """Checked before anything loads (bad tier / episodes / lighting / mesh path fail here)."""
-        from vs_lightning.servo.episodes import episode_lighting
+        """Checked before anything loads (bad tier / episodes / seed / lighting / scene fail here)."""
+        from vs_lightning.servo.episodes import check_tier, episode_lighting
 
         tier = "paper_house" if cfg.episode.name == "paper_house" else str(cfg.tier)
         scenes = _scenes(cfg)
         if tier == "paper_house" and scenes != [("vssd", "house")]:
             raise VSLightningError("episode=paper_house runs in scene=vssd/house only")
-        n_eps = 1 if tier == "paper_house" else int(cfg.episodes)
-        if n_eps < 1:
-            raise VSLightningError(f"episodes={cfg.episodes}: expected a positive number of episodes per scene")
+        if tier != "paper_house":
+            check_tier(tier)
+        n_eps = 1 if tier == "paper_house" else whole_number(cfg, "episodes", 1, "a positive number of episodes per scene")
+        seed = whole_number(cfg, "seed", 0, "a whole number ≥ 0")
         lighting = str(cfg.episode.get("lighting", "same"))
         episode_lighting(lighting, 0)
-        for kind, name in scenes:
-            if kind == "mesh":
-                from vs_lightning.sim.mesh_scene import check_mesh_path
-
-                check_mesh_path(name)
-        return cls(scenes, tier, n_eps, int(cfg.seed), lighting)
+        _check_scenes(cfg, scenes)
+        return cls(scenes, tier, n_eps, seed, lighting)
 
     def keys(self) -> set[str]:
         """The episode keys this run covers (its rows, when an out_dir also holds other runs');
@@ -249,8 +323,8 @@ def evaluate(cfg) -> dict[str, Any]:
     """Run the benchmark described by ``cfg`` (conf/evaluate.yaml); returns metrics by controller."""
     from vs_lightning.servo.robots import make_robot
 
+    run = check_settings(cfg)
     out = Path(str(cfg.out_dir))
-    run = RunSelection.from_config(cfg)
     robot = make_robot(str(cfg.robot.name))
     out.mkdir(parents=True, exist_ok=True)
     ccfgs = _controller_cfgs(cfg)
@@ -288,36 +362,36 @@ def _run_episodes(cfg, run: RunSelection, controllers, robot, log: "EpisodeLog",
     from vs_lightning.servo.episodes import make_episodes
     from vs_lightning.servo.runner import run_episode
 
-    bar = tqdm(total=len(run.scenes) * len(controllers) * run.n_episodes, desc="servo episodes", unit="ep",
-               disable=not cfg.get("progress", True))
-    bar.update(sum(1 for r in log.rows if r["tier"] == run.tier))
-    for kind, name in run.scenes:
-        renderer = info = episodes = None
-        for ctrl, i in [(c, i) for c in controllers for i in range(run.n_episodes)]:
-            if renderer is None:
-                renderer, info = build_scene(kind, name, cfg)
-                episodes = make_episodes(info, renderer, run.tier, run.n_episodes, run.seed, robot, run.lighting)
-            ep = episodes[i]
-            if (ctrl.name, ep.key) in log.done:
-                continue
-            video = bool(cfg.outputs.video) and i == 0 and not (out / "cache" / VIDEO_CACHE).exists()
-            t0 = time.perf_counter()
-            res = run_episode(renderer, info, ep, ctrl, robot, int(cfg.max_iterations), True, record_frames=video)
-            if ctrl.name == "cnn" and "cnn_first_episode_s" not in startup:
-                startup["cnn_first_episode_s"] = time.perf_counter() - t0
-            _save_cache(out / "cache", res, ep.T_w_cs[:3, 3])
-            if video:
-                _save_video_frames(out / "cache", res)
-            log.append(res.row())
-            if res.failure:  # one line per failed episode; a bug's traceback goes to errors.log
-                tqdm.write(f"  {res.scene} episode {res.index} {ctrl.name}: {res.failure}")
-            if res.error_traceback:
-                with (out / "errors.log").open("a") as f:
-                    f.write(f"== {res.scene} episode {res.index} ({res.key}) {ctrl.name}\n{res.error_traceback}\n")
-                tqdm.write(f"  (unexpected: traceback in {out / 'errors.log'})")
-            bar.set_postfix_str(f"{name}/{ctrl.name} {'ok' if res.success else 'fail'}")
-            bar.update()
-    bar.close()
+    # with: closing the bar (an error too) ends its line, so an error prints on a line of its own
+    with tqdm(total=len(run.scenes) * len(controllers) * run.n_episodes, desc="servo episodes", unit="ep",
+              disable=not cfg.get("progress", True)) as bar:
+        bar.update(sum(1 for r in log.rows if r["tier"] == run.tier))
+        for kind, name in run.scenes:
+            renderer = info = episodes = None
+            for ctrl, i in [(c, i) for c in controllers for i in range(run.n_episodes)]:
+                if renderer is None:
+                    renderer, info = build_scene(kind, name, cfg)
+                    episodes = make_episodes(info, renderer, run.tier, run.n_episodes, run.seed, robot, run.lighting)
+                ep = episodes[i]
+                if (ctrl.name, ep.key) in log.done:
+                    continue
+                video = bool(cfg.outputs.video) and i == 0 and not (out / "cache" / VIDEO_CACHE).exists()
+                t0 = time.perf_counter()
+                res = run_episode(renderer, info, ep, ctrl, robot, int(cfg.max_iterations), True, record_frames=video)
+                if ctrl.name == "cnn" and "cnn_first_episode_s" not in startup:
+                    startup["cnn_first_episode_s"] = time.perf_counter() - t0
+                _save_cache(out / "cache", res, ep.T_w_cs[:3, 3])
+                if video:
+                    _save_video_frames(out / "cache", res)
+                log.append(res.row())
+                if res.failure:  # one line per failed episode; a bug's traceback goes to errors.log
+                    tqdm.write(f"  {res.scene} episode {res.index} {ctrl.name}: {res.failure}")
+                if res.error_traceback:
+                    with (out / "errors.log").open("a") as f:
+                        f.write(f"== {res.scene} episode {res.index} ({res.key}) {ctrl.name}\n{res.error_traceback}\n")
+                    tqdm.write(f"  (unexpected: traceback in {out / 'errors.log'})")
+                bar.set_postfix_str(f"{name}/{ctrl.name} {'ok' if res.success else 'fail'}")
+                bar.update()
 
 
 def _controller_metrics(ctrl, mine: list[dict], tier: str, startup: dict) -> dict[str, Any]:
