@@ -1,7 +1,9 @@
 """The CNN's ONNX Runtime servo path: same poses as the eager network, the desired image encoded
-once, the export cached by content, and the inference path free of torch once cached."""
+once, the export cached by content, the inference path free of torch once cached, and a damaged
+cache entry rebuilt (one line saying so) with the same poses."""
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -103,3 +105,107 @@ def test_cnn_controller_backends_agree(ckpts, tmp_path, monkeypatch, one_torch_t
     np.testing.assert_allclose(out["onnx"], out["torch"], atol=1e-5)
     with pytest.raises(VSLightningError, match="controller.backend"):
         CNNController(ckpt=str(ckpts["rigid"]), backend="tensorrt")
+
+
+def _damage(folder: Path, how: str) -> str:
+    """Damage the cache entry in ``folder`` the way ``how`` says; returns the reason the rebuild
+    line must give."""
+    from vs_lightning.models import onnx_estimator
+
+    matcher, record = folder / "matcher.onnx", folder / "servo.json"
+    data = matcher.read_bytes()
+    if how == "truncated":  # a partial copy, a full disk
+        matcher.write_bytes(data[: len(data) // 2])
+        return "matcher.onnx does not match its recorded SHA-256"
+    if how == "flipped_byte":  # bit rot: still a valid protobuf, other weights
+        i = len(data) - 1000
+        matcher.write_bytes(data[:i] + bytes([data[i] ^ 0x40]) + data[i + 1:])
+        return "matcher.onnx does not match its recorded SHA-256"
+    if how == "deleted":
+        (folder / "encoder.onnx").unlink()
+        return "encoder.onnx is missing"
+    if how == "record_truncated":
+        record.write_text(record.read_text()[:100])
+        return "servo.json is unreadable (JSONDecodeError)"
+    if how == "record_value_changed":  # parses, but the solver would run with another damping
+        meta = json.loads(record.read_text())
+        meta["solver"]["damping"] *= 10
+        record.write_text(json.dumps(meta))
+        return "servo.json does not match its recorded SHA-256"
+    if how == "unloadable":  # a graph whose digest is right but ONNX Runtime rejects (e.g. another version's)
+        matcher.write_bytes(b"not a protobuf")
+        meta = json.loads(record.read_text())
+        meta["sha256"]["matcher.onnx"] = hashlib.sha256(b"not a protobuf").hexdigest()
+        meta["record_sha256"] = onnx_estimator._record_digest(meta)
+        record.write_text(json.dumps(meta))
+        return "ONNX Runtime cannot load it"
+    raise AssertionError(how)
+
+
+@pytest.fixture(scope="module")
+def exported_rigid(ckpts, tmp_path_factory):
+    """An intact cache entry of the rigid network and its poses on fixed images."""
+    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
+
+    folder = tmp_path_factory.mktemp("pristine") / "entry"
+    est = OnnxPoseEstimator.from_checkpoint(ckpts["rigid"], cache=folder)
+    return folder, _poses(est)
+
+
+def _poses(est) -> np.ndarray:
+    rng = np.random.default_rng(3)
+    desired = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    return np.stack([est.predict(np.roll(desired, k, axis=1), desired) for k in (0, 3, 9)])
+
+
+@pytest.mark.parametrize("how", ["truncated", "flipped_byte", "deleted", "record_truncated", "record_value_changed",
+                                 "unloadable"])
+def test_a_damaged_cache_entry_is_rebuilt_with_one_line_and_the_same_poses(exported_rigid, ckpts, tmp_path, capfd,
+                                                                           how, one_torch_thread):
+    import shutil
+
+    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, cache_damage
+
+    pristine, poses = exported_rigid
+    folder = tmp_path / "entry"
+    shutil.copytree(pristine, folder)
+    why = _damage(folder, how)
+    capfd.readouterr()
+    rebuilt = OnnxPoseEstimator.from_checkpoint(ckpts["rigid"], cache=folder)
+    lines = [ln for ln in capfd.readouterr().err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith(f"onnx cache {folder}: {why}"), lines
+    assert lines[0].endswith(f"rebuilding it from {ckpts['rigid']}"), lines
+    np.testing.assert_allclose(_poses(rebuilt), poses, rtol=0, atol=1e-6)
+    assert cache_damage(folder) is None
+    OnnxPoseEstimator.from_checkpoint(ckpts["rigid"], cache=folder)  # healed: loads without a word
+    assert capfd.readouterr().err == ""
+
+
+def test_evaluate_cnn_heals_a_truncated_cache_entry(exported_rigid, ckpts, tmp_path, monkeypatch):
+    """The reported failure: a truncated cached graph made every `evaluate.py controller=cnn` die
+    with INVALID_PROTOBUF. Now the run rebuilds the entry (one line naming it) and servos."""
+    import shutil
+
+    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, cache_damage, cache_dir_for
+
+    monkeypatch.setenv("VS_LIGHTNING_CACHE", str(tmp_path / "cache"))
+    folder = cache_dir_for(ckpts["rigid"])
+    shutil.copytree(exported_rigid[0], folder)
+    _damage(folder, "truncated")
+    env = dict(os.environ, PYTHONPATH=str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               OMP_NUM_THREADS="1")
+    env.pop("HYDRA_FULL_ERROR", None)
+    p = subprocess.run([sys.executable, str(REPO / "evaluate.py"), "scene=vssd/objects", "controller=cnn",
+                        f"controller.ckpt={ckpts['rigid']}", "tier=easy", "episodes=1", "max_iterations=2",
+                        "camera.width=64", "camera.height=48", "outputs.video=false", "outputs.plot_episodes=0",
+                        "outputs.grid_rows=0", "progress=false", f"out_dir={tmp_path / 'out'}"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "INVALID_PROTOBUF" not in p.stderr
+    rebuilt = [ln for ln in p.stderr.splitlines() if ln.startswith("onnx cache ")]
+    assert rebuilt == [(f"onnx cache {folder}: matcher.onnx does not match its recorded SHA-256; "
+                        f"rebuilding it from {ckpts['rigid']}")], p.stderr[-3000:]
+    assert json.loads((tmp_path / "out" / "metrics.json").read_text())["episodes"] == 1
+    assert cache_damage(folder) is None
+    np.testing.assert_allclose(_poses(OnnxPoseEstimator.from_checkpoint(ckpts["rigid"])), exported_rigid[1],
+                               rtol=0, atol=1e-6)

@@ -19,11 +19,18 @@ a checkpoint on first use into a cache folder keyed by the checkpoint's content
 (``$VS_LIGHTNING_CACHE`` or ``~/.cache/vs_lightning``, ``onnx/<sha256[:16]>-<code digest>/``) and checked
 against the eager network there (``max_abs_diff`` in its ``servo.json``); later loads import
 only numpy, OpenCV and onnxruntime. Preprocessing is :mod:`vs_lightning.models.preprocess`'s.
+
+A cache entry can be damaged after it was written (a partial copy, a full disk, bit rot): its
+``servo.json`` records the SHA-256 of every graph and of its own content, and a load checks
+them. A mismatch, a missing or unreadable file, or a graph ONNX Runtime cannot load rebuilds the
+entry from the checkpoint, saying so in one line (which folder, why), instead of failing.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +39,9 @@ import numpy as np
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_quaternion, quaternion_to_matrix
 from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB, preprocess_array
+from vs_lightning.provenance import file_digest
 
-__all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for"]
+__all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for", "cache_damage"]
 
 #: bump when the exported graphs change meaning (invalidates every cache entry)
 GRAPH_VERSION = 2
@@ -46,7 +54,7 @@ def cache_dir_for(ckpt: str | os.PathLike) -> Path:
     """Where the servo graphs of ``ckpt`` are cached: keyed by the file's SHA-256, the digest of
     the network's code (:data:`NETWORK_SOURCES`: a changed network must not run an old graph)
     and :data:`GRAPH_VERSION`."""
-    from vs_lightning.provenance import file_digest, source_digest
+    from vs_lightning.provenance import source_digest
 
     root = Path(os.environ.get("VS_LIGHTNING_CACHE") or Path.home() / ".cache" / "vs_lightning")
     return root / "onnx" / f"{file_digest(ckpt)[:16]}-{source_digest(*NETWORK_SOURCES)}-v{GRAPH_VERSION}"
@@ -57,7 +65,8 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
     """Export ``ckpt``'s network as the servo graphs (module docstring) into ``out_dir`` and check
     them against the eager network with onnxruntime (``|onnx − torch| ≤ atol + rtol·|torch|`` on
     the poses of random inputs); returns (and writes) ``servo.json``.
-    Files are written under temporary names and renamed, so a failed export leaves no cache."""
+    Files are written under temporary names and renamed, ``servo.json`` (with the graphs'
+    SHA-256) last, so a failed export leaves no cache entry that loads."""
     import warnings
 
     import torch
@@ -71,6 +80,7 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
     h, w = est.image_size
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    (out / "servo.json").unlink(missing_ok=True)  # the entry is invalid until its new record is written
     gen = torch.Generator().manual_seed(0)
     cur, des = torch.randn(2, 3, h, w, generator=gen), torch.randn(2, 3, h, w, generator=gen)
     split = hasattr(net, "encode") and hasattr(net, "pose_from_features")
@@ -107,7 +117,7 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
             return normalize_pose(self.net(current, desired))
 
     def export(module, args, names, outputs, path, dynamic=True):
-        tmp = path.with_suffix(".onnx.tmp")
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")  # per process: two exports may race
         dyn = {n: {0: "batch"} for n in names + outputs} if dynamic else None
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore")  # TracerWarnings on the (fixed) shape checks
@@ -144,8 +154,41 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
     for name, tmp in files.items():
         os.replace(tmp, out / name)
     meta["max_abs_diff"] = diff
-    (out / "servo.json").write_text(json.dumps(meta, indent=2))
+    meta["sha256"] = {name: file_digest(out / name) for name in files}
+    meta["record_sha256"] = _record_digest(meta)
+    tmp = out / f"servo.json.{os.getpid()}.tmp"
+    tmp.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp, out / "servo.json")
     return meta
+
+
+def _record_digest(meta: dict[str, Any]) -> str:
+    """SHA-256 of ``servo.json``'s content but this digest itself: a damaged number in the
+    solver settings would still parse as JSON and change every pose."""
+    return hashlib.sha256(json.dumps({k: v for k, v in meta.items() if k != "record_sha256"},
+                                     sort_keys=True).encode()).hexdigest()
+
+
+def cache_damage(folder: str | os.PathLike) -> str | None:
+    """Why the cache entry in ``folder`` cannot be used as it is; ``None``: intact."""
+    folder = Path(folder)
+    record = folder / "servo.json"
+    if not record.is_file():
+        return "servo.json is missing"
+    try:
+        meta = json.loads(record.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return f"servo.json is unreadable ({type(exc).__name__})"
+    if not isinstance(meta, dict) or meta.get("graph_version") != GRAPH_VERSION:
+        return f"servo.json is not a graph version {GRAPH_VERSION} record"
+    if not isinstance(meta.get("sha256"), dict) or meta.get("record_sha256") != _record_digest(meta):
+        return "servo.json does not match its recorded SHA-256"
+    for name, digest in meta["sha256"].items():
+        if not (folder / name).is_file():
+            return f"{name} is missing"
+        if file_digest(folder / name) != digest:
+            return f"{name} does not match its recorded SHA-256"
+    return None
 
 
 class OnnxPoseEstimator:
@@ -191,12 +234,18 @@ class OnnxPoseEstimator:
         if not ckpt.is_file():
             raise VSLightningError(f"checkpoint {str(ckpt)!r} not found")
         folder = Path(cache) if cache is not None else cache_dir_for(ckpt)
-        meta_path = folder / "servo.json"
-        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else None
-        if meta is None or meta.get("graph_version") != GRAPH_VERSION:
-            meta = export_servo_graphs(ckpt, folder)
-        names = ["encoder.onnx", "matcher.onnx"] if meta["split"] else ["pair.onnx"]
-        return cls({n: folder / n for n in names}, meta, threads)
+        exported = (folder / "servo.json").is_file()  # else the first use: export without a word
+        damage = cache_damage(folder) if exported else None
+        if exported and damage is None:
+            meta = json.loads((folder / "servo.json").read_text())
+            try:
+                return cls({n: folder / n for n in meta["sha256"]}, meta, threads)
+            except Exception as exc:  # noqa: BLE001 - e.g. onnxruntime's INVALID_PROTOBUF: rebuilt below
+                damage = f"ONNX Runtime cannot load it ({type(exc).__name__}: {_first_line(exc)})"
+        if damage:
+            print(f"onnx cache {folder}: {damage}; rebuilding it from {ckpt}", file=sys.stderr)
+        meta = export_servo_graphs(ckpt, folder)
+        return cls({n: folder / n for n in meta["sha256"]}, meta, threads)
 
     # ------------------------------------------------------------------ inputs
     def _input(self, rgb: np.ndarray, what: str) -> np.ndarray:
@@ -251,6 +300,11 @@ class OnnxPoseEstimator:
         return T
 
     __call__ = predict
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0][:200] if lines else ""
 
 
 # --------------------------------------------------------------------------- the pose solve
