@@ -10,6 +10,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -23,18 +24,26 @@ CNN = {"ckpt": "shipped", "gain": 0.25, "stop_translation_m": 0.004, "stop_rotat
        "max_step_m": 0.05, "max_step_deg": 5.0, "threads": 1}
 
 
-def _udp_robot(sim: SimCamera, sock: socket.socket, dt: float, received: list, done: threading.Event):
-    """A simulated robot: applies every velocity datagram to the simulator."""
-    sock.settimeout(0.2)
-    while not done.is_set():
+#: how long the simulated robot waits for a datagram before giving up: generous, a loaded
+#: machine delays the loop by seconds (a healthy run never waits this long)
+ROBOT_PATIENCE_S = 120.0
+
+
+def _udp_robot(sim: SimCamera, sock: socket.socket, dt: float, received: list):
+    """A simulated robot: applies every velocity datagram to the simulator, until the loop's
+    final ``stop`` datagram has arrived (what the test asserts on: it must not stop listening
+    before that, whatever the machine's load) or none came for :data:`ROBOT_PATIENCE_S`."""
+    sock.settimeout(ROBOT_PATIENCE_S)
+    while True:
         try:
             data, _ = sock.recvfrom(65536)
         except socket.timeout:
-            continue
+            return
         msg = json.loads(data)
         received.append(msg)
-        if msg["reason"] != "stop":
-            sim.command(np.array(msg["v"] + msg["w"]), dt)
+        if msg["reason"] == "stop":
+            return
+        sim.command(np.array(msg["v"] + msg["w"]), dt)
 
 
 def test_sim_camera_over_udp_converges_exactly_as_evaluate(tmp_path):
@@ -42,21 +51,23 @@ def test_sim_camera_over_udp_converges_exactly_as_evaluate(tmp_path):
     from vs_lightning.servo.robots import make_robot
     from vs_lightning.servo.runner import pose_error, run_episode
 
-    cam = CameraConfig(kind="sim", scene="objects", tier="easy", episode=0, width=160, height=120, driven_by="sink")
+    # lockstep: each frame waits for the previous command to arrive; under load that may take
+    # seconds, and a frame given up on would change the run, so the wait is as generous
+    cam = CameraConfig(kind="sim", scene="objects", tier="easy", episode=0, width=160, height=120, driven_by="sink",
+                       lockstep_timeout_s=ROBOT_PATIENCE_S)
     sim = SimCamera(cam)
     ref = run_episode(sim.renderer, sim.info, sim.episode, CNNController(**CNN), make_robot("free_flyer"), 200, False)
 
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
-    received, done = [], threading.Event()
-    robot = threading.Thread(target=_udp_robot, args=(sim, sock, 1.0, received, done), daemon=True)
+    received = []
+    robot = threading.Thread(target=_udp_robot, args=(sim, sock, 1.0, received), daemon=True)
     robot.start()
     cfg = LiveConfig(desired="sim", camera=cam, sink=SinkConfig(kind="udp", port=sock.getsockname()[1]),
                      controller=CNN, rate_hz=0.0, max_linear_mps=10.0, max_angular_dps=3600.0, max_frames=200,
                      out_dir=str(tmp_path / "live"))
     summary = run_live(cfg, source=sim)
-    done.set()
-    robot.join()
+    robot.join()  # returns once the stop datagram is in
     sock.close()
     t_err, r_err = pose_error(sim.T_w_c, sim.episode.T_w_cs)
     assert summary["converged"] == ref.converged and summary["frames"] == ref.iterations
@@ -67,15 +78,22 @@ def test_sim_camera_over_udp_converges_exactly_as_evaluate(tmp_path):
 
 
 class _Frames(CameraSource):
-    def __init__(self, frames):
-        self.frames = list(frames)
+    """The given frames in turn; a ``None`` is a read that waited ``gap_s`` for a frame in vain
+    (as a camera's read times out), so the watchdog sees at least that long without a frame
+    however late the loop runs on a loaded machine."""
+
+    def __init__(self, frames, gap_s: float = 0.0):
+        self.frames, self.gap_s = list(frames), gap_s
 
     def read(self):
         if not self.frames:
             self.finished = True
             return None
         f = self.frames.pop(0)
-        return None if f is None else (f, 0.0)
+        if f is None:
+            time.sleep(self.gap_s)
+            return None
+        return f, 0.0
 
 
 class _Ctrl:
@@ -112,13 +130,13 @@ def test_watchdog_saturation_and_callable_sink(tmp_path):
 
     cfg = LiveConfig(desired=str(desired), rate_hz=20.0, max_linear_mps=0.3, watchdog_s=0.05,
                      out_dir=str(tmp_path / "o"))
-    # frames: a NaN estimate, a good one, 3 missing frames (> watchdog_s at 20 Hz), a good one
-    summary = run_live(cfg, source=_Frames([img, img, None, None, None, img]),
+    # frames: a NaN estimate, a good one, 3 missing frames (each read waits 2 × watchdog_s), a good one
+    summary = run_live(cfg, source=_Frames([img, img, None, None, None, img], gap_s=2 * cfg.watchdog_s),
                        sink=CallableSink(lambda tw, info: sent.append((tw, info))), controller=_Ctrl())
     reasons = [info["reason"] for _, info in sent]
-    assert reasons[0] == "watchdog: non-finite estimate" and not np.any(sent[0][0])
+    assert reasons == ["watchdog: non-finite estimate", "", *["watchdog: no new frame"] * 3, "", "stop"], reasons
+    assert not np.any(sent[0][0]) and not any(np.any(tw) for tw, _ in sent[2:5]) and not np.any(sent[-1][0])
     assert np.isclose(np.linalg.norm(sent[1][0][:3]), 0.3)  # 1 m/iter × 20 Hz saturated to 0.3 m/s
-    assert "watchdog: no new frame" in reasons and reasons[-1] == "stop" and not np.any(sent[-1][0])
     assert summary["reason"] == "no more frames"
     np.testing.assert_allclose(saturate(np.array([3.0, 4, 0, 0, 0, 2]), 1.0, 1.0), [0.6, 0.8, 0, 0, 0, 1.0])
 
