@@ -105,6 +105,15 @@ def whole_number(cfg, key: str, minimum: int, expected: str) -> int:
     return n
 
 
+def _missing_keys(node, prefix: str = "") -> list[str]:
+    """The dotted keys of a plain config whose value is the mandatory marker ``???``."""
+    if isinstance(node, dict):
+        return [k for key, value in node.items() for k in _missing_keys(value, f"{prefix}{key}.")]
+    if isinstance(node, list):
+        return [k for i, value in enumerate(node) for k in _missing_keys(value, f"{prefix}{i}.")]
+    return [prefix[:-1]] if node == "???" else []
+
+
 def check_settings(cfg) -> RunSelection:
     """Every setting of a benchmark run, checked before anything is built or written: the
     episodes (:meth:`RunSelection.from_config`: tier, episodes, seed, lighting, scene names and
@@ -115,7 +124,7 @@ def check_settings(cfg) -> RunSelection:
     from vs_lightning.camera import PinholeCamera
     from vs_lightning.servo.robots import make_robot
 
-    missing = sorted(OmegaConf.missing_keys(cfg))
+    missing = _missing_keys(OmegaConf.to_container(cfg, resolve=False))  # ${hydra:...} may not resolve here
     if missing:
         raise VSLightningError(f"evaluate: {', '.join(k + '=...' for k in missing)} required")
     run = RunSelection.from_config(cfg)
