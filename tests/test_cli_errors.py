@@ -239,22 +239,27 @@ def test_an_error_during_the_episodes_prints_below_the_progress_bar(tmp_path):
     assert "servo episodes" in p.stderr  # the bar was drawn, and ended before the error
 
 
-def test_unknown_config_group_options_of_train_and_diagnose(tmp_path):
+def test_train_and_diagnose_refuse_unknown_options_and_bad_settings(tmp_path):
+    """Unknown config-group options of train.py and diagnose.py, and diagnose.py's settings
+    (checked before the estimator loads: out_dir is never created)."""
+    train = [sys.executable, str(REPO / "train.py")]
+    diagnose = [sys.executable, str(REPO / "diagnose.py"), f"out_dir={tmp_path / 'diag'}",
+                f"hydra.run.dir={tmp_path / 'hydra'}"]  # Hydra's own folder: elsewhere
     cases = {
-        "model": [sys.executable, str(REPO / "train.py"), "model=flownet_huge"],
-        "experiment": [sys.executable, str(REPO / "train.py"), "+experiment=nope"],
-        "data": [sys.executable, str(REPO / "train.py"), "data=imagenet", "model=flownet_small"],
-        "diagnose_paths": [sys.executable, str(REPO / "diagnose.py"), "paths=elsewhere"],
+        "model": (train + ["model=flownet_huge"],
+                  ("model=flownet_huge", "config group 'model'", "flownet, flownet_small, flownetc_rigid")),
+        "experiment": (train + ["+experiment=nope"], ("experiment=nope", "config group 'experiment'", "cpu, cpu_long")),
+        "data": (train + ["data=imagenet", "model=flownet_small"], ("data=imagenet", "sevenscenes, synthetic")),
+        "diagnose_paths": (diagnose + ["paths=elsewhere"], ("paths=elsewhere", "config group 'paths'", "default")),
+        "diagnose_scene": (diagnose + ["scenes=[castle]"], ("scenes=['castle']", "house")),
+        "diagnose_views": (diagnose + ["views_per_scene=abc"], ("views_per_scene=abc",)),
+        "diagnose_seed": (diagnose + ["seed=1.5"], ("seed=1.5",)),
+        "diagnose_estimator": (diagnose + ["estimator=magic"], ("estimator='magic'", "oracle")),
     }
-    expected = {
-        "model": ("model=flownet_huge", "config group 'model'", "flownet, flownet_small, flownetc_rigid"),
-        "experiment": ("experiment=nope", "config group 'experiment'", "cpu, cpu_long, paper"),
-        "data": ("data=imagenet", "sevenscenes, synthetic"),
-        "diagnose_paths": ("paths=elsewhere", "config group 'paths'", "default"),
-    }
-    for case, p in _run_side_by_side(cases, tmp_path).items():
+    for case, p in _run_side_by_side({c: cmd for c, (cmd, _) in cases.items()}, tmp_path).items():
         try:
-            _assert_one_line(p, *expected[case])
+            _assert_one_line(p, *cases[case][1])
             assert len(p.stderr.strip().splitlines()) == 1, p.stderr
         except AssertionError as exc:
             raise AssertionError(f"case {case}: {exc}") from exc
+    assert not (tmp_path / "diag").exists()

@@ -94,6 +94,27 @@ class OracleEstimator:
         return truth.copy()
 
 
+def check_settings(scenes, views_per_scene, seed, camera_width, camera_height) -> None:
+    """The diagnostic's settings, checked before the estimator loads or a scene is built."""
+    from vs_lightning.sim.vssd import BUILDERS
+
+    def whole(value) -> int | None:  # int() would truncate 2.5 and fail on text with a traceback
+        try:
+            return int(value) if not isinstance(value, bool) and float(value) == int(value) else None
+        except (TypeError, ValueError):
+            return None
+
+    bad = [s for s in scenes if s not in BUILDERS]
+    if bad or not scenes:
+        raise VSLightningError(f"scenes={scenes}: expected some of the held-out scenes {list(BUILDERS)}")
+    if (whole(views_per_scene) or 0) < 1:
+        raise VSLightningError(f"views_per_scene={views_per_scene}: expected a positive number of views per scene")
+    if whole(seed) is None or whole(seed) < 0:
+        raise VSLightningError(f"seed={seed}: expected a non-negative integer")
+    if (whole(camera_width) or 0) < 8 or (whole(camera_height) or 0) < 8:
+        raise VSLightningError(f"camera {camera_width}x{camera_height}: expected at least 8x8 pixels")
+
+
 def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu"):
     """``"cnn"`` (a :class:`~vs_lightning.models.estimator.PoseEstimator` from ``ckpt``),
     ``"oracle"`` or ``"zero"`` (:class:`NoMotionEstimator`)."""
@@ -271,18 +292,10 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
 
     from vs_lightning.servo.episodes import TIERS, sample_desired
     from vs_lightning.servo.evaluate import build_scene
-    from vs_lightning.sim.vssd import BUILDERS, SCENES
+    from vs_lightning.sim.vssd import SCENES
 
     scenes = [str(s) for s in scenes]
-    bad = [s for s in scenes if s not in BUILDERS]
-    if bad or not scenes:
-        raise VSLightningError(f"scenes={scenes}: expected some of the held-out scenes {list(BUILDERS)}")
-    if int(views_per_scene) < 1:
-        raise VSLightningError(f"views_per_scene={views_per_scene}: expected a positive number of views per scene")
-    if int(seed) < 0:
-        raise VSLightningError(f"seed={seed}: expected a non-negative integer")
-    if int(camera_width) < 8 or int(camera_height) < 8:
-        raise VSLightningError(f"camera {camera_width}x{camera_height}: expected at least 8x8 pixels")
+    check_settings(scenes, views_per_scene, seed, camera_width, camera_height)
     views_per_scene, seed = int(views_per_scene), int(seed)
     needs_truth = bool(getattr(estimator, "needs_truth", False))
     name = name or getattr(estimator, "name", None) or type(estimator).__name__
@@ -522,6 +535,8 @@ def diagnose(cfg) -> dict[str, Any]:
     scenes = cfg.scenes
     if isinstance(scenes, str):
         scenes = [s.strip() for s in scenes.strip("[]").split(",") if s.strip()]
+    scenes = [str(s) for s in scenes]
+    check_settings(scenes, cfg.views_per_scene, cfg.seed, cfg.camera.width, cfg.camera.height)
     if cfg.get("threads") and estimator_kind == "cnn":  # one thread: renders and the network alternate
         import torch
 
