@@ -9,11 +9,12 @@ The axes (:data:`AXES`), each on every scene of its own (``--episodes`` per scen
 
 * ``mixed_lighting``: the free-flying camera, the six held-out scenes, ``episode.lighting=mixed``
   (episode i's current views dim, bright, lamps moved, tinted in turn);
-* ``quadrotor``: the 4-DOF robot (yaw-only episodes, levelled camera) on the six scenes;
+* ``quadrotor``: the 4-DOF robot (yaw-only episodes, levelled camera) on the five VSSD scenes
+  (the table-top's views look down at the table: no level view, ``vssd.NO_LEVEL_VIEW``);
 * ``mesh``: ``scene=mesh`` on a user's file (``--mesh``; default: the textured y-up GLB with
   node transforms that tests/mesh_files.py writes), lighting mixed.
 
-Defaults: 5 controllers × (6 + 6 + 1) scenes × 10 episodes = 650 episodes. Each (axis, scene) is
+Defaults: 5 controllers × (6 + 5 + 1) scenes × 10 episodes = 600 episodes. Each (axis, scene) is
 one ``evaluate`` call in this process, into ``OUT/<axis>/<scene>/`` (resumable: a rerun skips
 finished episodes), so a leak across scenes, renderers and controllers shows in the resident
 memory measured after each. Writes ``soak.json``: episodes, failures by reason, unexpected
@@ -105,9 +106,12 @@ def soak(out: Path, episodes: int = 10, tier: str = "hard", ckpt: str = "shipped
     out = Path(out)
     if "mesh" in axes and mesh is None:
         mesh = default_mesh(Path(tempfile.mkdtemp(prefix="soak_mesh_")))
+    from vs_lightning.sim.vssd import NO_LEVEL_VIEW
+
     runs = {}  # (axis, scene) → its config, every one checked before the first episode
     for axis in axes:
-        for scene in ["mesh"] if axis == "mesh" else scenes:
+        axis_scenes = [s for s in scenes if not (axis == "quadrotor" and s in NO_LEVEL_VIEW)]
+        for scene in ["mesh"] if axis == "mesh" else axis_scenes:
             overrides = [*scene_overrides(axis, scene, mesh), *AXES[axis], "controller=all",
                          f"controller.names=[{','.join(controllers)}]", f"controller.cnn.ckpt={ckpt}", f"tier={tier}",
                          f"episodes={episodes}", f"out_dir={out / axis / scene}", "outputs.video=false",
@@ -183,7 +187,7 @@ def _names(text: str, known, what: str) -> list[str]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--episodes", type=int, default=10, help="per scene, controller and axis (default 10: 650 in all)")
+    ap.add_argument("--episodes", type=int, default=10, help="per scene, controller and axis (default 10: 600 in all)")
     ap.add_argument("--tier", default="hard")
     ap.add_argument("--out", default="outputs/soak")
     ap.add_argument("--ckpt", default="shipped", help="the cnn controller's checkpoint (default: the shipped model)")

@@ -1,5 +1,5 @@
-"""The soak (benchmarks/soak.py): every controller × the 6 held-out scenes × the hard tier along
-three axes (mixed lighting, the quadrotor, a user's mesh file), ≥ 600 episodes, 0 unexpected
+"""The soak (benchmarks/soak.py): every controller × the held-out scenes × the hard tier along
+three axes (mixed lighting, the quadrotor, a user's mesh file), 600 episodes, 0 unexpected
 exceptions, every failure with its reason, memory flat (slow); and a one-episode-per-axis run of
 the same code that checks what it counts (fast)."""
 from __future__ import annotations
@@ -36,10 +36,10 @@ def test_soak_covers_every_axis_and_counts_what_it_ran(tmp_path):
 
 
 @pytest.mark.slow
-def test_soak_650_hard_episodes(tmp_path):
+def test_soak_600_hard_episodes(tmp_path):
     result = _soak_module().soak(tmp_path, episodes=10, tier="hard", ckpt="shipped")
-    assert result["episodes"] == 650 and set(result["episodes_per_controller"].values()) == {130}
-    assert result["episodes_per_axis"] == {"mixed_lighting": 300, "quadrotor": 300, "mesh": 50}
+    assert result["episodes"] == 600 and set(result["episodes_per_controller"].values()) == {120}
+    assert result["episodes_per_axis"] == {"mixed_lighting": 300, "quadrotor": 250, "mesh": 50}
     assert result["unexpected_exceptions"] == 0, (result["failures_by_reason"], result["exceptions_out_of_evaluate"])
     assert result["failures_without_reason"] == 0
     assert not list(tmp_path.rglob("errors.log"))

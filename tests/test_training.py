@@ -384,10 +384,11 @@ def test_sigkill_then_resume_loses_at_most_n_steps(data_root, tmp_path):
     cmd += [o for o in tiny_overrides(data_root, "X") if not o.startswith("paths.output_dir")]
     last = run / "checkpoints" / "last.ckpt"
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    t0 = time.time()
-    while not last.exists() and time.time() - t0 < 240 and proc.poll() is None:
+    # wait for the first last.ckpt however long a loaded machine takes (no deadline: the loop
+    # ends when the file appears or the process ends); Lightning writes it atomically
+    while not last.exists() and proc.poll() is None:
         time.sleep(0.2)
-    time.sleep(0.5)
+    time.sleep(0.5)  # let it train on a little before the kill
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     killed_at = torch.load(last, weights_only=False)["global_step"]

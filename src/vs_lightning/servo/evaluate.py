@@ -135,7 +135,16 @@ def check_settings(cfg) -> RunSelection:
         raise VSLightningError(f"camera.fovy_deg={fovy!r}: expected a vertical field of view in (1, 179) degrees")
     PinholeCamera.from_fov(width, height, float(fovy), 0.02, 80.0)
     whole_number(cfg, "max_iterations", 1, "a positive number of iterations")
-    make_robot(str(cfg.robot.name))
+    robot = make_robot(str(cfg.robot.name))
+    if robot.dof == 4:  # else it fails once the scenes before it have run
+        from vs_lightning.sim.vssd import NO_LEVEL_VIEW
+
+        tilted = [name for kind, name in run.scenes if kind == "vssd" and name in NO_LEVEL_VIEW]
+        if tilted:
+            level = [name for kind, name in run.scenes if kind == "vssd" and name not in NO_LEVEL_VIEW]
+            raise VSLightningError(
+                f"robot={robot.name}: scene {tilted[0]!r} has no view a level camera can hold (its views look down "
+                f"at the table); run it with robot=free_flyer" + (f", or scene.scenes=[{','.join(level)}]" if level else ""))
     for cc in _controller_cfgs(cfg):
         if "_target_" not in cc:
             raise VSLightningError(f"controller config {cc.get('name')!r} has no _target_")

@@ -159,6 +159,9 @@ def _tabletop(r: Renderer) -> SceneInfo:
 #: held-out scenes beyond the five procedural ones (scene=cad/NAME)
 BUILDERS["tabletop"] = _tabletop
 BACKGROUND["tabletop"] = (0.35, 0.35, 0.38)
+#: scenes whose desired views look down at their content: a level camera (the quadrotor's) has
+#: no view of them (sample_desired finds none), so they run with the free flyer only
+NO_LEVEL_VIEW = frozenset({"tabletop"})
 
 
 def build_vssd_scene(name: str, renderer: Renderer) -> SceneInfo:
