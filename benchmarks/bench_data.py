@@ -37,21 +37,13 @@ import cv2  # noqa: E402
 import torch  # noqa: E402
 
 from vs_lightning.data.datamodule import PairDataModule  # noqa: E402
-from vs_lightning.data.files import write_color, write_depth, write_pose, write_split  # noqa: E402
+from vs_lightning.data.files import write_color, write_pose, write_split  # noqa: E402
 from vs_lightning.data.layout import frame_path, sequence_dir_name  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from frames import camera_like_rgb, kinect_like_depth_mm  # noqa: E402
+
 JITTER = {"brightness": 0.2, "contrast": 0.2, "saturation": 0.2, "hue": 0.02}
-
-
-def _texture(rng: np.random.Generator, hw: tuple[int, int]) -> np.ndarray:
-    """Camera-like image: smooth colour blobs + edges + sensor noise (compresses like a photo)."""
-    h, w = hw
-    low = rng.uniform(0, 255, size=(h // 32 + 1, w // 32 + 1, 3)).astype(np.float32)
-    img = cv2.resize(low, (w, h), interpolation=cv2.INTER_CUBIC)
-    mid = rng.uniform(-40, 40, size=(h // 4, w // 4, 3)).astype(np.float32)
-    img += cv2.resize(mid, (w, h), interpolation=cv2.INTER_LINEAR)
-    img += rng.normal(0, 6, size=(h, w, 3)).astype(np.float32)
-    return np.clip(img, 0, 255).astype(np.uint8)
 
 
 def make_fake_tree(root: Path, train_frames: int = 48, test_frames: int = 8,
@@ -65,8 +57,8 @@ def make_fake_tree(root: Path, train_frames: int = 48, test_frames: int = 8,
     src = root / "_src"
     src.mkdir(exist_ok=True)
     for k in range(distinct):
-        write_color(src / f"{k}.color.png", _texture(rng, hw))
-        write_depth(src / f"{k}.depth.png", rng.uniform(0.5, 4.0, size=hw))
+        write_color(src / f"{k}.color.png", camera_like_rgb(rng, hw))
+        cv2.imwrite(str(src / f"{k}.depth.png"), kinect_like_depth_mm(rng, hw))  # uint16 mm, 65535 holes
     for seq, n in ((1, train_frames), (2, test_frames)):
         d = scene / sequence_dir_name(seq)
         d.mkdir(exist_ok=True)

@@ -34,6 +34,9 @@ __all__ = [
     "DEPTH_INVALID_RAW",
     "DEPTH_SCALE_MM_PER_M",
     "ROTATION_TOLERANCE",
+    "PNG_DECODERS",
+    "PNG_DECODER_ENV",
+    "png_decoder",
     "read_color",
     "read_depth",
     "read_depth_raw",
@@ -60,12 +63,82 @@ _SPLIT_LINE_RE = re.compile(r"^sequence\s*(\d+)$", re.IGNORECASE)
 # --------------------------------------------------------------------------- images
 
 
+#: PNG decoders of :func:`read_color` / :func:`read_depth_raw`, in order of preference: libspng
+#: (``pyspng``, ≈ 20–25 % faster than OpenCV on 7-Scenes frames, bit-identical;
+#: ``benchmarks/bench_decode.py``) when it is installed, else OpenCV, which is always there.
+PNG_DECODERS = ("pyspng", "cv2")
+#: environment variable that forces one of :data:`PNG_DECODERS` (read at each call, so it
+#: reaches loader workers, forked or spawned): how the benchmarks time the old OpenCV path
+PNG_DECODER_ENV = "VS_LIGHTNING_PNG_DECODER"
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_spng = None  # the pyspng module once imported; False when it is not installed
+
+
+def _pyspng():
+    global _spng
+    if _spng is None:
+        try:
+            import pyspng
+            _spng = pyspng
+        except ImportError:  # optional: OpenCV decodes the same pixels, a little slower
+            _spng = False
+    return _spng
+
+
+def png_decoder() -> str:
+    """The PNG decoder in use: ``$VS_LIGHTNING_PNG_DECODER`` if set, else ``pyspng`` if it is
+    installed, else ``cv2``."""
+    forced = os.environ.get(PNG_DECODER_ENV, "").strip().lower()
+    if forced:
+        if forced not in PNG_DECODERS:
+            raise VSLightningError(f"{PNG_DECODER_ENV}={forced!r}: expected one of {list(PNG_DECODERS)}")
+        if forced == "pyspng" and not _pyspng():
+            raise VSLightningError(f"{PNG_DECODER_ENV}=pyspng but pyspng is not installed "
+                                   "(pip install pyspng, or unset it to use OpenCV)")
+        return forced
+    return "pyspng" if _pyspng() else "cv2"
+
+
+def _png_format(data: bytes) -> tuple[int, int] | None:
+    """(bit depth, colour type) from a PNG's IHDR, or ``None`` if ``data`` is not a PNG."""
+    if len(data) < 33 or not data.startswith(_PNG_SIGNATURE) or data[12:16] != b"IHDR":
+        return None
+    return data[24], data[25]
+
+
+def _spng_decode(data: bytes, source: Path) -> np.ndarray:
+    try:
+        return _spng.load(data)
+    except Exception as exc:  # libspng's error (RuntimeError, ...) names the PNG fault, not the file
+        raise VSLightningError(f"{source}: could not decode PNG ({exc}); the file is corrupt or "
+                               "truncated") from None
+
+
+def _read_bytes(p: Path, what: str) -> bytes:
+    try:
+        with open(p, "rb") as fh:
+            return fh.read()
+    except OSError as exc:
+        raise VSLightningError(f"{p}: could not read {what} ({exc.__class__.__name__}: {exc.strerror})") from None
+
+
 def read_color(path: str | os.PathLike) -> np.ndarray:
-    """Read a colour image as H×W×3 uint8 **RGB** (cv2 reads BGR; converted here)."""
+    """Read a colour image as H×W×3 uint8 **RGB** (the pixels ``cv2.imread`` gives, in RGB order).
+
+    8-bit RGB PNGs (7-Scenes', the renderer's) are decoded by libspng when ``pyspng`` is
+    installed; every other file by OpenCV (grey, alpha, palette and 16-bit PNGs are converted
+    the way ``cv2.IMREAD_COLOR`` converts them).
+    """
     p = Path(path)
     if not p.is_file():
         raise VSLightningError(f"{p}: colour image not found; expected an 8-bit RGB PNG")
-    bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+    if png_decoder() == "pyspng":
+        data = _read_bytes(p, "colour image")
+        if _png_format(data) == (8, 2):  # 8-bit truecolour: libspng's RGB8 output is cv2's, as RGB
+            return _spng_decode(data, p)
+        bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
+    else:
+        bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
     if bgr is None or bgr.ndim != 3 or bgr.shape[0] == 0 or bgr.shape[1] == 0:
         raise VSLightningError(f"{p}: could not decode colour image (unreadable or corrupt); "
                                "expected an 8-bit RGB PNG")
@@ -79,7 +152,15 @@ def read_depth_raw(path: str | os.PathLike) -> np.ndarray:
     p = Path(path)
     if not p.is_file():
         raise VSLightningError(f"{p}: depth image not found; expected a uint16 PNG in millimetres")
-    depth = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    depth = None
+    if png_decoder() == "pyspng":
+        data = _read_bytes(p, "depth image")
+        if _png_format(data) == (16, 0):  # 16-bit grey: pyspng returns it as grey + alpha (GA16)
+            depth = np.ascontiguousarray(_spng_decode(data, p)[..., 0])
+        elif data:
+            depth = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    else:
+        depth = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     if depth is None:
         raise VSLightningError(f"{p}: could not decode depth image (unreadable or corrupt); "
                                "expected a uint16 PNG in millimetres")
