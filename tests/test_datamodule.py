@@ -357,7 +357,7 @@ def test_frame_cache_gives_the_same_items_and_skips_decoding(root, tmp_path, mon
     cached = SevenScenesPairs(root, "all", frame_cache=tmp_path / "fc", **kw)
     ref = [plain[i] for i in range(len(plain))]
     first = cached.__getitems__(list(range(len(cached))))
-    assert len(list((tmp_path / "fc" / "8x6").rglob("*.npy"))) == 2 * plain.num_frames
+    assert len(list((tmp_path / "fc" / "v2" / "8x6").rglob("*.npy"))) == 2 * plain.num_frames
     calls = []
     monkeypatch.setattr(ss, "read_color", lambda p: calls.append(p) or (_ for _ in ()).throw(AssertionError(p)))
     again = SevenScenesPairs(root, "all", frame_cache=tmp_path / "fc", **kw)

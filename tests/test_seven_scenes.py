@@ -227,6 +227,89 @@ def test_return_depth_items(tmp_path):
     assert float(item["current_depth"][0, 0]) == 0.0  # the 65535 hole
 
 
+def _pairs_with(ds, frame):
+    return [i for i in range(len(ds)) if frame in [int(v) for v in ds.pair_frames(i)]]
+
+
+@pytest.mark.parametrize("bad", ["8-bit", "wrong size"])
+def test_each_depth_frame_is_checked_when_decoded(tmp_path, bad):
+    """data.return_depth: a bad depth PNG after a sequence's first frame passes the open-time
+    probe but is refused, naming the file, when a batch reads it (never trained on)."""
+    small_tree(tmp_path, frames=5)
+    png = tmp_path / "chess" / "seq-01" / "frame-000003.depth.png"
+    cv2.imwrite(str(png), np.full((12, 16), 7, np.uint8) if bad == "8-bit" else np.full((6, 8), 1500, np.uint16))
+    ds = SevenScenesPairs(tmp_path, "chess", max_gap=1, image_size=(6, 8), return_depth=True)  # opens fine
+    ds[_pairs_with(ds, 0)[0]]  # good frames still load
+    match = r"frame-000003\.depth\.png: depth (has dtype uint8.*uint16|is 8×6 but this sequence's depth frames are 16×12)"
+    with pytest.raises(VSLightningError, match=match):
+        ds[_pairs_with(ds, 3)[0]]
+
+
+def test_first_depth_frame_must_match_its_colour_size_at_open(tmp_path):
+    small_tree(tmp_path, frames=3)
+    cv2.imwrite(str(tmp_path / "chess" / "seq-01" / "frame-000000.depth.png"), np.full((6, 8), 1500, np.uint16))
+    with pytest.raises(VSLightningError, match=r"frame-000000\.depth\.png: depth is 8×6 but the colour image is 16×12"):
+        SevenScenesPairs(tmp_path, "chess", max_gap=1, return_depth=True)
+
+
+def _damage(path: Path, how: str) -> None:
+    data = path.read_bytes()
+    if how == "flipped byte":  # bit rot: same size, valid header
+        b = bytearray(data)
+        b[len(b) // 2] ^= 0x01
+        path.write_bytes(bytes(b))
+    elif how == "zero-filled":  # a crash before the disk flushed: right size, no content
+        path.write_bytes(bytes(len(data)))
+    elif how == "truncated":  # a partial copy, a full disk
+        path.write_bytes(data[: len(data) // 2])
+    elif how == "plain npy of another shape":  # a foreign .npy under the cache's name
+        np.save(path, np.zeros((3, 4), np.float32))
+
+
+@pytest.mark.parametrize("how", ["flipped byte", "zero-filled", "truncated", "plain npy of another shape"])
+def test_damaged_frame_cache_entry_is_decoded_again_from_its_png(tmp_path, how, caplog, monkeypatch):
+    """data.frame_cache: a damaged entry (CRC-32 digest, header, shape and dtype are checked)
+    is never trained on: the next load decodes the PNG again, logs the entry, rewrites it whole."""
+    small_tree(tmp_path / "data", frames=4)
+    kw = dict(max_gap=1, image_size=(6, 8), return_depth=True)
+    plain = SevenScenesPairs(tmp_path / "data", "chess", **kw)
+    cached = SevenScenesPairs(tmp_path / "data", "chess", frame_cache=tmp_path / "fc", **kw)
+    index = _pairs_with(plain, 1)[0]
+    ref = plain[index]
+    cached[index]  # fills the cache for both frames of the pair
+    entries = {kind: next((tmp_path / "fc").rglob(f"frame-000001.{kind}.npy")) for kind in ("color", "depth")}
+    for entry in entries.values():
+        _damage(entry, how)
+    healed = SevenScenesPairs(tmp_path / "data", "chess", frame_cache=tmp_path / "fc", **kw)
+    with caplog.at_level("WARNING", logger="vs_lightning.data.pairs"):
+        item = healed[index]
+    for key in ("current", "desired", "current_depth", "desired_depth"):
+        assert torch.equal(item[key], ref[key]), key
+    for entry in entries.values():
+        assert f"{entry}: damaged data.frame_cache entry" in caplog.text
+    # rewritten: the next load reads the entry again, without decoding any PNG
+    again_ds = SevenScenesPairs(tmp_path / "data", "chess", frame_cache=tmp_path / "fc", **kw)  # (probes depth)
+    monkeypatch.setattr(pairs_module, "read_color", lambda p: pytest.fail(f"decoded {p}"))
+    monkeypatch.setattr(pairs_module, "read_depth_raw", lambda p: pytest.fail(f"decoded {p}"))
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="vs_lightning.data.pairs"):
+        again = again_ds[index]
+    assert torch.equal(again["current"], ref["current"]) and "damaged" not in caplog.text
+    assert not list((tmp_path / "fc").rglob("*.tmp.npy"))  # no temporary left behind
+
+
+def test_training_items_are_the_network_preprocessing_bit_for_bit(tmp_path):
+    """The loader normalises colour by a lookup table: the same floats as preprocess_image."""
+    path = tmp_path / "data"
+    small_tree(path, frames=3, hw=(24, 32))
+    rgb = (np.arange(24 * 32 * 3) % 256).astype(np.uint8).reshape(24, 32, 3)  # each value in each channel
+    rgb = rgb[np.random.default_rng(0).permutation(24)]
+    cv2.imwrite(str(path / "chess" / "seq-01" / "frame-000000.color.png"), rgb[..., ::-1].copy())
+    ds = SevenScenesPairs(path, "chess", max_gap=1, image_size=(24, 32))
+    item = ds[_pairs_with(ds, 0)[0]]
+    assert torch.equal(item["current"], preprocess_image(rgb, (24, 32)))
+
+
 # ------------------------------------------------------------------ intrinsics
 
 

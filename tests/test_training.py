@@ -290,6 +290,36 @@ def test_nonfinite_loss_stops_without_bad_checkpoints(action, data_root, tmp_pat
         assert all(torch.isfinite(v).all() for v in ck["state_dict"].values())
 
 
+class CorruptColourAt(L.Callback):
+    """After training step ``step``, overwrite every training colour PNG with a truncated copy."""
+
+    def __init__(self, root: Path, step: int):
+        self.root, self.step = root, step
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        if trainer.global_step == self.step:
+            for png in self.root.glob("plane/seq-0[12]/*.color.png"):
+                png.write_bytes(png.read_bytes()[:60])
+
+
+def test_colour_png_failing_mid_run_stops_it_naming_the_file(tmp_path):
+    """A colour PNG that no longer decodes mid-run stops the run with the file named (not
+    skipped: a silently shrinking data set hides a broken copy); the checkpoints written
+    before stay intact and loadable."""
+    from vs_lightning.errors import VSLightningError
+
+    root = make_shift_tree(tmp_path / "data", frames={1: 12, 2: 12, 3: 8})
+    ov = tiny_overrides(root, tmp_path / "run", **{
+        "trainer.max_steps": 8, "trainer.val_check_interval": 2, "data.val_pairs": 8,
+        "callbacks.last_checkpoint.every_n_train_steps": 2})
+    with pytest.raises(VSLightningError, match=r"plane/seq-0[12]/frame-\d{6}\.color\.png: could not decode"):
+        train(compose_cfg(ov), callbacks=[CorruptColourAt(root, 2)])
+    m = read_metrics(tmp_path / "run")
+    assert m["status"] == "failed" and ".color.png: could not decode" in m["message"]
+    ck = torch.load(tmp_path / "run" / "checkpoints" / "last.ckpt", weights_only=False)
+    assert ck["global_step"] == 2 and all(torch.isfinite(v).all() for v in ck["state_dict"].values())
+
+
 class InfGradAt(L.Callback):
     def __init__(self, step: int):
         self.step = step

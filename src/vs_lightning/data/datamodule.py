@@ -163,7 +163,8 @@ class PairDataModule(L.LightningDataModule):
         drop_last: drop incomplete training batches.
         pin_memory: default: when CUDA is available.
         return_depth: also return depth maps (classical baselines, auxiliary losses); each
-            sequence's first depth frame is checked for type and scale when the data set opens.
+            sequence's first depth frame is checked for type, scale and size when the data set
+            opens, every depth frame for type and size when it is decoded.
         validate: decode every frame once before training and report every bad file
             (:mod:`vs_lightning.data.check`).
         jitter_on: ``"batch"`` (default): the loader draws each pair's jitter but the images are
@@ -171,7 +172,8 @@ class PairDataModule(L.LightningDataModule):
             vectorised in torch: the loader workers only decode and resize); ``"loader"``: each
             worker jitters its pairs in numpy. Both give the same images (to ~1e-6).
         frame_cache: a folder keeping every frame decoded and resized as ``.npy`` (the first epoch
-            decodes the PNGs, later epochs read the arrays; see :class:`SevenScenesPairs`).
+            decodes the PNGs, later epochs read the arrays; a damaged entry is decoded again;
+            see :class:`SevenScenesPairs`).
         render_if_missing: read by ``train.py`` before the module is built (a missing root is
             rendered with the pipeline's settings); stored here only so configs instantiate.
     """

@@ -37,6 +37,7 @@ __all__ = [
     "PNG_DECODERS",
     "PNG_DECODER_ENV",
     "png_decoder",
+    "image_size_of",
     "read_color",
     "read_depth",
     "read_depth_raw",
@@ -145,6 +146,19 @@ def read_color(path: str | os.PathLike) -> np.ndarray:
     if bgr.dtype != np.uint8:  # defensive: IMREAD_COLOR converts to 8 bit
         bgr = (bgr / 257).astype(np.uint8) if bgr.dtype == np.uint16 else bgr.astype(np.uint8)
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def image_size_of(path: str | os.PathLike) -> tuple[int, int]:
+    """(H, W) of an image file: from a PNG's header (33 bytes read), else by decoding it."""
+    p = Path(path)
+    with open(p, "rb") as fh:
+        head = fh.read(33)
+    if _png_format(head) is not None:
+        return int.from_bytes(head[20:24], "big"), int.from_bytes(head[16:20], "big")
+    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise VSLightningError(f"{p}: could not decode image (unreadable or corrupt)")
+    return img.shape[0], img.shape[1]
 
 
 def read_depth_raw(path: str | os.PathLike) -> np.ndarray:

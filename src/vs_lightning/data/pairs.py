@@ -8,8 +8,10 @@ desired frame j) is ``T_c_cs = inv(T_w_c[i]) @ T_w_c[j]``; the pose vector is
 
 from __future__ import annotations
 
+import logging
 import operator
 import os
+import zlib
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -19,7 +21,8 @@ import torch
 from torch.utils.data import Dataset
 
 from vs_lightning.camera import PinholeCamera
-from vs_lightning.data.files import load_intrinsics, read_color, read_depth
+from vs_lightning.data.files import (DEPTH_INVALID_RAW, DEPTH_SCALE_MM_PER_M, image_size_of, load_intrinsics,
+                                     read_color, read_depth_raw)
 from vs_lightning.data.layout import (SPLIT_FILES, SequenceInfo, _check_root, frame_path, load_sequence,
                                       resolve_scenes, split_sequences)
 from vs_lightning.errors import VSLightningError
@@ -36,6 +39,20 @@ __all__ = [
 ]
 
 # the network's input contract lives in vs_lightning.models.preprocess (FLOWNET_MEAN_RGB re-exported here)
+
+log = logging.getLogger(__name__)
+
+#: ``data.frame_cache`` entry format: the ``.npy`` (numpy's header + the array) followed by a
+#: trailer of :data:`_CACHE_MAGIC` + the CRC-32 of everything before it (little-endian uint32).
+#: A digest rather than a size/shape/dtype + header check: a crash between the write and the
+#: disk's flush, a partial copy or bit rot can leave a file of the right size and a valid
+#: header whose pixels are zeros or garbage; only a digest of the payload tells. CRC-32 costs
+#: ≈ 0.2 ms per 512×384 entry (3.5 GB/s here), a few % of a warm pair. (``v2``: entries of the
+#: format before, without a digest, are not read.)
+_CACHE_VERSION = "v2"
+_CACHE_MAGIC = b"VSLFCRC1"
+_CACHE_TRAILER = len(_CACHE_MAGIC) + 4
+_NPY_HEADER_READERS = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
 
 
 # --------------------------------------------------------------------------- item tensors
@@ -100,12 +117,18 @@ class SevenScenesPairs(Dataset):
     - with ``jitter_params`` (ColorJitter values, instead of ``color_jitter``): ``jitter`` (2×8
       float32: the current and desired image's draws, for
       :meth:`~vs_lightning.data.transforms.PairColorJitter.apply_batch` after transfer);
-    ``frame_cache``: a folder where each frame is kept decoded and resized (``.npy``): the first
-    epoch decodes the PNGs, later ones read the small arrays (a frame newer than its cached copy
-    is decoded again).
+    ``frame_cache``: a folder where each frame is kept decoded and resized (``.npy`` + a CRC-32
+    digest): the first epoch decodes the PNGs, later ones read the small arrays (a frame newer
+    than its cached copy, or whose copy is damaged — digest, header, shape or dtype wrong — is
+    decoded again and its entry rewritten atomically).
 
     - with ``return_depth``: ``current_depth``, ``desired_depth`` (H×W float32 metres,
-      invalid = 0, nearest-neighbour resized).
+      invalid = 0, nearest-neighbour resized); each depth PNG must be single-channel uint16 of
+      its sequence's size (checked as it is decoded: an error names the file).
+
+    A colour or depth PNG that cannot be decoded raises :class:`VSLightningError` naming the
+    file: the run stops (checkpoints already written stay as they are) rather than skipping
+    the pair, since a data set that silently shrinks hides a broken copy or disk.
 
     ``zero_motion_fraction = f`` appends ``round(f / (1 − f) · n_motion)`` pairs (i, i) with
     identity label, so that they make up a fraction ``f`` of the data set (indices
@@ -171,8 +194,13 @@ class SevenScenesPairs(Dataset):
             for n in split_sequences(scene_dir, self.split):
                 self.sequences.append(load_sequence(scene_dir, n, scene=scene))
 
+        self._depth_hw: dict[str, tuple[int, int]] = {}  # sequence path → (H, W) of its depth frames
         if self.return_depth:  # refuse wrong depth formats now, not when a batch first reaches them
             self._probe_depth()
+        m = np.asarray(self.mean, dtype=np.float32)
+        # (image / 255 − mean) of every uint8 value, per channel, in float32 with the very
+        # operations of preprocess_array: cv2.LUT then gives its output bit for bit, 4x faster
+        self._lut = [np.arange(256, dtype=np.float32) * np.float32(1.0 / 255.0) - m[c] for c in range(3)]
         lengths = np.array([len(s) for s in self.sequences], dtype=np.int64)
         self._seq_offsets = np.concatenate([[0], np.cumsum(lengths)])  # global frame → sequence
         self._poses = np.concatenate([s.poses for s in self.sequences])  # (F, 4, 4) float64
@@ -189,8 +217,9 @@ class SevenScenesPairs(Dataset):
 
     def _probe_depth(self) -> None:
         """Decode each sequence's first depth frame and check its type and scale
-        (:func:`vs_lightning.data.check.check_depth_image`); ``python -m vs_lightning.data.check``
-        checks every frame."""
+        (:func:`vs_lightning.data.check.check_depth_image`) against the size of the sequence's
+        first colour frame, which every later depth frame must have (checked as each is decoded,
+        :meth:`_check_depth`); ``python -m vs_lightning.data.check`` checks every frame."""
         from vs_lightning.data.check import check_depth_image
 
         for seq in self.sequences:
@@ -198,12 +227,22 @@ class SevenScenesPairs(Dataset):
             if not path.is_file():
                 raise VSLightningError(f"{path}: depth image not found, but data.return_depth=true needs depth "
                                        "for every frame (uint16 PNG, millimetres)")
-            raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-            if raw is None:
-                raise VSLightningError(f"{path}: could not decode depth image (unreadable or corrupt)")
-            why = check_depth_image(raw)
+            raw = read_depth_raw(path)  # raises naming the file: unreadable, not single-channel uint16
+            colour = frame_path(seq.path, int(seq.frames[0]), "color")
+            hw = image_size_of(colour) if colour.is_file() else None
+            why = check_depth_image(raw, hw)
             if why:
                 raise VSLightningError(f"{path}: {why}")
+            self._depth_hw[str(seq.path)] = raw.shape
+
+    def _check_depth(self, seq: SequenceInfo, path: Path, raw: np.ndarray) -> None:
+        """Per decoded depth frame, cheap (no pass over the pixels): single-channel uint16
+        (:func:`read_depth_raw` refuses anything else) of the sequence's depth size."""
+        hw = self._depth_hw.get(str(seq.path))
+        if hw is not None and raw.shape != hw:
+            raise VSLightningError(
+                f"{path}: depth is {raw.shape[1]}×{raw.shape[0]} but this sequence's depth frames are "
+                f"{hw[1]}×{hw[0]} (its first frame's colour and depth size); every depth frame must match it")
 
     # ----------------------------------------------------------------- indexing
 
@@ -271,27 +310,87 @@ class SevenScenesPairs(Dataset):
         src = frame_path(seq.path, frame, kind)
         stored = self._cached_path(seq, frame, kind)
         out = None
-        if stored is not None and stored.is_file():
-            try:
-                if stored.stat().st_mtime_ns >= src.stat().st_mtime_ns:  # older than its PNG: stale
-                    out = np.load(stored)
-            except (OSError, ValueError):  # a half-written or foreign file: decode again
-                out = None
+        if stored is not None:
+            out = self._load_cached(stored, src, kind)
         if out is None:
             if kind == "color":
                 out = resize_image(read_color(src), self.image_size)
             else:
-                out = read_depth(src)
-                if self.image_size is not None and out.shape != self.image_size:
-                    out = cv2.resize(out, (self.image_size[1], self.image_size[0]), interpolation=cv2.INTER_NEAREST)
+                raw = read_depth_raw(src)
+                self._check_depth(seq, src, raw)
+                # nearest-neighbour picks pixels: resizing the raw millimetres first and converting
+                # only the pixels kept gives the same metres as converting first (16x fewer at 128×96)
+                if self.image_size is not None and raw.shape != self.image_size:
+                    raw = cv2.resize(raw, (self.image_size[1], self.image_size[0]), interpolation=cv2.INTER_NEAREST)
+                out = raw.astype(np.float32) / np.float32(DEPTH_SCALE_MM_PER_M)
+                out[raw == DEPTH_INVALID_RAW] = 0.0
             if stored is not None:
-                stored.parent.mkdir(parents=True, exist_ok=True)
-                tmp = stored.with_name(f"{stored.stem}.{os.getpid()}.tmp.npy")
-                np.save(tmp, out)
-                os.replace(tmp, stored)  # atomic: readers never see a partial file
+                self._store_cached(stored, out)
         if cache is not None:
             cache[key] = out
         return out
+
+    def _expected(self, kind: str) -> tuple[tuple[int, ...] | None, np.dtype]:
+        """Shape (``None``: any, native size) and dtype of a decoded frame of ``kind``."""
+        hw = self.image_size
+        if kind == "color":
+            return (None if hw is None else (*hw, 3)), np.dtype(np.uint8)
+        return (None if hw is None else tuple(hw)), np.dtype(np.float32)
+
+    def _load_cached(self, stored: Path, src: Path, kind: str) -> np.ndarray | None:
+        """The cached frame, or ``None`` when there is none, it is older than its PNG (stale)
+        or it is damaged (digest, header, shape or dtype wrong: logged, decoded again)."""
+        try:
+            st = stored.stat()
+            if st.st_mtime_ns < src.stat().st_mtime_ns:  # the PNG changed after caching: stale
+                return None
+            buf = bytearray(st.st_size)  # writable: torch.from_numpy shares it without a copy
+            with open(stored, "rb", buffering=0) as fh:
+                n = fh.readinto(buf)
+        except OSError:  # not cached yet (or unreadable: decode again)
+            return None
+        why = None
+        if n != len(buf) or n < _CACHE_TRAILER or bytes(buf[-_CACHE_TRAILER:-4]) != _CACHE_MAGIC:
+            why = "truncated or not a frame-cache file"
+        elif zlib.crc32(memoryview(buf)[:-_CACHE_TRAILER]) != int.from_bytes(buf[-4:], "little"):
+            why = "digest mismatch"
+        else:
+            try:
+                import io
+
+                head = io.BytesIO(memoryview(buf)[:min(n, 4096)])
+                version = np.lib.format.read_magic(head)
+                read_header = _NPY_HEADER_READERS.get(version)
+                if read_header is None:
+                    raise ValueError(f"npy format {version}")
+                shape, fortran, dtype = read_header(head)
+                want_shape, want_dtype = self._expected(kind)
+                count = int(np.prod(shape))
+                if fortran or dtype != want_dtype or (want_shape is not None and tuple(shape) != want_shape) \
+                        or head.tell() + count * dtype.itemsize != n - _CACHE_TRAILER:
+                    why = f"holds {dtype} {tuple(shape)}; expected {want_dtype} {want_shape or '(native size)'}"
+                else:
+                    return np.frombuffer(buf, dtype, count, offset=head.tell()).reshape(shape)
+            except (ValueError, SyntaxError, TypeError) as exc:  # a damaged .npy header
+                why = f"bad header ({exc.__class__.__name__})"
+        log.warning("%s: damaged data.frame_cache entry (%s); decoding %s again and rewriting it", stored, why, src)
+        return None
+
+    @staticmethod
+    def _store_cached(stored: Path, out: np.ndarray) -> None:
+        """Write a cache entry (``.npy`` + digest trailer) atomically: a temporary file renamed
+        over the entry, so a reader sees the old entry, no entry or the whole new one."""
+        import io
+
+        stored.parent.mkdir(parents=True, exist_ok=True)
+        bio = io.BytesIO()
+        np.save(bio, np.ascontiguousarray(out))
+        body = bio.getbuffer()
+        tmp = stored.with_name(f"{stored.stem}.{os.getpid()}.tmp.npy")
+        with open(tmp, "wb") as fh:
+            fh.write(body)
+            fh.write(_CACHE_MAGIC + zlib.crc32(body).to_bytes(4, "little"))
+        os.replace(tmp, stored)
 
     def _cached_path(self, seq: SequenceInfo, frame: int, kind: str) -> Path | None:
         """Where ``frame_cache`` keeps a frame decoded and resized to ``image_size``."""
@@ -299,13 +398,16 @@ class SevenScenesPairs(Dataset):
             return None
         size = "native" if self.image_size is None else f"{self.image_size[1]}x{self.image_size[0]}"
         rel = Path(seq.path).resolve().relative_to(self.root.resolve())
-        return self.frame_cache / size / rel / f"frame-{frame:06d}.{kind}.npy"
+        return self.frame_cache / _CACHE_VERSION / size / rel / f"frame-{frame:06d}.{kind}.npy"
 
     def _image(self, seq: SequenceInfo, frame: int, gen: torch.Generator | None, cache: dict | None = None
                ) -> torch.Tensor:
         rgb = self._decoded(seq, frame, "color", cache)
-        if self.color_jitter is None:
-            return preprocess_image(rgb, None, self.mean)
+        if self.color_jitter is None:  # preprocess_image(rgb, None, self.mean), by table
+            out = np.empty((3, *rgb.shape[:2]), np.float32)
+            for c, plane in enumerate(cv2.split(rgb)):
+                cv2.LUT(plane, self._lut[c], dst=out[c])
+            return torch.from_numpy(out)
         return normalize_image(self.color_jitter(image_to_float(rgb), generator=gen), self.mean)
 
     def _depth(self, seq: SequenceInfo, frame: int, cache: dict | None = None) -> torch.Tensor:
