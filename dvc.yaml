@@ -135,10 +135,16 @@ stages:
   diagnose:
     # estimator contraction: error ratio per displacement size on held-out views (a fast proxy
     # for servo success); the benchmark's scenes and camera, its own seeds
-    cmd: >-
-      python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose progress=false
-      'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-      views_per_scene=${diagnose.views_per_scene} seed=${diagnose.seed}
+    cmd:
+      - >-
+        python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose progress=false
+        'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        views_per_scene=${diagnose.views_per_scene} seed=${diagnose.seed}
+      # the current views under other lights than the desired one (dim, bright, moved, tinted in turn)
+      - >-
+        python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose/lighting progress=false
+        'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        views_per_scene=${diagnose.lighting_views_per_scene} seed=${diagnose.seed} lighting=mixed
     deps:
       - outputs/train/checkpoints/best.ckpt
       - diagnose.py
@@ -160,6 +166,8 @@ stages:
     outs:
       - outputs/diagnose/samples.csv:
           cache: false
+      - outputs/diagnose/lighting:
+          cache: false
     metrics:
       - outputs/diagnose/contraction.json:
           cache: false
@@ -179,6 +187,9 @@ stages:
       - src/vs_lightning/viz
       - src/vs_lightning/geometry.py
       - src/vs_lightning/cli.py
+      - src/vs_lightning/errors.py
+      - src/vs_lightning/servo/runner.py
+      - src/vs_lightning/servo/contraction.py
     outs:
       - outputs/report/figures:
           cache: false

@@ -15,6 +15,7 @@ train:                     # python train.py experiment=cpu + these overrides
   extra: ''                # more train.py overrides, e.g. 'loss.beta=10' 
 diagnose:                  # python diagnose.py (estimator contraction; scenes and camera: evaluate's)
   views_per_scene: 6
+  lighting_views_per_scene: 8   # lighting=mixed: two views per scene under each of the four lightings
   seed: 1
 evaluate:                  # python evaluate.py scene=all controller=all
   tier: medium

@@ -18,7 +18,7 @@ TINY = {
               "extra": "data.batch_size=4 data.num_workers=0 data.val_pairs=8 'data.image_size=[48,64]' "
                        "trainer.val_check_interval=2 trainer.num_sanity_val_steps=0 "
                        "callbacks.last_checkpoint.every_n_train_steps=2 max_minutes=null"},
-    "diagnose": {"views_per_scene": 1, "seed": 1},
+    "diagnose": {"views_per_scene": 1, "lighting_views_per_scene": 1, "seed": 1},
     "evaluate": {"tier": "easy", "episodes": 1, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,pnp]",
                  "lighting_episodes": 2, "tier_episodes": 1, "quadrotor_episodes": 1, "quadrotor_scenes": "[objects]",
                  "camera_width": 96, "camera_height": 72,
@@ -58,6 +58,8 @@ def test_pipeline_all_stages_tiny(tmp_path):
     for table in ("## Lighting change", "| controller | same | bright | dim |", "## Tiers", "## Robots"):
         assert table in report_md, (table, report_md[-3000:])
     assert (work / "outputs/report/figures/contraction.png").is_file()
+    assert "### The same under changed light" in report_md and "current views lit mixed" in report_md
+    assert "Training (experiment=cpu): **finished**, 4 of 4 planned steps" in report_md
     # nothing changed: every stage is up to date
     p = _dvc(work, "repro")
     assert p.returncode == 0

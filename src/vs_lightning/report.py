@@ -231,6 +231,14 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
                   format_tables(contraction)]
         if (diag_dir / "contraction.png").is_file():
             lines += ["", "![estimator contraction](figures/contraction.png)"]
+    relit = _contraction(diag_dir / "lighting") if diag_dir is not None else None
+    if relit is not None:
+        from vs_lightning.servo.contraction import format_tables
+
+        lines += ["", "### The same under changed light (current views dim, bright, moved or tinted)", "",
+                  "`python diagnose.py lighting=mixed`: the desired view under the scene's own lights, the "
+                  "current views under another (view v: dim, bright, moved, tinted in turn).", "",
+                  format_tables(relit)]
     if train_metrics:
         experiment = _experiment(train_dir)
         lines += ["", f"## Training ({experiment})", "", "```", json.dumps(train_metrics, indent=2), "```"]
