@@ -8,6 +8,7 @@ render:                    # python -m vs_lightning.data.render (see RenderConfi
   height: 96
   seed: 0
   trajectory: mixed        # half handheld walks, half servo-shaped convergence paths (docs/model.md)
+  relight_fraction: 0.3    # frames under other lights than their scene's own: relit pairs (docs/model.md)
 train:                     # python train.py experiment=cpu + these overrides
   experiment: cpu
   max_steps: 1200         # = the preset; ~13 min on 2 cores

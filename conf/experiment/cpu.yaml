@@ -17,7 +17,9 @@
 #   the same on servo-only data                          1.98 / 0.92 / 0.93, gain 0.13; 1.01 / 0.64
 #   the same on mixed data                               3.30 / 0.74 / 0.77, gain 0.37; 1.59 / 0.47
 #   the same + symmetric inference (both directions)     0.85 / 0.73 / 0.72, gain 0.32; 0.64 / 0.34
-# The README's ablation table has the full rows. Cost: ~0.63 s/step with fine_displacement 2
+# Relit frames (the pipeline renders with render.relight_fraction=0.3), 600-step probes, 2026-12-16:
+# under changed light the p90 ratios at 5 / 20 mm fell from 14.8 / 3.1 to 5.0 / 2.0, same-light
+# rows unchanged (docs/model.md, the ablation). The README's ablation table has the full rows. Cost: ~0.63 s/step with fine_displacement 2
 # (threads 1 + 1 loader worker), so 1,200 steps ~ 13 min.
 # - max_minutes: a safety net (clean stop, last.ckpt, metrics.json status "time_limit"), not the
 #   schedule: 45 min lets the 1,200 steps finish on a machine 3x slower than the 2-core one above
