@@ -98,16 +98,17 @@ def scene_overrides(axis: str, scene: str, mesh: Path | None) -> list[str]:
 def soak(out: Path, episodes: int = 10, tier: str = "hard", ckpt: str = "shipped", scenes=SCENES,
          controllers=CONTROLLERS, axes=tuple(AXES), mesh: str | Path | None = None, camera=(160, 120),
          log=print) -> dict:
-    """Run the soak into ``out`` (module docstring); returns what ``soak.json`` holds."""
+    """Run the soak into ``out`` (module docstring); returns what ``OUT/soak.json`` holds, which
+    is rewritten after every scene (``"complete": false`` until the last): a run stopped early,
+    e.g. by a time limit, still leaves its numbers."""
     from hydra import compose, initialize_config_dir
 
     from vs_lightning.servo.evaluate import check_settings, evaluate
+    from vs_lightning.sim.vssd import NO_LEVEL_VIEW
 
     out = Path(out)
     if "mesh" in axes and mesh is None:
         mesh = default_mesh(Path(tempfile.mkdtemp(prefix="soak_mesh_")))
-    from vs_lightning.sim.vssd import NO_LEVEL_VIEW
-
     runs = {}  # (axis, scene) → its config, every one checked before the first episode
     for axis in axes:
         axis_scenes = [s for s in scenes if not (axis == "quadrotor" and s in NO_LEVEL_VIEW)]
@@ -120,6 +121,8 @@ def soak(out: Path, episodes: int = 10, tier: str = "hard", ckpt: str = "shipped
             with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
                 cfg = compose("evaluate", overrides=overrides)
             runs[axis, scene] = cfg, check_settings(cfg).keys()
+    if not runs:
+        raise SystemExit(f"error: nothing to run: the quadrotor has no level view of {', '.join(scenes)}")
     sampler = RSSSampler()
     start_mb = sampler.rss_mb()
     sampler.start()
@@ -143,15 +146,22 @@ def soak(out: Path, episodes: int = 10, tier: str = "hard", ckpt: str = "shipped
         s = per_scene[-1]
         log(f"{axis:<15} {scene:<9} {s['episodes']:4d} episodes {s['failed']:4d} failed {s['unexpected']:2d} unexpected"
             f"  RSS {rss:7.1f} MB  {s['seconds']:6.1f} s", flush=True)
-    wall = time.time() - t0
+        result = _summary(rows, per_scene, escaped, sampler, start_mb, time.time() - t0, tier, mesh if "mesh" in axes
+                          else None, complete=len(per_scene) == len(runs))
+        _write_json(out / "soak.json", result)
     sampler.stop()
+    return result
+
+
+def _summary(rows, per_scene, escaped, sampler, start_mb, wall, tier, mesh, complete) -> dict:
     mem = [m for _, m in sampler.samples]
     by_ctrl = Counter(r["controller"] for r in rows)
     unexpected = [r for r in rows if r["failure"].startswith("unexpected error")]
     return {
         "command": "python benchmarks/soak.py " + " ".join(sys.argv[1:]),
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-        "tier": tier, "mesh": str(mesh) if "mesh" in axes else None,
+        "complete": complete,
+        "tier": tier, "mesh": str(mesh) if mesh else None,
         "episodes": len(rows),
         "episodes_per_axis": dict(Counter(r["axis"] for r in rows)),
         "episodes_per_controller": dict(by_ctrl),
@@ -162,12 +172,18 @@ def soak(out: Path, episodes: int = 10, tier: str = "hard", ckpt: str = "shipped
         "failures_without_reason": sum(1 for r in rows if r["success"] != "True" and not r["failure"]),
         "unexpected_exceptions": len(unexpected) + len(escaped),
         "exceptions_out_of_evaluate": escaped,
-        "rss_mb": {"start": round(start_mb, 1), "after_first_scene": per_scene[0]["rss_mb"] if per_scene else None,
-                   "end": per_scene[-1]["rss_mb"] if per_scene else None, "peak": round(max(mem or [start_mb]), 1)},
+        "rss_mb": {"start": round(start_mb, 1), "after_first_scene": per_scene[0]["rss_mb"],
+                   "end": per_scene[-1]["rss_mb"], "peak": round(max(mem or [start_mb]), 1)},
         "per_scene": per_scene,
         "wall_s": round(wall, 1),
         "note": "episodes resumed from an earlier run are counted but not re-timed" if wall < len(rows) * 0.05 else "",
     }
+
+
+def _write_json(path: Path, obj) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(obj, indent=2))
+    tmp.replace(path)
 
 
 def _read_rows(path: Path) -> list[dict]:
@@ -203,7 +219,6 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     result = soak(out, args.episodes, args.tier, args.ckpt, _names(args.scenes, SCENES, "scenes"),
                   _names(args.controllers, CONTROLLERS, "controllers"), _names(args.axes, AXES, "axes"), args.mesh)
-    (out / "soak.json").write_text(json.dumps(result, indent=2))
     print(json.dumps({k: v for k, v in result.items() if k != "per_scene"}, indent=2))
     rss = result["rss_mb"]
     growth = rss["end"] - rss["after_first_scene"]

@@ -5,6 +5,7 @@ the same code that checks what it counts (fast)."""
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import pytest
@@ -32,6 +33,7 @@ def test_soak_covers_every_axis_and_counts_what_it_ran(tmp_path):
     assert result["episodes_per_lighting"] == {"dim": 2, "same": 1}  # mixed: episode 0 is dim
     assert result["mesh"].endswith("statue.glb")
     assert (tmp_path / "quadrotor" / "objects" / "episodes.csv").is_file()
+    assert json.loads((tmp_path / "soak.json").read_text()) == result and result["complete"]
     assert result["unexpected_exceptions"] == 0 and result["failures_without_reason"] == 0, result
 
 

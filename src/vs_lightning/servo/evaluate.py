@@ -117,8 +117,9 @@ def _missing_keys(node, prefix: str = "") -> list[str]:
 def check_settings(cfg) -> RunSelection:
     """Every setting of a benchmark run, checked before anything is built or written: the
     episodes (:meth:`RunSelection.from_config`: tier, episodes, seed, lighting, scene names and
-    the mesh file), the camera, ``max_iterations``, the robot, the controller configs and the
-    figures' settings (drawn after the episodes: a bad value must not wait for them)."""
+    the mesh file), the camera, ``max_iterations``, the robot (and whether it has a view of
+    every scene), the controller configs (the CNN's checkpoint) and the figures' settings (drawn
+    after the episodes: a bad value must not wait for them)."""
     from omegaconf import OmegaConf
 
     from vs_lightning.camera import PinholeCamera
@@ -136,7 +137,7 @@ def check_settings(cfg) -> RunSelection:
     PinholeCamera.from_fov(width, height, float(fovy), 0.02, 80.0)
     whole_number(cfg, "max_iterations", 1, "a positive number of iterations")
     robot = make_robot(str(cfg.robot.name))
-    if robot.dof == 4:  # else it fails once the scenes before it have run
+    if robot.dof == 4:  # a level camera has no view of these: found only when their turn comes, after the others
         from vs_lightning.sim.vssd import NO_LEVEL_VIEW
 
         tilted = [name for kind, name in run.scenes if kind == "vssd" and name in NO_LEVEL_VIEW]
@@ -144,7 +145,7 @@ def check_settings(cfg) -> RunSelection:
             level = [name for kind, name in run.scenes if kind == "vssd" and name not in NO_LEVEL_VIEW]
             raise VSLightningError(
                 f"robot={robot.name}: scene {tilted[0]!r} has no view a level camera can hold (its views look down "
-                f"at the table); run it with robot=free_flyer" + (f", or scene.scenes=[{','.join(level)}]" if level else ""))
+                f"at its content); run it with robot=free_flyer" + (f", or scene.scenes=[{','.join(level)}]" if level else ""))
     for cc in _controller_cfgs(cfg):
         if "_target_" not in cc:
             raise VSLightningError(f"controller config {cc.get('name')!r} has no _target_")
