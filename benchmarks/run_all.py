@@ -3,7 +3,8 @@
     python benchmarks/run_all.py [--out outputs/bench/bench.json] [--ckpt outputs/train/checkpoints/best.ckpt]
 
 Sections: network inference (paper size and CPU preset), training pairs/s, start-up
-(``bench_model.py``); data-loader pairs/s (``bench_data.py``); render ms/frame and SAPIEN
+(``bench_model.py``); PNG decoders side by side (``bench_decode.py``); data-loader pairs/s, old
+path against new, cold and with a warm frame cache (``bench_data.py``); render ms/frame and SAPIEN
 start-up (``bench_render.py``); servo ms/iteration per controller split render / estimate /
 control (``bench_controllers.py``; the CNN row needs a checkpoint).
 """
@@ -30,6 +31,7 @@ def main() -> int:
     jobs = {
         "render": [str(HERE / "bench_render.py"), "--out", str(out.parent / "render.json")],
         "model": [str(HERE / "bench_model.py"), "--out", str(out.parent / "model.json")] + (["--quick"] if args.quick else []),
+        "decode": [str(HERE / "bench_decode.py"), str(out.parent / "decode.json")] + (["--reps", "5"] if args.quick else []),
         "data": [str(HERE / "bench_data.py"), str(out.parent / "data.json")] + (["--batches", "4"] if args.quick else []),
         "controllers": [str(HERE / "bench_controllers.py"), str(out.parent / "controllers.json")]
         + (["--ckpt", args.ckpt] if Path(args.ckpt).is_file() else []),
@@ -78,6 +80,20 @@ def summary_table(merged: dict) -> str:
             rows += [("CNN servo step (preprocess + network + pose), 1 thread: eager vs onnx (desired encoded once)",
                       f"{sv['ms_eager']:.1f} ms vs {sv['ms_onnx']:.1f} ms ({sv['speedup']:.2f}x; poses agree to "
                       f"{sv['max_pose_diff']:.0e})")]
+    dec = merged.get("decode", {})
+    by_decoder: dict[str, dict] = {}
+    for r in dec.get("rows", []):
+        by_decoder.setdefault(r["decoder"], {})[r["kind"]] = r
+
+    def _ms(r):
+        if r is None or r.get("ms_median") is None:
+            return "-"
+        same = "" if r.get("identical") else " (NOT identical to cv2)"
+        return f"{r['ms_median']:.2f} ms (min {r['ms_min']:.2f}){same}"
+
+    for name, kinds in by_decoder.items():
+        rows.append((f"PNG decode 640x480 {name}: colour / uint16 depth",
+                     f"{_ms(kinds.get('color'))} / {_ms(kinds.get('depth'))}"))
     train_pps = m.get("training_cpu_preset", {}).get("pairs_per_s") if m else None
     for r in merged.get("data", {}).get("rows", []):
         ratio = ""
@@ -85,10 +101,12 @@ def summary_table(merged: dict) -> str:
             ratio = f"; loader / CPU-preset training = {r['pairs_per_s'] / train_pps:.1f}"
         extra = (f", batch jitter {r['batch_jitter_ms_per_batch_cpu']:.1f} ms/batch on the CPU"
                  if r.get("batch_jitter_ms_per_batch_cpu") is not None else "")
-        rows.append((f"data loader {r['width_x_height']} + depth, workers {r['num_workers']}, "
-                     f"jitter {r.get('jitter_on', r['jitter'])}" + (", warm frame cache" if r.get("frame_cache") else ""),
+        path = f"{r['path']} path ({r.get('decoder')}), " if r.get("path") else ""
+        cpu = f", {r['pairs_per_cpu_s']:.0f} per CPU-s" if r.get("pairs_per_cpu_s") is not None else ""
+        rows.append((f"data loader {r['width_x_height']} + depth, {path}workers {r['num_workers']}, "
+                     f"jitter {r.get('jitter_on', r['jitter'])}" + (", warm frame cache" if r.get("frame_cache") else ", cold"),
                      f"{r['pairs_per_s']:.0f} pairs/s ({r.get('pairs_per_s_per_worker', float('nan')):.0f} per worker"
-                     f"{extra}{ratio})"))
+                     f"{cpu}{extra}{ratio})"))
     rd = merged.get("render", {})
     for r in rd.get("render", []):
         rows.append((f"render {r['size']} (SAPIEN, CPU)", f"{r['ms_per_frame']:.1f} ms/frame"))

@@ -36,7 +36,13 @@ def test_summary_table_lists_every_benchmark():
                   "inference_cpu_preset": {"model": "FlowNetCPose(width=0.25)", "image_size": [96, 128], "ms_per_pair": 9.0},
                   "training_cpu_preset": {"batch": 32, "pairs_per_s": 50.0, "ms_per_step": 640.0},
                   "startup_cpu_preset": {"wall_s": 2.5}},
-        "data": {"rows": [{"width_x_height": "128x96", "num_workers": 1, "jitter": True, "pairs_per_s": 200.0}]},
+        "data": {"rows": [{"width_x_height": "128x96", "num_workers": 1, "jitter": True, "pairs_per_s": 200.0},
+                          {"width_x_height": "512x384", "num_workers": 0, "jitter": True, "pairs_per_s": 40.0,
+                           "path": "old", "decoder": "cv2", "pairs_per_cpu_s": 55.0, "frame_cache": False}]},
+        "decode": {"rows": [{"decoder": "pyspng (libspng)", "kind": "color", "ms_median": 4.5, "ms_min": 4.4,
+                             "identical": True},
+                            {"decoder": "pyspng (libspng)", "kind": "depth", "ms_median": 4.2, "ms_min": 4.1,
+                             "identical": False}]},
         "render": {"render": [{"size": "160x120", "ms_per_frame": 6.6}], "first_scene_and_render_s": 12.0},
         "controllers": {"scene": "vssd/house", "tier": "easy",
                         "rows": [{"controller": "cnn", "ms_total": 24.0, "ms_render": 8.0, "ms_estimate": 15.5,
@@ -44,7 +50,10 @@ def test_summary_table_lists_every_benchmark():
     }
     table = summary_table(merged)
     for text in ("1500.0 ms/pair", "FlowNetCPose(width=0.25) 128x96", "50 pairs/s (640 ms/step)", "2.50 s",
-                 "200 pairs/s", "6.6 ms/frame", "12.0 s", "servo cnn (vssd/house, easy)", "render 8.0 / estimate 15.5"):
+                 "200 pairs/s", "6.6 ms/frame", "12.0 s", "servo cnn (vssd/house, easy)", "render 8.0 / estimate 15.5",
+                 "512x384 + depth, old path (cv2), workers 0, jitter True, cold", "55 per CPU-s",
+                 "PNG decode 640x480 pyspng (libspng): colour / uint16 depth", "4.50 ms (min 4.40)",
+                 "4.20 ms (min 4.10) (NOT identical to cv2)"):
         assert text in table, text
     assert summary_table({"date": "d", "machine": "m"}).count("\n") == 4  # nothing ran: header only
 

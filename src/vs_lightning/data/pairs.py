@@ -195,6 +195,7 @@ class SevenScenesPairs(Dataset):
                 self.sequences.append(load_sequence(scene_dir, n, scene=scene))
 
         self._depth_hw: dict[str, tuple[int, int]] = {}  # sequence path → (H, W) of its depth frames
+        self._cache_dirs: dict[str, Path] = {}  # sequence path → its data.frame_cache folder
         if self.return_depth:  # refuse wrong depth formats now, not when a batch first reaches them
             self._probe_depth()
         m = np.asarray(self.mean, dtype=np.float32)
@@ -396,9 +397,12 @@ class SevenScenesPairs(Dataset):
         """Where ``frame_cache`` keeps a frame decoded and resized to ``image_size``."""
         if self.frame_cache is None:
             return None
-        size = "native" if self.image_size is None else f"{self.image_size[1]}x{self.image_size[0]}"
-        rel = Path(seq.path).resolve().relative_to(self.root.resolve())
-        return self.frame_cache / _CACHE_VERSION / size / rel / f"frame-{frame:06d}.{kind}.npy"
+        folder = self._cache_dirs.get(str(seq.path))
+        if folder is None:  # once per sequence: resolve() costs a few syscalls, ≈ 0.1 ms a frame
+            size = "native" if self.image_size is None else f"{self.image_size[1]}x{self.image_size[0]}"
+            rel = Path(seq.path).resolve().relative_to(self.root.resolve())
+            folder = self._cache_dirs[str(seq.path)] = self.frame_cache / _CACHE_VERSION / size / rel
+        return folder / f"frame-{frame:06d}.{kind}.npy"
 
     def _image(self, seq: SequenceInfo, frame: int, gen: torch.Generator | None, cache: dict | None = None
                ) -> torch.Tensor:
