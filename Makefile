@@ -9,10 +9,11 @@ STAMP := $(VENV)/.installed
 VK_STAMP := $(VENV)/.vulkan-ok
 PYTEST_ARGS ?=
 
-.PHONY: help install test test-slow test-all lock clean-venv demo bench
+.PHONY: help install dev test test-slow test-all lock clean-venv demo bench
 
 help:
 	@echo "make install    create $(VENV)/ with pinned deps + the package (editable); CPU Vulkan for SAPIEN"
+	@echo "make dev        install + the development tools of pyproject's [dev] extra (ruff)"
 	@echo "make test       install if needed, then run the default (fast) test suite"
 	@echo "make test-slow  run the slow tests too"
 	@echo "make demo       the main job: dvc repro (render data → train → servo benchmark → report)"
@@ -39,6 +40,12 @@ $(STAMP): requirements.lock pyproject.toml
 $(VK_STAMP): $(STAMP) scripts/ensure_vulkan.sh
 	@scripts/ensure_vulkan.sh $(PY)
 	@touch $@
+
+# pytest is in the lock (make test needs nothing else); pyproject's [dev] extra adds ruff, pinned
+# (read from pyproject.toml: one list). --no-deps: the rest is installed already, from the lock.
+DEV_REQS = $(PY) -c "import tomllib; print(' '.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['dev']))"
+dev: install
+	$(PIP) install -q --no-deps $$($(DEV_REQS))
 
 test: install
 	$(PY) -m pytest $(PYTEST_ARGS)
