@@ -24,21 +24,30 @@ install: $(STAMP) $(VK_STAMP)
 
 # The venv is rebuilt only when the lock or the project metadata change; otherwise `make install`
 # is a no-op that takes well under a second.
+#
+# One pip pass, no resolver: the lock is the complete, mutually compatible closure (`make lock`
+# freezes a resolved venv), so `--no-deps` installs exactly its files without pip re-resolving
+# 170 pins against the index. sapien goes in the same pass; --no-deps also keeps out its
+# opencv-python requirement (a second cv2 that would shadow opencv-python-headless). `pip check`
+# afterwards proves the lock missed nothing (its one expected complaint: sapien's opencv-python).
+# Each step prints its seconds: where an install's time goes.
 $(STAMP): requirements.lock pyproject.toml
-	@test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV)
-	@echo "[install] pinned dependencies (requirements.lock) ..."
-	$(PIP) install -q -r requirements.lock "setuptools==84.2.1" "wheel==0.45.1"
-	@# sapien's wheel requires opencv-python (GUI build) which would shadow opencv-python-headless:
-	@# install sapien without its dependencies; its other requirements are in the lock / pyproject.
-	$(PIP) install -q --no-deps sapien==$(SAPIEN_VERSION)
-	$(PIP) install -q --no-deps --no-build-isolation -e .
+	@t=$$(date +%s); test -x $(PY) || $(PYTHON_SYS) -m venv $(VENV); echo "[install] venv: $$(( $$(date +%s) - t )) s"
+	@echo "[install] pinned dependencies (requirements.lock) + sapien==$(SAPIEN_VERSION), one pass ..."
+	@t=$$(date +%s); $(PIP) install -q --no-deps -r requirements.lock "setuptools==84.2.1" "wheel==0.45.1" \
+		sapien==$(SAPIEN_VERSION) && echo "[install] pip (lock + sapien): $$(( $$(date +%s) - t )) s"
+	@t=$$(date +%s); $(PIP) install -q --no-deps --no-build-isolation -e . && \
+		echo "[install] this package (editable): $$(( $$(date +%s) - t )) s"
+	@t=$$(date +%s); out=$$($(PIP) check 2>&1 | grep -v "^sapien $(SAPIEN_VERSION) requires opencv-python,"); \
+		if [ -n "$$out" ]; then echo "[install] requirements.lock misses or mismatches a dependency (run make lock):"; \
+		echo "$$out"; exit 1; fi; echo "[install] pip check: $$(( $$(date +%s) - t )) s"
 	@$(PY) -c "import importlib.metadata as m, sys; bad=[d for d in ('opencv-python','opencv-contrib-python') if any(x.metadata['Name']==d for x in m.distributions())]; sys.exit('[install] conflicting OpenCV builds installed: %s' % bad) if bad else None"
 	@touch $@
 	@echo "[install] done."
 
 # CPU rendering: SAPIEN needs a Vulkan device (Mesa >= 24 lavapipe on CPU-only machines).
 $(VK_STAMP): $(STAMP) scripts/ensure_vulkan.sh
-	@scripts/ensure_vulkan.sh $(PY)
+	@t=$$(date +%s); scripts/ensure_vulkan.sh $(PY) && echo "[install] vulkan check: $$(( $$(date +%s) - t )) s"
 	@touch $@
 
 # pytest is in the lock (make test needs nothing else); pyproject's [dev] extra adds ruff, pinned
@@ -76,5 +85,7 @@ demo: install
 	echo; cat outputs/report/report.md; \
 	echo "make demo: pipeline wall time $$((end - start)) s"
 
+# BENCH_ARGS: e.g. "--only decode data" (the cold-loader sections) or "--quick"
+BENCH_ARGS ?=
 bench: install
-	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(PY) benchmarks/run_all.py --out outputs/bench/bench.json
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(PY) benchmarks/run_all.py --out outputs/bench/bench.json $(BENCH_ARGS)

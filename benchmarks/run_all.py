@@ -1,6 +1,7 @@
 """Run every benchmark script and merge their JSON into one file (``make bench``).
 
     python benchmarks/run_all.py [--out outputs/bench/bench.json] [--ckpt outputs/train/checkpoints/best.ckpt]
+                                 [--quick] [--only decode data]
 
 Sections: network inference (paper size and CPU preset), training pairs/s, start-up
 (``bench_model.py``); PNG decoders side by side (``bench_decode.py``); data-loader pairs/s, old
@@ -25,6 +26,8 @@ def main() -> int:
     ap.add_argument("--out", default="outputs/bench/bench.json")
     ap.add_argument("--ckpt", default="outputs/train/checkpoints/best.ckpt")
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    ap.add_argument("--only", nargs="+", metavar="SECTION",
+                    help="run only these sections (render model decode data controllers)")
     args = ap.parse_args()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -36,6 +39,11 @@ def main() -> int:
         "controllers": [str(HERE / "bench_controllers.py"), str(out.parent / "controllers.json")]
         + (["--ckpt", args.ckpt] if Path(args.ckpt).is_file() else []),
     }
+    if args.only:
+        unknown = sorted(set(args.only) - set(jobs))
+        if unknown:
+            ap.error(f"--only {' '.join(unknown)}: expected sections among {' '.join(jobs)}")
+        jobs = {k: v for k, v in jobs.items() if k in args.only}
     merged, failed = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                       "machine": f"{sys.platform}, {__import__('os').cpu_count()} cores"}, []
     for name, cmd in jobs.items():

@@ -4,7 +4,8 @@
 # 1. If SAPIEN already finds a device: nothing to do.
 # 2. If an NVIDIA driver is present (nvidia-smi works): never touch the system; report and stop.
 # 3. If this is Debian 12 (bookworm) with apt and root: enable bookworm-backports and install
-#    mesa-vulkan-drivers (Mesa >= 24, lavapipe CPU Vulkan) from it, then check again.
+#    mesa-vulkan-drivers (Mesa >= 24, lavapipe CPU Vulkan) from it (one apt-get update, of the
+#    backports list alone where the system's lists exist), then check again.
 # 4. Anything else: print exactly what the user must install and fail.
 #
 # Usage: scripts/ensure_vulkan.sh PYTHON
@@ -46,8 +47,25 @@ if [ "${distro:-}" = "debian" ] && [ "$codename" = "bookworm" ] && command -v ap
         echo "deb http://deb.debian.org/debian bookworm-backports main" > "$src"
     fi
     export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq
-    apt-get install -y -qq -t bookworm-backports mesa-vulkan-drivers libvulkan1 >/dev/null
+    install_mesa() { apt-get install -y -qq -t bookworm-backports mesa-vulkan-drivers libvulkan1 >/dev/null; }
+    # One `apt-get update`, of what is needed: where the system's lists are there already (apt ran
+    # before), refresh only bookworm-backports' (the main archive's indices are the bulk of an
+    # update); a fresh image without lists, or an install that fails on stale main lists, gets
+    # the full update.
+    if ls /var/lib/apt/lists/*_dists_bookworm_main_binary-*_Packages* >/dev/null 2>&1; then
+        only=$(mktemp)
+        echo "deb http://deb.debian.org/debian bookworm-backports main" > "$only"
+        apt-get update -qq -o Dir::Etc::sourcelist="$only" -o Dir::Etc::sourceparts="-" -o APT::Get::List-Cleanup="0"
+        rm -f "$only"
+        if ! install_mesa 2>/dev/null; then
+            echo "[vulkan] the installed package lists are stale: updating them all."
+            apt-get update -qq
+            install_mesa
+        fi
+    else
+        apt-get update -qq
+        install_mesa
+    fi
     if probe; then
         echo "[vulkan] OK: SAPIEN now renders on the CPU via lavapipe ($(dpkg-query -W -f='${Version}' mesa-vulkan-drivers))."
         exit 0
