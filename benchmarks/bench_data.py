@@ -250,12 +250,14 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 for w in args.workers:
                     for path in paths:  # old then new, back to back: load from other jobs hits both
                         run(path, hw, w, jitter, mode)
-            # data.frame_cache warm: every train frame decoded and stored first (each path its own format)
+            # data.frame_cache warm: every train frame decoded and stored first, once per size and
+            # path (each path its own entry format)
+            caches = {path: Path(tmp) / f"frame_cache_{path}" for path in ("old", "new")}
+            for path, cache in caches.items():
+                with code_path(path):
+                    fill_cache(root, hw, cache)
             for w in args.workers:
-                for path in ("old", "new"):
-                    cache = Path(tmp) / f"frame_cache_{path}"
-                    with code_path(path):
-                        fill_cache(root, hw, cache)
+                for path, cache in caches.items():
                     run(path, hw, w, JITTER, "batch", cache)
 
     header = (f"{'input WxH':>10} | {'path':>4} | {'decoder':>7} | {'workers':>7} | {'jitter':>6} | {'cache':>5} | "
