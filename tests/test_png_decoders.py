@@ -32,7 +32,7 @@ def _both(monkeypatch, fn, path):
 @pytest.fixture
 def frames(tmp_path):
     """Colour and depth PNGs as cv2.imwrite writes them (defaults), plus formats a user's data
-    may have: grey, grey+alpha, RGBA, 16-bit RGB, palette, Adam7-interlaced."""
+    may have: grey, grey+alpha, RGBA, 16-bit RGB, palette."""
     from PIL import Image
 
     rng = np.random.default_rng(3)
@@ -84,7 +84,7 @@ def test_a_corrupt_png_names_the_file(frames, monkeypatch, decoder):
     for name, reader in (("rgb", read_color), ("depth", read_depth_raw)):
         data = paths[name].read_bytes()
         paths[name].write_bytes(data[: len(data) // 2])  # truncated mid-IDAT (a partial copy)
-        with pytest.raises(VSLightningError, match=rf"{name}\.png: could not decode"):
+        with pytest.raises(VSLightningError, match=rf"{name}\.png: could not decode (colour|depth) image"):
             reader(paths[name])
         flipped = bytearray(data)
         flipped[len(data) // 2] ^= 0xFF  # one damaged byte inside the compressed pixels

@@ -107,11 +107,11 @@ def _png_format(data: bytes) -> tuple[int, int] | None:
     return data[24], data[25]
 
 
-def _spng_decode(data: bytes, source: Path) -> np.ndarray:
+def _spng_decode(data: bytes, source: Path, what: str) -> np.ndarray:
     try:
         return _spng.load(data)
     except Exception as exc:  # libspng's error (RuntimeError, ...) names the PNG fault, not the file
-        raise VSLightningError(f"{source}: could not decode PNG ({exc}); the file is corrupt or "
+        raise VSLightningError(f"{source}: could not decode {what} ({exc}); the PNG is corrupt or "
                                "truncated") from None
 
 
@@ -136,7 +136,7 @@ def read_color(path: str | os.PathLike) -> np.ndarray:
     if png_decoder() == "pyspng":
         data = _read_bytes(p, "colour image")
         if _png_format(data) == (8, 2):  # 8-bit truecolour: libspng's RGB8 output is cv2's, as RGB
-            return _spng_decode(data, p)
+            return _spng_decode(data, p, "colour image")
         bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
     else:
         bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
@@ -170,7 +170,7 @@ def read_depth_raw(path: str | os.PathLike) -> np.ndarray:
     if png_decoder() == "pyspng":
         data = _read_bytes(p, "depth image")
         if _png_format(data) == (16, 0):  # 16-bit grey: pyspng returns it as grey + alpha (GA16)
-            depth = np.ascontiguousarray(_spng_decode(data, p)[..., 0])
+            depth = np.ascontiguousarray(_spng_decode(data, p, "depth image")[..., 0])
         elif data:
             depth = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     else:

@@ -8,6 +8,7 @@ desired frame j) is ``T_c_cs = inv(T_w_c[i]) @ T_w_c[j]``; the pose vector is
 
 from __future__ import annotations
 
+import io
 import logging
 import operator
 import os
@@ -357,8 +358,6 @@ class SevenScenesPairs(Dataset):
             why = "digest mismatch"
         else:
             try:
-                import io
-
                 head = io.BytesIO(memoryview(buf)[:min(n, 4096)])
                 version = np.lib.format.read_magic(head)
                 read_header = _NPY_HEADER_READERS.get(version)
@@ -381,8 +380,6 @@ class SevenScenesPairs(Dataset):
     def _store_cached(stored: Path, out: np.ndarray) -> None:
         """Write a cache entry (``.npy`` + digest trailer) atomically: a temporary file renamed
         over the entry, so a reader sees the old entry, no entry or the whole new one."""
-        import io
-
         stored.parent.mkdir(parents=True, exist_ok=True)
         bio = io.BytesIO()
         np.save(bio, np.ascontiguousarray(out))
