@@ -203,26 +203,33 @@ def _rigid_scene(B=3, H=48, W=64, seed=0):
     return depth, K, g, axis_angle_to_matrix
 
 
+def _rigid_motion_flow(t_size: float, r_rad: float):
+    """Random motions of the given sizes in ``_rigid_scene``: ``t, θu (B, 3)``, the rendered
+    rigid flow and its validity on the 12×16 grid, the coarse inverse depth and ``K``."""
+    from vs_lightning.models.losses import coarse_inverse_depth, rigid_flow
+
+    depth, K, g, aa = _rigid_scene()
+    B = depth.shape[0]
+    t = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1) * t_size
+    w = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1) * r_rad
+    T = torch.eye(4).repeat(B, 1, 1)
+    T[:, :3, :3] = torch.as_tensor(aa(w))
+    T[:, :3, 3] = t
+    flow, valid = rigid_flow(depth, K, T, (12, 16))
+    inv, _ = coarse_inverse_depth(depth, (12, 16))
+    return t, w, flow, valid, inv, K
+
+
 @pytest.mark.parametrize("t_size,r_deg", [(0.005, 0.0), (0.1, 0.0), (0.0, 2.0), (0.15, 10.0)])
 def test_rigid_head_solves_exact_flow(t_size, r_deg):
     """Given the true flow and inverse depth, the least-squares head returns the true motion
     (ratio ≪ 1 at every size: the head itself does not limit contraction)."""
     import math
 
-    from vs_lightning.models.losses import coarse_inverse_depth, rigid_flow
     from vs_lightning.models.rigid import FlowNetCRigidPose
 
     net = FlowNetCRigidPose(width=0.125, image_size=(48, 64))
-    depth, K, g, aa = _rigid_scene()
-    B = depth.shape[0]
-    d = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1)
-    a = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1)
-    t, w = d * t_size, a * math.radians(r_deg)
-    T = torch.eye(4).repeat(B, 1, 1)
-    T[:, :3, :3] = torch.as_tensor(aa(w))
-    T[:, :3, 3] = t
-    flow, valid = rigid_flow(depth, K, T, (12, 16))
-    inv, _ = coarse_inverse_depth(depth, (12, 16))
+    t, w, flow, valid, inv, _ = _rigid_motion_flow(t_size, math.radians(r_deg))
     with torch.no_grad():
         xi = net.solve(flow, inv[:, None], valid[:, None].float())
     size = (t_size ** 2 + math.radians(r_deg) ** 2) ** 0.5
@@ -291,19 +298,10 @@ def test_rigid_refinement_rematches_around_the_rigid_flow_of_the_estimate():
     images at zero rotation, and needs the 1/4 matching stage."""
     import math
 
-    from vs_lightning.models.losses import coarse_inverse_depth, rigid_flow
     from vs_lightning.models.rigid import FlowNetCRigidPose
 
     net = FlowNetCRigidPose(width=0.125, image_size=(48, 64))
-    depth, K, g, aa = _rigid_scene()
-    B = depth.shape[0]
-    t = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1) * 0.05
-    w = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1) * math.radians(2.0)
-    T = torch.eye(4).repeat(B, 1, 1)
-    T[:, :3, :3] = torch.as_tensor(aa(w))
-    T[:, :3, 3] = t
-    flow, valid = rigid_flow(depth, K, T, (12, 16))
-    inv, _ = coarse_inverse_depth(depth, (12, 16))
+    t, w, flow, valid, inv, K = _rigid_motion_flow(0.05, math.radians(2.0))
     with torch.no_grad():
         net.log_focal.fill_(math.log(float(K[0, 0, 0])))
         model_flow = net.rigid_flow_cells(torch.cat([t, w], 1), inv[:, None])
