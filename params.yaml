@@ -11,7 +11,7 @@ render:                    # python -m vs_lightning.data.render (see RenderConfi
   relight_fraction: 0.3    # frames under other lights than their scene's own: relit pairs (docs/model.md)
 train:                     # python train.py experiment=cpu + these overrides
   experiment: cpu
-  max_steps: 1200         # = the preset; ~13 min on 2 cores
+  max_steps: 1200         # = the preset; 14 min on the 2-core machine on 2026-12-16 (0.71 s/step)
   seed: 42
   extra: ''                # more train.py overrides, e.g. 'loss.beta=10' 
 diagnose:                  # python diagnose.py (estimator contraction; scenes and camera: evaluate's)

@@ -7,7 +7,9 @@ Sections: network inference (paper size and CPU preset), training pairs/s, start
 (``bench_model.py``); PNG decoders side by side (``bench_decode.py``); data-loader pairs/s, old
 path against new, cold and with a warm frame cache (``bench_data.py``); render ms/frame and SAPIEN
 start-up (``bench_render.py``); servo ms/iteration per controller split render / estimate /
-control (``bench_controllers.py``; the CNN row needs a checkpoint).
+control (``bench_controllers.py``; the CNN row needs a checkpoint); the CPU preset's real training
+step split loader / forward / backward / optimiser, 1 vs 2 torch threads (``bench_train_step.py``;
+needs the pipeline's ``data/synthetic``).
 """
 from __future__ import annotations
 
@@ -27,7 +29,7 @@ def main() -> int:
     ap.add_argument("--ckpt", default="outputs/train/checkpoints/best.ckpt")
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--only", nargs="+", metavar="SECTION",
-                    help="run only these sections (render model decode data controllers)")
+                    help="run only these sections (render model decode data controllers train_step)")
     args = ap.parse_args()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -39,6 +41,9 @@ def main() -> int:
         "controllers": [str(HERE / "bench_controllers.py"), str(out.parent / "controllers.json")]
         + (["--ckpt", args.ckpt] if Path(args.ckpt).is_file() else []),
     }
+    if Path("data/synthetic").is_dir():  # the preset's real training step needs the rendered data
+        jobs["train_step"] = [str(HERE / "bench_train_step.py"), "--data", "data/synthetic", "--settings", "1x1", "2x1",
+                              "--out", str(out.parent / "train_step.json")] + (["--steps", "5"] if args.quick else [])
     if args.only:
         unknown = sorted(set(args.only) - set(jobs))
         if unknown:
