@@ -19,7 +19,7 @@ TINY = {
                        "trainer.val_check_interval=2 trainer.num_sanity_val_steps=0 "
                        "callbacks.last_checkpoint.every_n_train_steps=2 max_minutes=null"},
     "diagnose": {"views_per_scene": 1, "lighting_views_per_scene": 1, "seed": 1},
-    "evaluate": {"tier": "easy", "episodes": 1, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,pnp]",
+    "evaluate": {"tier": "easy", "episodes": 1, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,photometric]",
                  "lighting_episodes": 2, "tier_episodes": 1, "quadrotor_episodes": 1, "quadrotor_scenes": "[objects]",
                  "camera_width": 96, "camera_height": 72,
                  "extra": "max_iterations=12 outputs.video=false outputs.plot_episodes=1"},
@@ -46,7 +46,7 @@ def test_pipeline_all_stages_tiny(tmp_path):
     p = _dvc(work, "repro")
     assert p.returncode == 0, (p.stdout[-3000:], p.stderr[-3000:])
     report = json.loads((work / "outputs/report/metrics.json").read_text())
-    assert {"cnn", "oracle", "pnp"} <= set(report)
+    assert {"cnn", "oracle", "photometric"} <= set(report)  # the learned and a classical controller
     for m in report.values():
         assert "success_rate" in m and "per_scene" in m and "paper_house" in m
     assert (work / "outputs/report/report.md").read_text().startswith("# vs_lightning benchmark report")
