@@ -87,8 +87,16 @@ def main(argv=None) -> int:
     ccfg = yaml.safe_load((ROOT / "conf" / "controller" / "cnn.yaml").read_text())
     gain = float(args.gain if args.gain is not None else ccfg["gain"])
     # stop test off: no size is strictly below 0
-    ctrl = CNNController(ckpt=args.ckpt, gain=gain, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
-                         max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]))
+    from vs_lightning.errors import VSLightningError
+    from vs_lightning.servo.episodes import episode_lighting
+
+    try:
+        episode_lighting(args.lighting, 0)  # checked before the network loads
+        ctrl = CNNController(ckpt=args.ckpt, gain=gain, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
+                             max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]))
+    except VSLightningError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     runs = []
     t0 = time.perf_counter()
     bar = tqdm(total=args.scenes * args.episodes, desc="rollouts", unit="episode")

@@ -43,3 +43,13 @@ def test_stop_rule_replay_stops_where_the_rule_first_holds():
     assert early["success"] == 1.0
     never = replay([run], {"t_mm": None, "r_deg": None, "patience": 0})
     assert never["median_t_mm"] == 2.0 and never["precise"] == 1.0 and never["mean_iterations"] == 9
+
+
+def test_stop_rule_study_cli_refuses_a_missing_checkpoint_in_one_line(tmp_path):
+    import subprocess
+
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "stop_rule_study.py"), "--ckpt",
+                        str(tmp_path / "nope.ckpt"), "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    errors = [line for line in p.stderr.splitlines() if line.startswith("error:")]
+    assert p.returncode == 2 and len(errors) == 1 and "controller.ckpt" in errors[0] and "nope.ckpt" in errors[0]
+    assert not (tmp_path / "out").exists()
