@@ -33,6 +33,9 @@ seed: 42
 # null: fresh run; "last": resume <run_dir>/checkpoints/last.ckpt if it exists
 # (starts fresh otherwise); or a path to any checkpoint of this config.
 ckpt_path: null
+# null, or a checkpoint of the same network (a .ckpt, a released .pt, or "shipped") whose weights
+# start this run; optimiser, schedule and step count start fresh (a warm restart / fine-tune)
+init_weights: null
 # torch intra-op threads (torch.set_num_threads); null: torch's default (one per core)
 threads: null
 # wall-clock cap in minutes (Lightning's max_time; training stops and checkpoints); null: none

@@ -56,7 +56,42 @@ def build_model(cfg: DictConfig):
 
         report = load_flownet_weights(model.net, pretrained)
         model.transfer_report = report.as_dict()
+    init = cfg.get("init_weights", None)
+    if init:
+        model.init_report = load_init_weights(model, str(init))
     return model
+
+
+def load_init_weights(model, init: str) -> dict[str, Any]:
+    """Start ``model``'s network from the weights of a checkpoint of the same network
+    (``init_weights``: a ``.ckpt`` of ``train.py``, a released ``.pt``, or ``shipped``); the
+    optimiser, schedule and step count start fresh (a warm restart, unlike ``ckpt_path``).
+
+    Raises :class:`VSLightningError` naming the setting when the file is missing, not ours, or
+    holds another network (the difference in its ``net`` config is shown)."""
+    from vs_lightning.models.estimator import load_checkpoint
+    from vs_lightning.models.release import SHIPPED_WEIGHTS
+
+    path = SHIPPED_WEIGHTS if init == "shipped" else Path(init).expanduser()
+    if not Path(path).is_file():
+        raise VSLightningError(f"init_weights={init}: no such file (expected a .ckpt of train.py, a released .pt, "
+                               "or init_weights=shipped)")
+    try:
+        ckpt = load_checkpoint(path)
+    except VSLightningError as exc:
+        raise VSLightningError(f"init_weights={init}: {exc}") from exc
+    state = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
+    try:
+        model.net.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        own, theirs = dict(model.hparams["net"]), dict(ckpt["hyper_parameters"]["net"])
+        diff = sorted(k for k in set(own) | set(theirs) if own.get(k) != theirs.get(k))
+        shown = "; ".join(f"{k}: {theirs.get(k)!r} there, {own.get(k)!r} here" for k in diff[:4])
+        raise VSLightningError(f"init_weights={init}: holds another network ({shown or str(exc)[:200]}); "
+                               "choose the model=... it was trained with") from exc
+    step = int(ckpt.get("global_step", (ckpt.get("release") or {}).get("global_step", -1)))
+    log.info("init_weights=%s: network weights loaded (%d tensors, trained %d steps there)", init, len(state), step)
+    return {"path": str(path), "tensors": len(state), "source_global_step": step}
 
 
 def build_callbacks(cfg: DictConfig) -> list[Any]:
@@ -362,6 +397,7 @@ def _write_metrics(run_dir, cfg, trainer, model, t0, status, message) -> dict[st
         ),
         "model": str(cfg.model.get("_target_", "")),
         "transfer": getattr(model, "transfer_report", None),
+        "init_weights": getattr(model, "init_report", None),
     }
     if trainer.is_global_zero:
         _write_json(run_dir / "metrics.json", metrics)
