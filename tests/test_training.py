@@ -19,6 +19,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from vs_lightning.errors import VSLightningError
 from vs_lightning.models.callbacks import NonFiniteLossError
 from vs_lightning.models.training import train
 
@@ -153,6 +154,36 @@ def test_pretrained_via_config(data_root, tmp_path):
     rep = read_metrics(tmp_path / "run")["transfer"]
     assert rep["path"] == str(ckpt)
     assert len(rep["mismatched"]) > 0 and "upsampled_flow6_to_5.weight" in rep["loaded"]
+
+
+def test_init_weights_warm_starts_from_a_checkpoint_of_the_same_network(data_root, tmp_path):
+    """init_weights=CKPT: the second run starts from the first run's network weights (its first
+    step's input state equals them), with a fresh step count; another network is one clear error."""
+    from vs_lightning.models.estimator import load_checkpoint
+    from vs_lightning.models.training import build_model
+
+    first = tmp_path / "first"
+    train(compose_cfg(tiny_overrides(data_root, first, **{"trainer.max_steps": 2})))
+    ckpt = first / "checkpoints" / "last.ckpt"
+    assert ckpt.is_file()
+    cfg = compose_cfg(tiny_overrides(data_root, tmp_path / "second", init_weights=str(ckpt)))
+    model = build_model(cfg)
+    saved = {k[4:]: v for k, v in load_checkpoint(ckpt)["state_dict"].items() if k.startswith("net.")}
+    own = model.net.state_dict()
+    assert set(saved) == set(own) and all(torch.equal(own[k], saved[k]) for k in own)
+    assert model.init_report["tensors"] == len(own) and model.init_report["source_global_step"] == 2
+
+    second = tmp_path / "second_run"
+    train(compose_cfg(tiny_overrides(data_root, second, init_weights=str(ckpt), **{"trainer.max_steps": 1})))
+    m = read_metrics(second)
+    assert m["status"] == "finished" and m["global_step"] == 1  # a fresh run, not a resume
+    assert m["init_weights"]["path"] == str(ckpt)
+
+    with pytest.raises(VSLightningError, match=r"init_weights=.*holds another network.*width"):
+        build_model(compose_cfg(tiny_overrides(data_root, tmp_path / "x", init_weights=str(ckpt),
+                                               **{"model.width": 0.25})))
+    with pytest.raises(VSLightningError, match=r"init_weights=/nowhere.ckpt: no such file"):
+        build_model(compose_cfg(tiny_overrides(data_root, tmp_path / "x", init_weights="/nowhere.ckpt")))
 
 
 # --------------------------------------------------------------------------- schedules
