@@ -253,6 +253,8 @@ def test_train_and_diagnose_refuse_unknown_options_and_bad_settings(tmp_path):
                   ("model=flownet_huge", "config group 'model'", "flownet, flownet_small, flownetc_rigid")),
         "experiment": (train + ["+experiment=nope"], ("experiment=nope", "config group 'experiment'", "cpu, cpu_long")),
         "data": (train + ["data=imagenet", "model=flownet_small"], ("data=imagenet", "sevenscenes, synthetic")),
+        "init_weights": (train + [f"init_weights={tmp_path / 'none.ckpt'}", f"hydra.run.dir={tmp_path / 'run'}"],
+                         ("init_weights=", "none.ckpt: no such file")),
         "diagnose_paths": (diagnose + ["paths=elsewhere"], ("paths=elsewhere", "config group 'paths'", "default")),
         "diagnose_scene": (diagnose + ["scenes=[castle]"], ("scenes=['castle']", "house")),
         "diagnose_views": (diagnose + ["views_per_scene=abc"], ("views_per_scene=abc",)),

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from typing import Any
+from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -81,3 +82,7 @@ def check_train_config(cfg: DictConfig) -> None:
             _number(cfg, "trainer.val_check_interval", low=0, strict=True)
     _number(cfg, "max_minutes", low=0, strict=True)
     _number(cfg, "threads", low=1, integer=True)
+    init = _get(cfg, "init_weights")
+    if init not in (None, "", "shipped") and not Path(str(init)).expanduser().is_file():
+        raise VSLightningError(f"init_weights={init}: no such file (expected a .ckpt of train.py, a released .pt, "
+                               "or init_weights=shipped)")
