@@ -8,6 +8,10 @@ SAPIEN_VERSION := 3.0.3
 STAMP := $(VENV)/.installed
 VK_STAMP := $(VENV)/.vulkan-ok
 PYTEST_ARGS ?=
+# the default suite runs in two pytest-xdist workers (the machine has 2 cores; a test file stays on
+# one worker, so its module-scoped renderers compile their Vulkan pipelines once); TEST_WORKERS=0: serial
+TEST_WORKERS ?= 2
+XDIST = $(if $(filter 0,$(TEST_WORKERS)),-p no:xdist,-n $(TEST_WORKERS) --dist loadfile)
 
 .PHONY: help install dev test test-slow test-all lock clean-venv demo bench
 
@@ -57,7 +61,7 @@ dev: install
 	$(PIP) install -q --no-deps $$($(DEV_REQS))
 
 test: install
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest $(XDIST) $(PYTEST_ARGS)
 
 test-slow: install
 	$(PY) -m pytest -m slow $(PYTEST_ARGS)
