@@ -10,7 +10,10 @@ processes (torch's thread pool is fixed per process), so they are measured side 
     python benchmarks/bench_train_step.py --data data/synthetic
     python benchmarks/bench_train_step.py --data data/synthetic --settings 1x1 2x1 --steps 20 --out outputs/bench/train_step.json
 
-A "TxW" setting is T torch threads and W loader workers.
+A "TxW" setting is T torch threads and W loader workers; suffixes try one more thing each:
+``+cl`` channels-last weights and images, ``+bf16`` bfloat16 autocast of the forward pass (no
+native bf16 on AVX2-only CPUs: expect it slower there), ``+compile`` ``torch.compile`` of the
+network (inductor; its compile time is excluded: warm-up steps run first), e.g. ``2x1+cl``.
 """
 from __future__ import annotations
 
@@ -24,8 +27,21 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def parse_setting(setting: str) -> tuple[int, int, set[str]]:
+    """``"2x1+cl+bf16"`` → ``(2, 1, {"cl", "bf16"})``; a clear ``ValueError`` otherwise."""
+    base, *extras = setting.split("+")
+    try:
+        t, w = (int(x) for x in base.split("x"))
+    except ValueError:
+        raise ValueError(f"setting {setting!r}: expected THREADSxWORKERS[+cl][+bf16][+compile], e.g. 2x1+cl") from None
+    unknown = set(extras) - {"cl", "bf16", "compile"}
+    if t < 1 or w < 0 or unknown:
+        raise ValueError(f"setting {setting!r}: expected THREADSxWORKERS[+cl][+bf16][+compile], e.g. 2x1+cl")
+    return t, w, set(extras)
+
+
 def measure(data: str, experiment: str, threads: int, workers: int, steps: int, warmup: int,
-            overrides: list[str]) -> dict:
+            overrides: list[str], extras: frozenset[str] = frozenset()) -> dict:
     """One setting, in this process: median and mean ms per phase, s/step and the loader share."""
     import numpy as np
     import torch
@@ -43,6 +59,10 @@ def measure(data: str, experiment: str, threads: int, workers: int, steps: int, 
     dm = instantiate(cfg.data)
     dm.setup("fit")
     model = build_model(cfg).train()
+    if "cl" in extras:
+        model = model.to(memory_format=torch.channels_last)
+    if "compile" in extras:
+        model.net = torch.compile(model.net)
     opt = instantiate_plain(model.hparams.optimizer, model.parameters())  # the preset's optimiser
     it = iter(dm.train_dataloader())
     phases = {"loader": [], "forward": [], "backward": [], "optimizer": []}
@@ -50,9 +70,13 @@ def measure(data: str, experiment: str, threads: int, workers: int, steps: int, 
         t0 = time.perf_counter()
         batch = next(it)
         batch = dm.on_after_batch_transfer(batch, 0)  # jitter_on=batch jitters here, as in fit
+        if "cl" in extras:
+            batch = {k: v.contiguous(memory_format=torch.channels_last) if torch.is_tensor(v) and v.dim() == 4 else v
+                     for k, v in batch.items()} if isinstance(batch, dict) else batch
         t1 = time.perf_counter()
         opt.zero_grad(set_to_none=True)
-        _, out = model._forward_loss(batch)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled="bf16" in extras):
+            _, out = model._forward_loss(batch)
         t2 = time.perf_counter()
         out["loss"].backward()
         t3 = time.perf_counter()
@@ -62,7 +86,8 @@ def measure(data: str, experiment: str, threads: int, workers: int, steps: int, 
             for name, dt in zip(phases, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
                 phases[name].append(1000 * dt)
     step_ms = [sum(v) for v in zip(*phases.values())]
-    return {"threads": threads, "workers": workers, "steps": steps, "batch": int(cfg.data.batch_size),
+    return {"setting": f"{threads}x{workers}" + "".join(f"+{e}" for e in sorted(extras)),
+            "threads": threads, "workers": workers, "steps": steps, "batch": int(cfg.data.batch_size),
             "image_size": list(cfg.data.image_size),
             "ms_median": {k: round(float(np.median(v)), 1) for k, v in phases.items()},
             "s_per_step": round(float(np.mean(step_ms)) / 1000, 3),
@@ -86,9 +111,16 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     if args.child:
-        t, w = (int(x) for x in args.child.split("x"))
-        print(json.dumps(measure(args.data, args.experiment, t, w, args.steps, args.warmup, args.overrides)))
+        t, w, extras = parse_setting(args.child)
+        print(json.dumps(measure(args.data, args.experiment, t, w, args.steps, args.warmup, args.overrides,
+                                 frozenset(extras))))
         return 0
+    for setting in args.settings:
+        try:
+            parse_setting(setting)
+        except ValueError as exc:
+            print(f"error: --settings: {exc}", file=sys.stderr)
+            return 2
     rows = []
     for setting in args.settings:
         cmd = [sys.executable, __file__, "--data", args.data, "--experiment", args.experiment, "--child", setting,
@@ -100,7 +132,7 @@ def main(argv=None) -> int:
         rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
         r = rows[-1]
         ms = r["ms_median"]
-        print(f"threads {r['threads']} × workers {r['workers']}: {r['s_per_step']:.3f} s/step  (median ms: loader "
+        print(f"{r['setting']:>12} (threads {r['threads']} × workers {r['workers']}): {r['s_per_step']:.3f} s/step  (median ms: loader "
               f"{ms['loader']:.0f}, forward {ms['forward']:.0f}, backward {ms['backward']:.0f}, optimizer "
               f"{ms['optimizer']:.0f}; loader share {100 * r['loader_share']:.0f} %)", flush=True)
     if args.out:

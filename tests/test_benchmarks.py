@@ -70,3 +70,14 @@ def test_compare_rows_ignores_timings_and_names_what_differs(tmp_path):
     diffs = compare_rows.compare(tmp_path / "a", tmp_path / "c")
     assert diffs == ["medium ('cnn', 'house|0'): {'iterations': ('12', '13')}"]
     assert compare_rows.main([str(tmp_path / "a"), str(tmp_path / "nothing")]) == 2
+
+
+def test_train_step_bench_settings_parse_and_bad_ones_are_refused():
+    import bench_train_step
+
+    assert bench_train_step.parse_setting("1x1") == (1, 1, set())
+    assert bench_train_step.parse_setting("2x0+cl+bf16") == (2, 0, {"cl", "bf16"})
+    for bad in ("2", "ax1", "0x1", "2x1+fast"):
+        with pytest.raises(ValueError, match="THREADSxWORKERS"):
+            bench_train_step.parse_setting(bad)
+    assert bench_train_step.main(["--data", str(Path(__file__).parent), "--settings", "2x1+fast"]) == 2
