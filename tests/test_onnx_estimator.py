@@ -56,11 +56,13 @@ def test_onnx_poses_match_the_eager_network(ckpts, which, tmp_path, one_torch_th
     rng = np.random.default_rng(0)
     desired = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
     onnx.set_desired(desired)
+    # float32 kernels round differently per CPU (AVX-512 vs AVX2 paths): 2.0e-5 on an AVX2 AMD EPYC;
+    # 1e-4 is the export check's own bound (servo.json, below)
     for k in (0, 2, 7):  # k = 0: the same image (end of a servo run)
         cur = np.roll(desired, k, axis=1)
-        np.testing.assert_allclose(onnx.predict(cur), eager.predict(cur, desired), atol=1e-5)
+        np.testing.assert_allclose(onnx.predict(cur), eager.predict(cur, desired), atol=1e-4)
     other = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)  # a new desired image is re-encoded
-    np.testing.assert_allclose(onnx.predict(desired, other), eager.predict(desired, other), atol=1e-5)
+    np.testing.assert_allclose(onnx.predict(desired, other), eager.predict(desired, other), atol=1e-4)
     assert json.loads((tmp_path / "c" / "servo.json").read_text())["max_abs_diff"] <= 1e-4
 
 

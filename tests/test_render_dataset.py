@@ -145,7 +145,7 @@ def test_servo_trajectory_converges_and_orbits():
         rel = relative_pose(P, np.repeat(P[-1:], len(P), 0))
         t = np.linalg.norm(rel[:, :3, 3], axis=1)
         r = np.degrees(rotation_angle(rel[:, :3, :3]))
-        assert t[-1] == 0 and r[-1] == 0 and 0.02 < t[0] < 0.6
+        assert t[-1] < 1e-12 and r[-1] < 1e-6 and 0.02 < t[0] < 0.6  # last = desired (to rounding)
         assert t[-2] < 0.2 * t[0] and t[0] / max(t[-2], 1e-9) > 10  # sizes spread over a decade or more
         if orbit:  # an orbit turns with its translation: rotation without a rotation draw of its own
             assert r[0] > 0.1
@@ -222,7 +222,7 @@ def test_onpolicy_sequences_are_the_controllers_visited_states(tmp_path, monkeyp
     poses = np.stack([read_pose(p) for p in sorted((scene / "seq-01").glob("frame-*.pose.txt"))])
     assert len(poses) == 10
     dist = np.array([np.linalg.norm(relative_pose(T, poses[-1])[:3, 3]) for T in poses])
-    assert dist[-1] == 0.0 and np.all(np.diff(dist[:-1]) < 0)  # PBVS states, closer and closer
+    assert dist[-1] < 1e-12 and np.all(np.diff(dist[:-1]) < 0)  # PBVS states, closer and closer
     assert dist[-2] < 0.05 * dist[0]  # the states near the end of the run are kept
     generator = json.loads((tmp_path / "onpolicy" / "generator.json").read_text())
     assert "onpolicy_ckpt_digest" in generator["settings"]  # the policy's network is provenance
