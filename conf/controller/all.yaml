@@ -1,6 +1,7 @@
 # Several controllers on identical episodes:  controller=all  (or controller=all 'controller.names=[cnn,pnp]')
 # Each controller's own config is composed below its name, so `controller.cnn.ckpt=...` or
-# `controller.pnp.detector=orb` override one of them.
+# `controller.pnp.detector=orb` override one of them. A new controller: its conf/controller/NAME.yaml
+# and one line `- NAME@NAME` below (docs/extending.md); names: null runs every controller listed here.
 defaults:
   - cnn@cnn
   - oracle@oracle
@@ -10,4 +11,4 @@ defaults:
   - _self_
 
 name: all
-names: [cnn, oracle, pnp, photometric, flow_ibvs]
+names: null

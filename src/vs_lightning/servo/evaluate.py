@@ -18,18 +18,18 @@ import numpy as np
 
 from vs_lightning.errors import VSLightningError
 
-CONTROLLER_NAMES = ("cnn", "oracle", "pnp", "photometric", "flow_ibvs")
 VIDEO_CACHE = "video.npz"
 
 
 def _controller_cfgs(cfg) -> list:
     """The controller configs to run: one, or ``controller.names`` of ``controller=all`` (whose
-    config group composes every controller's config below its name, conf/controller/all.yaml)."""
+    config group composes every controller's config below its name, conf/controller/all.yaml;
+    ``names: null``: every one composed there, in its order)."""
     c = cfg.controller
     if c.get("name") != "all":
         return [c]
-    names = list(c.get("names") or CONTROLLER_NAMES)
     known = [k for k in c if k not in ("name", "names")]
+    names = known if c.get("names") is None else [str(n) for n in c.names]
     unknown = [n for n in names if n not in known]
     if unknown:
         raise VSLightningError(f"controller.names: unknown controller {unknown[0]!r}; expected some of {known}")
@@ -59,7 +59,16 @@ def make_controller(ccfg):
 def _scenes(cfg) -> list[tuple[str, str]]:
     kind = cfg.scene.get("kind", "vssd")
     if kind == "all":
-        return [("vssd", str(s)) for s in cfg.scene.scenes]
+        names = cfg.scene.get("scenes")
+        if names is None:  # every held-out scene of the registry the robot has a view of
+            from omegaconf import OmegaConf
+
+            from vs_lightning.servo.robots import make_robot
+            from vs_lightning.sim.vssd import BUILDERS, NO_LEVEL_VIEW
+
+            level = make_robot(str(OmegaConf.select(cfg, "robot.name", default="free_flyer"))).dof == 4
+            names = [n for n in BUILDERS if not (level and n in NO_LEVEL_VIEW)]
+        return [("vssd", str(s)) for s in names]
     if kind == "mesh":
         return [("mesh", str(cfg.scene.path))]
     if kind != "vssd":
