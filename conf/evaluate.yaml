@@ -9,6 +9,8 @@
 # The benchmark writes episodes.csv, metrics.json and cache/ into out_dir as episodes finish (a
 # rerun skips finished ones); then the figures step draws plots/, images/, qualitative_grid.png
 # and episode.mp4 from them (python -m vs_lightning.viz.benchmark out_dir=... redraws).
+# An ad-hoc run writes below outputs/runs/evaluate/; the DVC pipeline passes its own out_dir
+# (outputs/evaluate/<run>), so a user's run never touches the pipeline's outputs.
 defaults:
   - _self_
   - paths: default
@@ -21,7 +23,7 @@ tier: medium            # easy | medium | hard (ignored by episode=paper_house)
 episodes: 10            # per scene
 seed: 0
 max_iterations: 200
-out_dir: ${paths.root_dir}/outputs/evaluate/${scene.name}_${controller.name}_${tier}
+out_dir: ${paths.log_dir}/runs/evaluate/${scene.name}_${controller.name}_${tier}
 camera:                 # the rendered camera (the CNN resizes to its own input size)
   width: 160
   height: 120
@@ -43,3 +45,34 @@ hydra:
   output_subdir: null
   job:
     chdir: false
+  help:
+    app_name: evaluate.py
+    template: |-
+      evaluate.py: the servo benchmark. Servo a camera from displaced start poses back to a
+      desired view, in held-out rendered scenes, with one controller or several on identical
+      episodes; then draw the figures. Protocol: docs/benchmark.md.
+
+      Usage: python evaluate.py [key=value ...]
+
+      Main options
+        scene=vssd/house          vssd/{house,kitchen,outdoor,office,objects}, cad/tabletop,
+                                  all (every held-out scene; a subset: scene.scenes=[house,kitchen]),
+                                  mesh (scene.path=FILE: a user's OBJ/GLB/glTF/PLY/STL/OFF file)
+        controller=cnn            cnn (the network: images only), oracle, pnp, photometric, flow_ibvs,
+                                  all (every controller; a subset: controller.names=[cnn,pnp]);
+                                  their settings as controller.KEY=VALUE (conf/controller/)
+        controller.ckpt=auto      the CNN's weights: auto (the pipeline's, else the shipped model),
+                                  shipped, or a checkpoint file
+        tier=medium               easy | medium | hard displacement sizes
+        episodes=10  seed=0       episodes per scene; the seed fixes them
+        episode=random            random | paper_house (the paper's House case, scene=vssd/house)
+        episode.lighting=same     same | dim | bright | moved | tinted | mixed (current views relit)
+        robot=free_flyer          free_flyer | quadrotor (a level camera, 4 DOF)
+        max_iterations=200        camera.width=160 camera.height=120
+        out_dir=DIR               default outputs/runs/evaluate/SCENE_CONTROLLER_TIER; a rerun
+                                  skips finished episodes (restart_stale=true reruns stale ones)
+        outputs.video=true  outputs.plot_episodes=3  progress=true  debug=false
+
+      Writes into out_dir: episodes.csv, metrics.json, cache/, plots/, images/,
+      qualitative_grid.png, episode.mp4.
+      The composed config: --cfg job.  Hydra's own flags: --hydra-help.

@@ -44,3 +44,33 @@ max_minutes: null
 optimized_metric: val/pose_err
 # true: our errors show their full traceback too (same as VS_LIGHTNING_DEBUG=1)
 debug: false
+
+hydra:
+  help:
+    app_name: train.py
+    template: |-
+      train.py: train the pose network (PyTorch Lightning): image pairs in, the relative camera
+      pose T_c_cs out. The default is the CPU preset (experiment=cpu) on the synthetic renders,
+      which a fresh clone renders first. docs/training.md.
+
+      Usage: python train.py [key=value ...]    sweeps: python train.py -m key=a,b ...
+
+      Main options
+        experiment=cpu            cpu (the default, make demo's) | cpu_long (the shipped model's) |
+                                  paper (the paper's setting: 7-Scenes, 512x384, on a GPU)
+        model=flownetc_rigid      flownetc_rigid | flownetc_small | flownet_small | flownet | resnet18
+        data=synthetic            synthetic | sevenscenes; data.root=DIR data.batch_size=N
+                                  data.image_size=[H,W] data.num_workers=N data.frame_cache=DIR
+        loss=posenet              posenet | learned; loss.beta=B loss.translation_unit=m|mm
+                                  loss.norm=l2|squared (loss.beta=5e5 with mm and squared: the paper)
+        optim=adam optim.lr=LR    scheduler=cosine | step | onecycle | constant
+        trainer=cpu               cpu | gpu | ddp; trainer.max_steps=N trainer.devices=N
+        logger=csv                csv | wandb (logger.wandb.offline=false to sync) | none
+        seed=42  threads=N  max_minutes=M (a wall-clock cap; null: none)
+        ckpt_path=last            resume the run directory's last.ckpt (or a checkpoint file)
+        init_weights=FILE         start the network from a checkpoint or shipped (a warm restart)
+        hydra.run.dir=DIR         the run directory; default outputs/runs/train/TIME
+
+      Writes into the run directory: checkpoints/best.ckpt and last.ckpt, csv/metrics.csv,
+      metrics.json, config.yaml.
+      The composed config: --cfg job.  Hydra's own flags: --hydra-help.

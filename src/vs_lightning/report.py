@@ -1,7 +1,10 @@
-"""Pipeline report: gather the benchmark runs into ``outputs/report/``.
+"""Pipeline report: gather the benchmark runs into one report.
 
     python -m vs_lightning.report [eval_dir=outputs/evaluate] [train_dir=outputs/train]
-                                  [diag_dir=outputs/diagnose] [out_dir=outputs/report]
+                                  [diag_dir=outputs/diagnose] [out_dir=outputs/runs/report]
+
+It reads the pipeline's outputs by default; an ad-hoc run writes into ``outputs/runs/report``,
+the DVC pipeline's ``report`` stage into ``outputs/report`` (``out_dir=outputs/report``).
 
 Writes ``metrics.json`` keyed by controller (aggregated over the scenes, with per-scene
 entries and the paper_house case), ``report.md`` (tables), ``success_by_scene.csv`` (for
@@ -275,7 +278,7 @@ class ReportConfig:
     eval_dir: str = "outputs/evaluate"  # the benchmark runs (medium/, paper_house/, lighting/, ...)
     train_dir: str = "outputs/train"  # the training run (metrics.json, curves)
     diag_dir: str = "outputs/diagnose"  # the contraction diagnostic (optional)
-    out_dir: str = "outputs/report"
+    out_dir: str = "outputs/runs/report"  # the pipeline passes out_dir=outputs/report
     debug: bool = False  # our errors with their traceback too
 
 
