@@ -32,7 +32,8 @@ stages:
   train:
     cmd: >-
       python train.py experiment=${train.experiment} hydra.run.dir=outputs/train
-      data.root=data/synthetic trainer.max_steps=${train.max_steps} seed=${train.seed} ${train.extra}
+      data.root=data/synthetic trainer.max_steps=${train.max_steps} max_minutes=${train.max_minutes}
+      seed=${train.seed} ${train.extra}
     # starts from scratch: checkpoints of other data or settings must not be resumed
     deps:
       - data/synthetic
@@ -191,6 +192,9 @@ stages:
       - src/vs_lightning/errors.py
       - src/vs_lightning/servo/runner.py
       - src/vs_lightning/servo/contraction.py
+      - src/vs_lightning/servo/controllers.py
+      - src/vs_lightning/servo/features.py
+      - src/vs_lightning/servo/task.py
     outs:
       - outputs/report/figures:
           cache: false

@@ -1,5 +1,5 @@
 # Knobs of the DVC pipeline (dvc.yaml). Change one and `dvc repro` reruns only the stages that
-# depend on it, e.g. `dvc exp run -S train.max_steps=6000` or edit and `dvc repro`.
+# depend on it, e.g. `dvc exp run -S evaluate.episodes=20` or edit and `dvc repro`.
 render:                    # python -m vs_lightning.data.render (see RenderConfig)
   num_scenes: 300          # many short sequences: relative geometry, not memorised scenes
   frames_per_sequence: 24
@@ -11,7 +11,11 @@ render:                    # python -m vs_lightning.data.render (see RenderConfi
   relight_fraction: 0.3    # frames under other lights than their scene's own: relit pairs (docs/model.md)
 train:                     # python train.py experiment=cpu + these overrides
   experiment: cpu
-  max_steps: 1200         # = the preset; 14 min on the 2-core machine on 2026-12-16 (0.71 s/step)
+  max_steps: 1200          # = the preset's (conf/experiment/cpu.yaml)
+  # wall-clock cap in minutes, a safety net rather than the schedule (null: none). Raise it with
+  # max_steps: `dvc exp run -S train.max_steps=3000 -S train.max_minutes=120`. A run that hits it
+  # says so in its log, in metrics.json (status time_limit) and in the report's header.
+  max_minutes: 45
   seed: 42
   extra: ''                # more train.py overrides, e.g. 'loss.beta=10' 
 diagnose:                  # python diagnose.py (estimator contraction; scenes and camera: evaluate's)
@@ -22,13 +26,17 @@ evaluate:                  # python evaluate.py scene=all controller=all
   tier: medium
   episodes: 6              # per scene, identical for every controller
   seed: 0
-  scenes: '[house,kitchen,outdoor,office,objects,tabletop]'   # strings: DVC interpolates no lists
-  controllers: '[cnn,oracle,pnp,photometric,flow_ibvs]'
+  # strings (DVC interpolates no lists). 'null': every held-out scene (the registry,
+  # vs_lightning.sim.vssd.BUILDERS) and every controller of conf/controller/all.yaml; or a subset,
+  # e.g. '[house,kitchen]', '[cnn,pnp]' (docs/extending.md: adding a scene or a controller)
+  scenes: 'null'
+  controllers: 'null'
   extra: ''                # more evaluate.py overrides, e.g. 'max_iterations=100'
   lighting_episodes: 4     # per scene, episode.lighting=mixed: one per lighting condition (dim, bright, moved, tinted)
   tier_episodes: 2         # per scene, easy and hard tiers
   quadrotor_episodes: 2    # per scene, robot=quadrotor, the medium tier
-  # the table-top's desired views look down at the table: a level (quadrotor) camera cannot hold them
-  quadrotor_scenes: '[house,kitchen,outdoor,office,objects]'
+  # 'null': every held-out scene a level (quadrotor) camera has a view of: all but the table-top,
+  # whose desired views look down at the table (vs_lightning.sim.vssd.NO_LEVEL_VIEW)
+  quadrotor_scenes: 'null'
   camera_width: 160
   camera_height: 120

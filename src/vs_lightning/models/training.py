@@ -262,7 +262,10 @@ def train(cfg: DictConfig, callbacks: list[Any] | None = None) -> float | None:
         and 0 < _final_global_step(trainer) < trainer.max_steps
     ):
         status = "time_limit"  # max_minutes reached before max_steps
-        log.warning("max_minutes=%s reached at step %d of %d", cfg.max_minutes, trainer.global_step, trainer.max_steps)
+        # loud: the network is not the one planned (the report says so too)
+        log.warning("max_minutes=%s reached at step %d of %d planned: training stopped early (metrics.json status "
+                    "time_limit). Raise max_minutes with the steps, or max_minutes=null (the DVC pipeline: "
+                    "params.yaml train.max_minutes)", cfg.max_minutes, trainer.global_step, trainer.max_steps)
     if (
         status in ("finished", "time_limit")
         and not trainer.fast_dev_run
