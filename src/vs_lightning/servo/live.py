@@ -80,10 +80,11 @@ class LiveConfig:
     desired: str = ""  # an image file, or "sim" (the sim camera's episode goal)
     camera: CameraConfig = field(default_factory=CameraConfig)
     sink: SinkConfig = field(default_factory=SinkConfig)
-    # the CNN controller (conf/controller/cnn.yaml's arguments)
-    controller: dict = field(default_factory=lambda: {"ckpt": "auto", "gain": 0.25, "stop_translation_m": 0.004,
-                                                      "stop_rotation_deg": 0.3, "stop_patience": 3,
-                                                      "max_step_m": 0.05, "max_step_deg": 5.0, "threads": 1,
+    # the CNN controller: conf/controller/cnn.yaml's arguments and defaults
+    controller: dict = field(default_factory=lambda: {"ckpt": "auto", "gain": 0.25, "backend": "onnx", "device": "cpu",
+                                                      "stop_translation_m": 0.001, "stop_rotation_deg": 0.3,
+                                                      "stop_patience": 8, "max_step_m": 0.05, "max_step_deg": 5.0,
+                                                      "threads": 1,
                                                       "pipeline_ckpt": "outputs/train/checkpoints/best.ckpt"})
     rate_hz: float = 10.0  # 0: as fast as frames come (simulation)
     max_linear_mps: float = 0.5
