@@ -197,9 +197,10 @@ BAD_EVALUATE_SETTINGS = {
     "checkpoint": (["controller.ckpt=/nowhere/model.ckpt"], ("controller.ckpt", "/nowhere/model.ckpt")),
     "lighting": (["episode.lighting=disco"], ("episode.lighting='disco'", "mixed")),
     "robot": (["robot.name=walker"], ("robot='walker'", "quadrotor")),
-    # the table-top has no level view: this failed only after the five scenes before it had run
-    "quadrotor_tabletop": (["scene=all", "robot=quadrotor"], ("robot=quadrotor", "'tabletop'",
-                                                              "scene.scenes=[house,kitchen,outdoor,office,objects]")),
+    # the table-top has no level view: asked for by name, it is refused before the others run
+    # (scene=all alone leaves it out for a level camera)
+    "quadrotor_tabletop": (["scene=all", "robot=quadrotor", "scene.scenes=[house,kitchen,tabletop]"],
+                           ("robot=quadrotor", "'tabletop'", "scene.scenes=[house,kitchen]")),
     "mesh_path_missing": (["scene=mesh"], ("scene.path=...", "required")),
     "mesh_framing": (["scene=mesh", "scene.path={mesh}", "scene.framing=sideways"], ("scene.framing='sideways'",)),
     "mesh_up": (["scene=mesh", "scene.path={mesh}", "scene.up=x"], ("scene.up='x'",)),
