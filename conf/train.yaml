@@ -1,10 +1,10 @@
 # Training config (lightning-hydra-template layout). `python train.py` == the CPU preset
 # (experiment=cpu): synthetic pairs, flownetc_rigid, CPU trainer, CSV logger.
 #
-#   python train.py                                   # CPU preset, ~13 min on 2 cores
+#   python train.py                                   # CPU preset (time: docs/performance.md)
 #   python train.py experiment=paper data.root=/data/7scenes   # the paper on a GPU
 #   python train.py model=flownet loss.beta=5e5       # any group/value from the CLI
-#   python train.py ckpt_path=last hydra.run.dir=outputs/train # resume a run in place
+#   python train.py ckpt_path=last hydra.run.dir=outputs/runs/train/RUN   # resume a run in place
 #   python train.py -m loss.beta=1e4,1e5,5e5 model=flownet_small,resnet18 scheduler=step,cosine
 #
 # Multirun on a SLURM cluster (optional extra: `pip install -e .[slurm]`, i.e.

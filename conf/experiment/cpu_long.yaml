@@ -1,6 +1,6 @@
 # @package _global_
 # The shipped model's preset (vs_lightning/weights/cpu_long.pt, MODEL_CARD.md beside it):
-# experiment=cpu with a longer schedule, ~1 h on 2 cores, resumable.
+# experiment=cpu with a longer schedule (its time: MODEL_CARD.md), resumable.
 #
 #   python train.py experiment=cpu_long data.root=data/synthetic hydra.run.dir=outputs/cpu_long
 #   python train.py experiment=cpu_long data.root=data/synthetic hydra.run.dir=outputs/cpu_long ckpt_path=last  # after a kill

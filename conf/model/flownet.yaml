@@ -11,3 +11,7 @@ dropout: 0.5
 # path to a FlowNetS checkpoint in the PyTorch-port layout ({"state_dict": {"conv1.0.weight", ...}});
 # loaded into the encoder/decoder before training (keys/shapes reported). null: random init.
 pretrained: null
+# auxiliary end-point-error loss on the 2-channel map against the rendered rigid flow (needs
+# data.return_depth=true, as flownet_small); 0: the paper's pose loss alone (it starts from
+# FlowNet weights, model.pretrained)
+flow_weight: 0.0

@@ -18,6 +18,7 @@ damping: 1.0e-3
 init_inverse_depth: 0.5
 robust_px: 0.0        # Cauchy re-weighting of flow residuals (measured: no gain on the diagnostic)
 symmetric: true       # inference averages (current, desired) with the inverse of (desired, current)
+refine_iterations: 0  # rounds of 1/4 matching around the estimate's rigid flow after the solve (docs/model.md)
 # Auxiliary losses (need data.return_depth=true): flow end-point error on the pyramid (as
 # flownetc_small) and L1 on the predicted inverse depth (1/m) against the rendered depth.
 flow_weight: 1.0
