@@ -548,9 +548,9 @@ def diagnose(cfg) -> dict[str, Any]:
         raise VSLightningError(f"estimator={estimator_kind!r}: expected one of {list(ESTIMATORS)}")
     scenes = cfg.scenes
     if scenes is None:  # every held-out scene: the registry evaluate.py scene=all runs too
-        from vs_lightning.sim.vssd import BUILDERS
+        from vs_lightning.sim.vssd import held_out_scenes
 
-        scenes = list(BUILDERS)
+        scenes = held_out_scenes()
     if isinstance(scenes, str):
         scenes = [s.strip() for s in scenes.strip("[]").split(",") if s.strip()]
     scenes = [str(s) for s in scenes]

@@ -64,10 +64,9 @@ def _scenes(cfg) -> list[tuple[str, str]]:
             from omegaconf import OmegaConf
 
             from vs_lightning.servo.robots import make_robot
-            from vs_lightning.sim.vssd import BUILDERS, NO_LEVEL_VIEW
+            from vs_lightning.sim.vssd import held_out_scenes
 
-            level = make_robot(str(OmegaConf.select(cfg, "robot.name", default="free_flyer"))).dof == 4
-            names = [n for n in BUILDERS if not (level and n in NO_LEVEL_VIEW)]
+            names = held_out_scenes(make_robot(str(OmegaConf.select(cfg, "robot.name", default="free_flyer"))).dof == 4)
         return [("vssd", str(s)) for s in names]
     if kind == "mesh":
         return [("mesh", str(cfg.scene.path))]

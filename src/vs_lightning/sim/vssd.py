@@ -164,6 +164,12 @@ BACKGROUND["tabletop"] = (0.35, 0.35, 0.38)
 NO_LEVEL_VIEW = frozenset({"tabletop"})
 
 
+def held_out_scenes(level_camera: bool = False) -> list[str]:
+    """Every registered held-out scene, in :data:`BUILDERS` order (what ``scene=all`` and
+    ``diagnose.py`` run by default); a level camera (the quadrotor's) leaves out :data:`NO_LEVEL_VIEW`."""
+    return [name for name in BUILDERS if not (level_camera and name in NO_LEVEL_VIEW)]
+
+
 def build_vssd_scene(name: str, renderer: Renderer) -> SceneInfo:
     """Populate ``renderer`` with VSSD scene ``name`` (one of :data:`SCENES`, or ``tabletop``)."""
     if name not in BUILDERS:
