@@ -1,4 +1,5 @@
-"""Every command the documentation shows works: README.md and docs/*.md.
+"""Every command the documentation shows works: README.md and docs/*.md (and the pipeline's own
+stage commands, dvc.yaml with params.yaml's values).
 
 Collected: each ``python …``, ``dvc …`` and ``make …`` command in a shell code block or in inline
 code, and each inline run of Hydra overrides (```logger=wandb logger.wandb.offline=false```).
@@ -132,8 +133,31 @@ def _spans(path: Path):
                 yield i, span, False
 
 
+def _pipeline_commands() -> list[tuple[str, str]]:
+    """(where, command) of every stage command of dvc.yaml, ``${…}`` filled in from params.yaml."""
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+
+    def value(match):
+        node = params
+        for part in match.group(1).split("."):
+            node = node[part]
+        return str(node)
+
+    out = []
+    for name, stage in yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"].items():
+        for cmd in stage["cmd"] if isinstance(stage["cmd"], list) else [stage["cmd"]]:
+            out.append((f"dvc.yaml:{name}", re.sub(r"\$\{([\w.]+)\}", value, cmd)))
+    return out
+
+
 def collect() -> list[Shown]:
     shown, seen = [], set()
+    if (REPO / "dvc.yaml").is_file():  # the pipeline's own commands, as DVC runs them
+        for where, cmd in _pipeline_commands():
+            for words in _shell_words(cmd):
+                if words[0] == "python" and (words[0], tuple(words)) not in seen:
+                    seen.add((words[0], tuple(words)))
+                    shown.append(Shown(where, words))
     for path in DOCS:
         rel = path.relative_to(REPO)
         for line, text, in_block in _spans(path):
