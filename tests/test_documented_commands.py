@@ -2,7 +2,7 @@
 stage commands, dvc.yaml with params.yaml's values).
 
 Collected: each ``python …``, ``dvc …`` and ``make …`` command in a shell code block or in inline
-code, and each inline run of Hydra overrides (```logger=wandb logger.wandb.offline=false```).
+code, and each inline run of Hydra overrides (``logger=wandb logger.wandb.offline=false``).
 Each is checked without doing its work:
 
 * a Hydra program (``train.py``, ``evaluate.py``, ``diagnose.py``, ``python -m vs_lightning.…``)
@@ -18,7 +18,8 @@ Each is checked without doing its work:
   name keys of params.yaml (``render.trajectory=mixed``).
 
 The Hydra compositions run in a few worker processes side by side, each composing many commands
-in-process (one interpreter start-up per worker, not per command).
+in-process (one interpreter start-up per worker, not per command); inline override runs that
+cannot collide are composed together (one at a time again if that fails).
 """
 from __future__ import annotations
 
@@ -33,7 +34,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,8 +44,6 @@ HYDRA_SCRIPTS = {"train.py", "evaluate.py", "diagnose.py"}
 HYDRA_MODULES = {"vs_lightning.data.render", "vs_lightning.data.check", "vs_lightning.export",
                  "vs_lightning.models.release", "vs_lightning.report", "vs_lightning.viz.benchmark",
                  "vs_lightning.servo.live"}
-#: where an inline override may belong, in the order tried
-OVERRIDE_APPS = [["train.py"], ["evaluate.py"], ["diagnose.py"], *(["-m", m] for m in sorted(HYDRA_MODULES))]
 DVC_GROUPS = {"exp", "metrics", "plots", "params", "stage", "remote", "cache", "queue", "data"}
 SHELL_WORDS = {"do", "then", "else", "elif", "if", "while", "until", "time", "exec", "!"}
 ENV_ASSIGNMENT = re.compile(r"^[A-Z_][A-Z0-9_]*=")
@@ -421,9 +419,9 @@ def test_every_documented_command_composes():
         if item.inline_overrides:
             choices = [w]
             for k, word in enumerate(w):
-                if "|" in word.split("=", 1)[1]:
-                    key = word.split("=", 1)[0]
-                    choices = [[*c[:k], f"{key}={v}", *c[k + 1:]] for c in choices for v in _alternatives_of(word.split("=", 1)[1])]
+                key, value = word.split("=", 1)
+                if "|" in value:
+                    choices = [[*c[:k], f"{key}={v}", *c[k + 1:]] for c in choices for v in _alternatives_of(value)]
             for c in choices:
                 if all(_params_has(x.split("=", 1)[0]) for x in c):
                     continue  # dvc params (`render.trajectory=mixed`)
@@ -517,8 +515,8 @@ def test_every_documented_command_composes():
     bad = [f"{s.where}: `{s.text}`: " + "; ".join(s.problems) for s in shown if s.problems]
     took = time.perf_counter() - t0
     print(f"{len(shown)} documented commands and override runs: {len(compose_items) + len(retry)} compositions "
-          f"({len(bundles)} of them {sum(len(m) for _, m in bundles)} override runs together), {len(subprocess_jobs)} other "
-          f"checks, in {took:.1f} s")
+          f"({len(bundles)} of them {sum(len(m) for _, m in bundles)} override runs together), "
+          f"{len(subprocess_jobs)} other checks, in {took:.1f} s")
     assert not bad, f"{len(bad)} documented commands do not work:\n" + "\n".join(bad)
 
 
