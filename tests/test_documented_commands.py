@@ -48,7 +48,7 @@ DVC_GROUPS = {"exp", "metrics", "plots", "params", "stage", "remote", "cache", "
 SHELL_WORDS = {"do", "then", "else", "elif", "if", "while", "until", "time", "exec", "!"}
 ENV_ASSIGNMENT = re.compile(r"^[A-Z_][A-Z0-9_]*=")
 OVERRIDE = re.compile(r"^[+~]?[a-z_][\w.@/-]*=\S*$")
-WORKERS = 4
+WORKERS = max(2, min(4, os.cpu_count() or 2))  # composing workers (and other checks) side by side
 
 #: what is shown on purpose without composing, each with its reason
 ALLOWED: dict[str, str] = {
@@ -343,30 +343,47 @@ def _keys(words: list[str]) -> list[str]:
     return [w.lstrip("+~").split("=", 1)[0] for w in words]
 
 
+def _global_groups() -> set[str]:
+    """Config groups whose options set keys anywhere (``# @package _global_``: ``experiment``)."""
+    return {f.parent.relative_to(CONF).parts[0] for f in CONF.rglob("*.yaml")
+            if f.parent != CONF and "@package _global_" in f.read_text().split("\n", 1)[0]}
+
+
+def _yaml_has(config: str, dotted: str) -> bool:
+    node = yaml.safe_load((CONF / f"{config}.yaml").read_text())
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
 def _override_plan(words: list[str]) -> tuple[list[str] | None, list[list[str]]]:
-    """Where an inline run of overrides can belong: (the argv prefix of the program it composes
-    with as written, if its keys are all found there without choosing a group option — such runs
-    are composed together; else None) and every alternative to try alone: each program that
-    takes all its top-level names, as written, then with an option selected for each dotted key of
-    a config group the run does not select (the options whose file holds the key first)."""
+    """Where an inline run of overrides can belong: (the argv prefix of the first program where
+    every key is found in the files it composes by default, or in the option the run selects —
+    such runs are composed together with others; None if there is none, or if the run selects an
+    option that sets keys anywhere) and every alternative to try alone: each program that takes
+    all its top-level names, as written, then with an option selected for each dotted key of a
+    config group the run does not select (the options whose file holds the key first)."""
     keys = _keys(words)
     tops = {k.split("@")[0].split(".")[0].split("/")[0] for k in keys}
-    selected = {k.split("@")[0] for k in keys if "." not in k}
+    chosen = {k.split("@")[0]: w.split("=", 1)[1] for k, w in zip(keys, words) if "." not in k}
     bundle, alts = None, []
     for prefix, names, has_groups in _apps():
-        if not tops <= names:
-            continue
+        if not tops <= names or (not has_groups and any((CONF / t).is_dir() for t in tops)):
+            continue  # a config group's keys (`controller.…`) are the YAML programs'
         alts.append([*prefix, *words, "--cfg", "job"])
-        dotted = [k for k in keys if "." in k and k.split(".", 1)[0] not in selected
-                  and (CONF / k.split(".", 1)[0]).is_dir()] if has_groups else []
-        if bundle is None:
-            defaults = _default_options(prefix[0][:-3]) if has_groups else {}
-            if all(g in defaults and _option_has(g, defaults[g], r) for g, r in (k.split(".", 1) for k in dotted)):
+        dotted = [k.split(".", 1) for k in keys if "." in k] if has_groups else []
+        if bundle is None and not (set(chosen) & _global_groups()):
+            config = prefix[0][:-3] if has_groups else ""
+            defaults = {**_default_options(config), **chosen} if has_groups else {}
+            if all(_option_has(g, defaults[g], r) if (CONF / g).is_dir() and g in defaults else
+                   not (CONF / g).is_dir() and _yaml_has(config, f"{g}.{r}") for g, r in dotted):
                 bundle = prefix
-        for k in dotted:
-            group, rest = k.split(".", 1)
-            options = sorted(_group_options(group), key=lambda o: not _option_has(group, o, rest))
-            alts += [[*prefix, f"{group}={o}", *words, "--cfg", "job"] for o in options]
+        for group, rest in dotted:
+            if group not in chosen and (CONF / group).is_dir():
+                options = sorted(_group_options(group), key=lambda o: not _option_has(group, o, rest))
+                alts += [[*prefix, f"{group}={o}", *words, "--cfg", "job"] for o in options]
     return bundle, alts
 
 
@@ -515,7 +532,8 @@ def test_every_documented_command_composes():
     bad = [f"{s.where}: `{s.text}`: " + "; ".join(s.problems) for s in shown if s.problems]
     took = time.perf_counter() - t0
     print(f"{len(shown)} documented commands and override runs: {len(compose_items) + len(retry)} compositions "
-          f"({len(bundles)} of them {sum(len(m) for _, m in bundles)} override runs together), "
+          f"({len(bundles)} of them {sum(len(m) for _, m in bundles)} override runs together, {len(retry)} "
+          f"composed again alone), "
           f"{len(subprocess_jobs)} other checks, in {took:.1f} s")
     assert not bad, f"{len(bad)} documented commands do not work:\n" + "\n".join(bad)
 
