@@ -71,43 +71,41 @@ stages:
           y: val/pose_err     # the checkpoint monitor; `dvc plots show -y train/loss` for the loss
 
   evaluate:
-    cmd:
-      - >-
-        python evaluate.py scene=all controller=all
-        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
-        tier=${evaluate.tier} episodes=${evaluate.episodes} seed=${evaluate.seed}
-        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/medium progress=false restart_stale=true ${evaluate.extra}
-      - >-
-        python evaluate.py scene=vssd/house episode=paper_house controller=all
-        'controller.names=${evaluate.controllers}' seed=${evaluate.seed}
-        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/paper_house progress=false restart_stale=true ${evaluate.extra}
-      # breadth (report tables beside the medium headline): lighting change, the other tiers, the quadrotor
-      - >-
-        python evaluate.py scene=all controller=all episode.lighting=mixed
+    # six benchmark runs into their own folders, two at a time (one core each; the 2-core
+    # machine's second core idled while DVC ran them one after another): vs_lightning/side_by_side.py
+    cmd: >-
+        python -m vs_lightning.side_by_side --jobs ${evaluate.jobs} --logs outputs/logs/evaluate
+        "python evaluate.py scene=all controller=all 'controller.names=${evaluate.controllers}'
+        'scene.scenes=${evaluate.scenes}' tier=${evaluate.tier} episodes=${evaluate.episodes}
+        seed=${evaluate.seed} camera.width=${evaluate.camera_width}
+        camera.height=${evaluate.camera_height} out_dir=outputs/evaluate/medium progress=false
+        restart_stale=true ${evaluate.extra}"
+        "python evaluate.py scene=all controller=all episode.lighting=mixed
         'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
         tier=${evaluate.tier} episodes=${evaluate.lighting_episodes} seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/lighting progress=false restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
-      - >-
-        python evaluate.py scene=all controller=all
-        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
-        tier=easy episodes=${evaluate.tier_episodes} seed=${evaluate.seed}
-        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/easy progress=false restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
-      - >-
-        python evaluate.py scene=all controller=all
-        'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
-        tier=hard episodes=${evaluate.tier_episodes} seed=${evaluate.seed}
-        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/hard progress=false restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
-      - >-
-        python evaluate.py scene=all controller=all robot=quadrotor
+        out_dir=outputs/evaluate/lighting progress=false restart_stale=true outputs.video=false
+        outputs.plot_episodes=0 ${evaluate.extra}"
+        "python evaluate.py scene=all controller=all robot=quadrotor
         'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.quadrotor_scenes}'
         tier=${evaluate.tier} episodes=${evaluate.quadrotor_episodes} seed=${evaluate.seed}
         camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        out_dir=outputs/evaluate/quadrotor progress=false restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}
+        out_dir=outputs/evaluate/quadrotor progress=false restart_stale=true outputs.video=false
+        outputs.plot_episodes=0 ${evaluate.extra}"
+        "python evaluate.py scene=all controller=all 'controller.names=${evaluate.controllers}'
+        'scene.scenes=${evaluate.scenes}' tier=easy episodes=${evaluate.tier_episodes}
+        seed=${evaluate.seed} camera.width=${evaluate.camera_width}
+        camera.height=${evaluate.camera_height} out_dir=outputs/evaluate/easy progress=false
+        restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}"
+        "python evaluate.py scene=all controller=all 'controller.names=${evaluate.controllers}'
+        'scene.scenes=${evaluate.scenes}' tier=hard episodes=${evaluate.tier_episodes}
+        seed=${evaluate.seed} camera.width=${evaluate.camera_width}
+        camera.height=${evaluate.camera_height} out_dir=outputs/evaluate/hard progress=false
+        restart_stale=true outputs.video=false outputs.plot_episodes=0 ${evaluate.extra}"
+        "python evaluate.py scene=vssd/house episode=paper_house controller=all
+        'controller.names=${evaluate.controllers}' seed=${evaluate.seed}
+        camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        out_dir=outputs/evaluate/paper_house progress=false restart_stale=true ${evaluate.extra}"
     # each run resumes from its out_dir (episodes.csv): episodes made by other code, settings or
     # checkpoint are run again (restart_stale=true, run.json), so dvc keeps the folder (persist)
     deps:
@@ -119,6 +117,7 @@ stages:
       - conf/robot
       - conf/episode
       - conf/paths
+      - src/vs_lightning/side_by_side.py
       - src/vs_lightning/servo
       - src/vs_lightning/sim
       - src/vs_lightning/models

@@ -32,6 +32,7 @@ evaluate:                  # python evaluate.py scene=all controller=all
   scenes: 'null'
   controllers: 'null'
   extra: ''                # more evaluate.py overrides, e.g. 'max_iterations=100'
+  jobs: 2                  # benchmark runs side by side (1: one after another)
   lighting_episodes: 4     # per scene, episode.lighting=mixed: one per lighting condition (dim, bright, moved, tinted)
   tier_episodes: 2         # per scene, easy and hard tiers
   quadrotor_episodes: 2    # per scene, robot=quadrotor, the medium tier

@@ -44,6 +44,8 @@ HYDRA_SCRIPTS = {"train.py", "evaluate.py", "diagnose.py"}
 HYDRA_MODULES = {"vs_lightning.data.render", "vs_lightning.data.check", "vs_lightning.export",
                  "vs_lightning.models.release", "vs_lightning.report", "vs_lightning.viz.benchmark",
                  "vs_lightning.servo.live"}
+#: python -m modules with an argparse CLI; --help must name the flags a command uses
+ARGPARSE_MODULES = {"vs_lightning.side_by_side"}
 DVC_GROUPS = {"exp", "metrics", "plots", "params", "stage", "remote", "cache", "queue", "data"}
 SHELL_WORDS = {"do", "then", "else", "elif", "if", "while", "until", "time", "exec", "!"}
 ENV_ASSIGNMENT = re.compile(r"^[A-Z_][A-Z0-9_]*=")
@@ -144,7 +146,10 @@ def _pipeline_commands() -> list[tuple[str, str]]:
     out = []
     for name, stage in yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"].items():
         for cmd in stage["cmd"] if isinstance(stage["cmd"], list) else [stage["cmd"]]:
-            out.append((f"dvc.yaml:{name}", re.sub(r"\$\{([\w.]+)\}", value, cmd)))
+            cmd = re.sub(r"\$\{([\w.]+)\}", value, cmd)
+            out.append((f"dvc.yaml:{name}", cmd))
+            if "vs_lightning.side_by_side" in cmd:  # and each command it runs, as its own
+                out += [(f"dvc.yaml:{name}", w) for w in shlex.split(cmd) if w.startswith("python ")]
     return out
 
 
@@ -454,6 +459,10 @@ def test_every_documented_command_composes():
         elif w[0] in ("python", "python3"):
             if len(w) > 2 and w[1] == "-m":
                 module, args = w[2], w[3:]
+                if module in ARGPARSE_MODULES:
+                    flags = [a.split("=", 1)[0] for a in args if a.startswith("--")]
+                    subprocess_jobs.append((item, [sys.executable, "-m", module, "--help"], "--help", flags))
+                    continue
                 if module not in HYDRA_MODULES:
                     item.problems.append(f"python -m {module}: not a known entry point (add it to HYDRA_MODULES "
                                          "or fix the doc)")

@@ -33,7 +33,9 @@ def _entry_points(cmd: str) -> list[tuple[Path, str | None]]:
     words = shlex.split(cmd)
     out = []
     for k, w in enumerate(words):
-        if w in ("python", "python3") and k + 1 < len(words):
+        if w.startswith(("python ", "python3 ")):  # a quoted command of `python -m vs_lightning.side_by_side`
+            out += _entry_points(w)
+        elif w in ("python", "python3") and k + 1 < len(words):
             if words[k + 1] == "-m":
                 mod = words[k + 2]
                 out.append((SRC / (mod.replace(".", "/") + ".py"), mod))

@@ -17,7 +17,7 @@ TINY = {
     "train": {"experiment": "cpu", "max_steps": 4, "max_minutes": "null", "seed": 1,
               "extra": "data.batch_size=4 data.num_workers=0 data.val_pairs=8 'data.image_size=[48,64]' "
                        "trainer.val_check_interval=2 trainer.num_sanity_val_steps=0 "
-                       "callbacks.last_checkpoint.every_n_train_steps=2"},
+                       "threads=1 callbacks.last_checkpoint.every_n_train_steps=2"},
     "diagnose": {"views_per_scene": 1, "lighting_views_per_scene": 1, "seed": 1},
     "evaluate": {"tier": "easy", "episodes": 1, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,photometric]",
                  "lighting_episodes": 2, "tier_episodes": 1, "quadrotor_episodes": 1, "quadrotor_scenes": "[objects]",

@@ -79,6 +79,7 @@ def tiny_overrides(data_root: Path, out: Path, **extra) -> list[str]:
         "trainer.enable_progress_bar": "false", "trainer.enable_model_summary": "false",
         "trainer.num_sanity_val_steps": 0, "trainer.log_every_n_steps": 1,
         "max_minutes": "null",
+        "threads": 1,  # the preset's 2 threads would share the test machine's cores with the other worker
         "data.return_depth": "false",  # fake trees here carry no depth: no flow supervision
     }
     ov.update(extra)

@@ -49,5 +49,9 @@ callbacks:
   last_checkpoint:
     every_n_train_steps: 200
 
-threads: 1
+# two torch threads beside the loader worker: 15-25 % faster per step than one on the 2-core
+# machine (benchmarks/bench_train_step.py: the worker uses ~20 % of a core, so the second thread
+# gets most of it; docs/performance.md). On a machine busy with other work, threads=1 is safer:
+# OpenMP threads that share a core with another process spin.
+threads: 2
 max_minutes: 45
