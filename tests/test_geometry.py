@@ -1,4 +1,4 @@
-"""Tests for vs_lightning.geometry against scipy and between numpy and torch."""
+"""vs_lightning.geometry (numpy) against SciPy, and vs_lightning.geometry_torch against it."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from vs_lightning import geometry as g
+from vs_lightning import geometry_torch as gt
 from vs_lightning.errors import VSLightningError
 
 N = 2000  # random rotations per comparison
@@ -18,12 +19,9 @@ def rng(seed: int = 0) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
-def to_wxyz(q_xyzw: np.ndarray) -> np.ndarray:
-    return np.concatenate([q_xyzw[..., 3:], q_xyzw[..., :3]], axis=-1)
-
-
-def to_xyzw(q_wxyz: np.ndarray) -> np.ndarray:
-    return np.concatenate([q_wxyz[..., 1:], q_wxyz[..., :1]], axis=-1)
+def wxyz(rot: Rotation) -> np.ndarray:
+    """The project's quaternion order (scalar first) of SciPy rotations."""
+    return rot.as_quat(scalar_first=True)
 
 
 def canonical(q: np.ndarray) -> np.ndarray:
@@ -50,16 +48,22 @@ def random_transforms(n: int, seed: int = 0) -> np.ndarray:
 # ------------------------------------------------------------------ against scipy
 
 
+def test_quaternion_order_is_scalar_first():
+    """(w, x, y, z): a quarter turn about z is (cos 45°, 0, 0, sin 45°), as SAPIEN's Pose wants."""
+    R = Rotation.from_rotvec([0, 0, np.pi / 2]).as_matrix()
+    np.testing.assert_allclose(g.matrix_to_quaternion(R), [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-15)
+    np.testing.assert_allclose(g.axis_angle_to_quaternion([0, 0, np.pi / 2]), [np.sqrt(0.5), 0, 0, np.sqrt(0.5)])
+
+
 def test_quaternion_to_matrix_matches_scipy():
     rot = random_rotations()
-    R = g.quaternion_to_matrix(to_wxyz(rot.as_quat()))
-    np.testing.assert_allclose(R, rot.as_matrix(), atol=TOL)
+    np.testing.assert_allclose(g.quaternion_to_matrix(wxyz(rot)), rot.as_matrix(), atol=TOL)
 
 
 def test_matrix_to_quaternion_matches_scipy_and_is_canonical():
     rot = random_rotations()
     q = g.matrix_to_quaternion(rot.as_matrix())
-    np.testing.assert_allclose(q, canonical(to_wxyz(rot.as_quat())), atol=TOL)
+    np.testing.assert_allclose(q, canonical(wxyz(rot)), atol=TOL)
     assert np.all(q[..., 0] >= 0)
     np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-12)
 
@@ -69,9 +73,7 @@ def test_axis_angle_matches_scipy():
     rv = rot.as_rotvec()
     np.testing.assert_allclose(g.axis_angle_to_matrix(rv), rot.as_matrix(), atol=TOL)
     np.testing.assert_allclose(g.matrix_to_axis_angle(rot.as_matrix()), rv, atol=TOL)
-    q = g.axis_angle_to_quaternion(rv)
-    np.testing.assert_allclose(q, canonical(to_wxyz(rot.as_quat())), atol=TOL)
-    np.testing.assert_allclose(g.quaternion_to_axis_angle(q), rv, atol=TOL)
+    np.testing.assert_allclose(g.axis_angle_to_quaternion(rv), canonical(wxyz(rot)), atol=TOL)
 
 
 def test_rotation_angle_matches_scipy():
@@ -102,7 +104,6 @@ def test_identity():
     np.testing.assert_array_equal(g.matrix_to_axis_angle(I3), np.zeros(3))
     np.testing.assert_array_equal(g.axis_angle_to_matrix(np.zeros(3)), I3)
     np.testing.assert_array_equal(g.se3_exp(np.zeros(6)), I4)
-    np.testing.assert_array_equal(g.se3_log(I4), np.zeros(6))
     assert g.rotation_angle(I3) == 0.0
     np.testing.assert_array_equal(g.matrix_to_pose(I4), [0, 0, 0, 1.0, 0, 0, 0])
 
@@ -115,10 +116,16 @@ def test_tiny_angles():
     R = g.axis_angle_to_matrix(rv)
     np.testing.assert_allclose(R, rot.as_matrix(), atol=1e-15)
     np.testing.assert_allclose(g.matrix_to_axis_angle(rot.as_matrix()), rv, rtol=1e-6, atol=1e-17)
-    np.testing.assert_allclose(g.quaternion_to_axis_angle(g.axis_angle_to_quaternion(rv)), rv, rtol=1e-12)
+    np.testing.assert_allclose(g.matrix_to_axis_angle(g.quaternion_to_matrix(g.axis_angle_to_quaternion(rv))), rv,
+                               rtol=1e-6, atol=1e-17)
     np.testing.assert_allclose(g.rotation_angle(R), 1e-9, rtol=1e-6)
-    xi = np.concatenate([rng(5).normal(size=(200, 3)), rv], axis=-1)
-    np.testing.assert_allclose(g.se3_log(g.se3_exp(xi)), xi, atol=1e-15)
+    # the small-angle branches join the closed forms: no step at the switch (θ = 0.01 in float64)
+    for theta in (0.01 * (1 - 1e-9), 0.01 * (1 + 1e-9)):
+        rv = u * theta
+        np.testing.assert_allclose(g.axis_angle_to_matrix(rv), Rotation.from_rotvec(rv).as_matrix(), atol=1e-16)
+        np.testing.assert_allclose(g.axis_angle_to_quaternion(rv), wxyz(Rotation.from_rotvec(rv)), atol=1e-16)
+        xi = np.concatenate([rng(5).normal(size=(200, 3)), rv], axis=-1)
+        np.testing.assert_allclose(g.se3_exp(xi), _se3_exp_reference(xi), atol=1e-14)
 
 
 @pytest.mark.parametrize("eps", [1e-7, 1e-8, 1e-10])
@@ -133,7 +140,7 @@ def test_near_pi(eps):
     np.testing.assert_allclose(g.rotation_angle(R), np.pi - eps, atol=TOL)
     q = g.matrix_to_quaternion(R)
     assert np.all(q[..., 0] >= 0)
-    np.testing.assert_allclose(q, canonical(to_wxyz(rot.as_quat())), atol=TOL)
+    np.testing.assert_allclose(q, canonical(wxyz(rot)), atol=TOL)
 
 
 def test_exactly_pi():
@@ -153,42 +160,29 @@ def test_exactly_pi():
     np.testing.assert_allclose(g.quaternion_to_matrix(q), R, atol=TOL)
 
 
+def test_beyond_pi_maps_to_the_short_rotation():
+    """|θ| > π: the quaternion is canonical (w >= 0), the angle back is 2π − |θ|."""
+    u = np.array([0.0, 0.6, 0.8])
+    q = g.axis_angle_to_quaternion(u * 4.0)
+    assert q[0] >= 0
+    np.testing.assert_allclose(g.quaternion_to_matrix(q), Rotation.from_rotvec(u * 4.0).as_matrix(), atol=TOL)
+    np.testing.assert_allclose(g.matrix_to_axis_angle(g.axis_angle_to_matrix(u * 4.0)), -u * (2 * np.pi - 4.0), atol=TOL)
+
+
 def test_non_unit_quaternions_are_normalised():
     rot = random_rotations(500)
-    q = to_wxyz(rot.as_quat())
+    q = wxyz(rot)
     scale = rng(6).uniform(1e-3, 1e3, size=(500, 1)) * rng(7).choice([-1.0, 1.0], size=(500, 1))
     np.testing.assert_allclose(g.quaternion_to_matrix(q * scale), rot.as_matrix(), atol=TOL)
-    np.testing.assert_allclose(g.quaternion_to_axis_angle(q * scale), rot.as_rotvec(), atol=TOL)
     p = np.concatenate([rng(8).normal(size=(500, 3)), q * scale], axis=-1)
     np.testing.assert_allclose(g.pose_to_matrix(p)[:, :3, :3], rot.as_matrix(), atol=TOL)
 
 
-def test_quaternion_product_conjugate_normalize_and_angle_match_scipy():
-    a, b = random_rotations(500, seed=20), random_rotations(500, seed=21)
-    qa, qb = to_wxyz(a.as_quat()), to_wxyz(b.as_quat())
-    np.testing.assert_allclose(canonical(g.quaternion_multiply(qa, qb)), canonical(to_wxyz((a * b).as_quat())), atol=TOL)
-    np.testing.assert_allclose(g.quaternion_to_matrix(g.quaternion_conjugate(qa)), a.inv().as_matrix(), atol=TOL)
-    scale = rng(22).uniform(1e-3, 1e3, size=(500, 1)) * rng(23).choice([-1.0, 1.0], size=(500, 1))
-    unit = g.normalize_quaternion(qa * scale)
-    np.testing.assert_allclose(unit, canonical(qa), atol=TOL)
-    assert np.all(unit[:, 0] >= 0)
-    assert np.array_equal(g.normalize_quaternion(np.zeros(4)), np.zeros(4))  # eps: zero stays finite
-    # the angle ignores the sign and the norm of either quaternion
-    np.testing.assert_allclose(g.quaternion_angle(qa * scale, -qb), (a.inv() * b).magnitude(), atol=1e-7)
-    t = g.quaternion_angle(torch.as_tensor(qa, dtype=torch.float32), torch.as_tensor(qb, dtype=torch.float32))
-    assert t.dtype == torch.float32 and t.shape == (500,)
-    np.testing.assert_allclose(t.numpy(), (a.inv() * b).magnitude(), atol=1e-5)
-
-
 @pytest.mark.parametrize("batch", [(), (5,), (2, 3)])
-@pytest.mark.parametrize("backend", ["numpy", "torch"])
-def test_batch_shapes(batch, backend):
+def test_batch_shapes(batch):
     n = int(np.prod(batch, dtype=int))
-    rot = random_rotations(max(n, 1), seed=9)
-    q = to_wxyz(rot.as_quat())[:n].reshape(batch + (4,)) if batch else to_wxyz(rot.as_quat())[0]
+    q = wxyz(random_rotations(max(n, 1), seed=9))[:n].reshape(batch + (4,)) if batch else wxyz(random_rotations(1, 9))[0]
     xi = rng(10).normal(size=batch + (6,))
-    conv = (lambda a: torch.as_tensor(a)) if backend == "torch" else (lambda a: a)
-    q, xi = conv(q), conv(xi)
     R = g.quaternion_to_matrix(q)
     T = g.se3_exp(xi)
     shapes = {
@@ -196,26 +190,20 @@ def test_batch_shapes(batch, backend):
         "q": (g.matrix_to_quaternion(R), batch + (4,)),
         "rv": (g.matrix_to_axis_angle(R), batch + (3,)),
         "R2": (g.axis_angle_to_matrix(g.matrix_to_axis_angle(R)), batch + (3, 3)),
-        "q2": (g.axis_angle_to_quaternion(g.quaternion_to_axis_angle(q)), batch + (4,)),
+        "q2": (g.axis_angle_to_quaternion(xi[..., 3:]), batch + (4,)),
         "T": (T, batch + (4, 4)),
-        "log": (g.se3_log(T), batch + (6,)),
         "inv": (g.invert_transform(T), batch + (4, 4)),
         "rel": (g.relative_pose(T, T), batch + (4, 4)),
         "pose": (g.matrix_to_pose(T), batch + (7,)),
         "T2": (g.pose_to_matrix(g.matrix_to_pose(T)), batch + (4, 4)),
         "angle": (g.rotation_angle(R), batch),
-        "err": (g.rotation_error_deg(R, R), batch),
-        "terr": (g.translation_error(T, T), batch),
         "euler": (g.euler_to_matrix(xi[..., :3]), batch + (3, 3)),
         "integ": (g.integrate_twist(T, xi, 0.1), batch + (4, 4)),
         "mk": (g.make_transform(R, xi[..., :3]), batch + (4, 4)),
     }
     for name, (value, shape) in shapes.items():
         assert tuple(value.shape) == shape, name
-        if backend == "torch":
-            assert isinstance(value, torch.Tensor) and value.dtype == torch.float64, name
-        else:
-            assert isinstance(value, np.ndarray) and value.dtype == np.float64, name
+        assert isinstance(value, np.ndarray) and value.dtype == np.float64, name
 
 
 def test_make_transform_broadcasts():
@@ -225,71 +213,37 @@ def test_make_transform_broadcasts():
     np.testing.assert_array_equal(T[:, 3], np.broadcast_to([0, 0, 0, 1.0], (5, 4)))
 
 
-@pytest.mark.parametrize("backend", ["numpy", "torch"])
-def test_float32(backend):
+def test_float32():
     rot = random_rotations(500, seed=11)
-    q = to_wxyz(rot.as_quat()).astype(np.float32)
+    q = wxyz(rot).astype(np.float32)
     xi = rng(12).normal(size=(500, 6)).astype(np.float32)
     xi_small = (xi * 1e-4).astype(np.float32)
-    if backend == "torch":
-        q, xi, xi_small = torch.as_tensor(q), torch.as_tensor(xi), torch.as_tensor(xi_small)
 
     def check(value, ref, atol=2e-5):
-        assert value.dtype == (torch.float32 if backend == "torch" else np.float32)
+        assert value.dtype == np.float32
         np.testing.assert_allclose(np.asarray(value, dtype=np.float64), ref, atol=atol)
 
     R = g.quaternion_to_matrix(q)
     check(R, rot.as_matrix())
-    check(g.matrix_to_quaternion(R), canonical(to_wxyz(rot.as_quat())))
+    check(g.matrix_to_quaternion(R), canonical(wxyz(rot)))
     check(g.matrix_to_axis_angle(R), rot.as_rotvec(), atol=2e-4)
     check(g.axis_angle_to_matrix(g.matrix_to_axis_angle(R)), rot.as_matrix())
     check(g.rotation_angle(R), rot.magnitude(), atol=2e-4)
-    xi64 = np.asarray(xi, dtype=np.float64)
-    check(g.se3_exp(xi), g.se3_exp(xi64), atol=1e-4)
-    small = g.se3_exp(xi_small)
-    check(small, g.se3_exp(np.asarray(xi_small, dtype=np.float64)), atol=1e-6)
-    check(g.se3_log(small), np.asarray(xi_small, dtype=np.float64), atol=1e-6)
+    check(g.se3_exp(xi), g.se3_exp(np.asarray(xi, dtype=np.float64)), atol=1e-4)
+    check(g.se3_exp(xi_small), g.se3_exp(np.asarray(xi_small, dtype=np.float64)), atol=1e-6)
 
 
-def test_numpy_and_torch_agree():
-    rot = random_rotations(1000, seed=13)
-    q = to_wxyz(rot.as_quat()) * 3.0
-    xi = rng(14).normal(size=(1000, 6))
-    T = g.se3_exp(xi)
-    calls = [
-        (g.quaternion_to_matrix, (q,)),
-        (g.matrix_to_quaternion, (rot.as_matrix(),)),
-        (g.axis_angle_to_matrix, (rot.as_rotvec(),)),
-        (g.matrix_to_axis_angle, (rot.as_matrix(),)),
-        (g.quaternion_to_axis_angle, (q,)),
-        (g.axis_angle_to_quaternion, (xi[:, 3:],)),
-        (g.se3_exp, (xi,)),
-        (g.se3_log, (T,)),
-        (g.invert_transform, (T,)),
-        (g.relative_pose, (T, T[::-1])),
-        (g.pose_to_matrix, (np.concatenate([xi[:, :3], q], -1),)),
-        (g.matrix_to_pose, (T,)),
-        (g.rotation_angle, (rot.as_matrix(),)),
-        (g.rotation_error_deg, (T, T[::-1])),
-        (g.translation_error, (T, T[::-1])),
-        (g.euler_to_matrix, (xi[:, :3], "ZYX")),
-        (g.integrate_twist, (T, xi, 0.05)),
-    ]
-    for fn, args in calls:
-        ref = fn(*args)
-        targs = [torch.as_tensor(np.ascontiguousarray(a)) if isinstance(a, np.ndarray) else a for a in args]
-        out = fn(*targs)
-        assert isinstance(out, torch.Tensor), fn.__name__
-        np.testing.assert_allclose(out.numpy(), ref, atol=1e-12, err_msg=fn.__name__)
-
-
-def test_mixed_inputs_follow_the_tensor():
+def test_mixed_inputs_take_the_wider_float_and_lists_are_float64():
     T = random_transforms(3, seed=30)
-    out = g.relative_pose(torch.as_tensor(T, dtype=torch.float32), T)
-    assert isinstance(out, torch.Tensor) and out.dtype == torch.float32
+    assert g.relative_pose(T.astype(np.float32), T).dtype == np.float64
     out = g.integrate_twist(T.astype(np.float32), np.zeros((3, 6), dtype=np.float32), 0.1)
     assert isinstance(out, np.ndarray) and out.dtype == np.float32
     assert g.axis_angle_to_matrix([0, 0, 1]).dtype == np.float64
+
+
+def test_torch_tensors_are_refused_with_the_module_to_use():
+    with pytest.raises(VSLightningError, match="geometry_torch"):
+        g.quaternion_to_matrix(torch.tensor([1.0, 0, 0, 0]))
 
 
 def test_import_does_not_load_torch():
@@ -297,7 +251,7 @@ def test_import_does_not_load_torch():
     import subprocess
     import sys
 
-    code = "import sys, vs_lightning.geometry; assert 'torch' not in sys.modules"
+    code = "import sys, vs_lightning.geometry, vs_lightning.camera; assert 'torch' not in sys.modules"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
 
@@ -305,46 +259,31 @@ def test_import_does_not_load_torch():
 def test_shape_errors_name_the_argument():
     with pytest.raises(VSLightningError, match="quaternion_to_matrix: q must have shape"):
         g.quaternion_to_matrix(np.zeros((2, 3)))
-    with pytest.raises(VSLightningError, match=r"se3_log: T must have shape \(\.\.\., 4, 4\)"):
-        g.se3_log(np.eye(3))
+    with pytest.raises(VSLightningError, match=r"matrix_to_pose: T must have shape \(\.\.\., 4, 4\)"):
+        g.matrix_to_pose(np.eye(3))
 
 
 # --------------------------------------------------------------------------- SE(3)
 
 
-def test_exp_log_round_trips():
-    T = random_transforms(N, seed=15)
-    np.testing.assert_allclose(g.se3_exp(g.se3_log(T)), T, atol=TOL)
-    v = rng(16).normal(size=(N, 3)) * 2
-    u = rng(17).normal(size=(N, 3))
-    u /= np.linalg.norm(u, axis=-1, keepdims=True)
-    angle = rng(18).uniform(0, np.pi - 1e-3, size=(N, 1))
-    xi = np.concatenate([v, u * angle], axis=-1)
-    np.testing.assert_allclose(g.se3_log(g.se3_exp(xi)), xi, atol=1e-8)
-    # near and at π the rotation vector is defined up to sign, exp(log(T)) still holds
-    rv = np.concatenate([near_pi_rotvecs(100, 1e-7), near_pi_rotvecs(100, 0.0)])
-    T_pi = g.se3_exp(np.concatenate([rng(19).normal(size=(200, 3)), rv], -1))
-    np.testing.assert_allclose(g.se3_exp(g.se3_log(T_pi)), T_pi, atol=1e-8)
+def _se3_exp_reference(xi: np.ndarray) -> np.ndarray:
+    from scipy.linalg import expm
 
-
-def test_se3_exp_rotation_and_pure_translation():
-    xi = rng(20).normal(size=(100, 6))
-    T = g.se3_exp(xi)
-    np.testing.assert_allclose(T[:, :3, :3], Rotation.from_rotvec(xi[:, 3:]).as_matrix(), atol=TOL)
-    xi[:, 3:] = 0
-    np.testing.assert_allclose(g.se3_exp(xi)[:, :3, 3], xi[:, :3], atol=0)
+    wx, wy, wz = xi[..., 3], xi[..., 4], xi[..., 5]
+    twist = np.zeros(xi.shape[:-1] + (4, 4))
+    twist[..., 0, 1], twist[..., 0, 2], twist[..., 1, 2] = -wz, wy, -wx  # [ω]×
+    twist[..., 1, 0], twist[..., 2, 0], twist[..., 2, 1] = wz, -wy, wx
+    twist[..., :3, 3] = xi[..., :3]
+    return np.stack([expm(m) for m in twist.reshape(-1, 4, 4)]).reshape(twist.shape)
 
 
 def test_se3_exp_matches_matrix_exponential():
-    from scipy.linalg import expm
-
     xi = rng(21).normal(size=(20, 6))
-    T = g.se3_exp(xi)
-    for k in range(len(xi)):  # reference only; the library has no loops
-        twist = np.zeros((4, 4))
-        twist[:3, :3] = np.array([[0, -xi[k, 5], xi[k, 4]], [xi[k, 5], 0, -xi[k, 3]], [-xi[k, 4], xi[k, 3], 0]])
-        twist[:3, 3] = xi[k, :3]
-        np.testing.assert_allclose(T[k], expm(twist), atol=1e-10)
+    np.testing.assert_allclose(g.se3_exp(xi), _se3_exp_reference(xi), atol=1e-10)
+    R = g.se3_exp(xi)[:, :3, :3]
+    np.testing.assert_allclose(R, Rotation.from_rotvec(xi[:, 3:]).as_matrix(), atol=TOL)
+    xi[:, 3:] = 0
+    np.testing.assert_allclose(g.se3_exp(xi)[:, :3, 3], xi[:, :3], atol=0)
 
 
 def test_invert_and_relative_pose_direction():
@@ -368,15 +307,8 @@ def test_pose_vector_round_trip():
     np.testing.assert_allclose(g.matrix_to_pose(g.pose_to_matrix(p)), p, atol=TOL)
 
 
-def test_errors_and_integrate_twist():
+def test_integrate_twist():
     T_a = random_transforms(100, seed=26)
-    T_b = random_transforms(100, seed=27)
-    ref = (Rotation.from_matrix(T_a[:, :3, :3]).inv() * Rotation.from_matrix(T_b[:, :3, :3])).magnitude()
-    np.testing.assert_allclose(g.rotation_error_deg(T_a[:, :3, :3], T_b[:, :3, :3]), np.degrees(ref), atol=1e-7)
-    np.testing.assert_allclose(
-        g.translation_error(T_a, T_b), np.linalg.norm(T_a[:, :3, 3] - T_b[:, :3, 3], axis=-1), atol=TOL
-    )
-    np.testing.assert_allclose(g.translation_error(T_a[:, :3, 3], T_b), g.translation_error(T_a, T_b), atol=0)
     xi = rng(28).normal(size=(100, 6))
     np.testing.assert_allclose(g.integrate_twist(T_a, xi, 0.1), T_a @ g.se3_exp(0.1 * xi), atol=TOL)
     dt = rng(29).uniform(0, 1, size=100)
@@ -386,59 +318,87 @@ def test_errors_and_integrate_twist():
     np.testing.assert_allclose(T[:3, 3], T_a[0, :3, 3] + 0.5 * T_a[0, :3, 2], atol=TOL)
 
 
-# ------------------------------------------------------------------------ gradients
+# ------------------------------------------------------------------------ the torch side
 
 
-def test_gradcheck():
+def test_torch_agrees_with_numpy():
+    rot = random_rotations(1000, seed=13)
+    rv = np.concatenate([rot.as_rotvec(), 1e-6 * rot.as_rotvec()[:100], np.zeros((1, 3))])
+    q = wxyz(rot)
+    rv_t, q_t = torch.as_tensor(rv), torch.as_tensor(q)
+    np.testing.assert_allclose(gt.quaternion_to_matrix(q_t).numpy(), g.quaternion_to_matrix(q), atol=1e-12)
+    np.testing.assert_allclose(gt.axis_angle_to_quaternion(rv_t).numpy(), g.axis_angle_to_quaternion(rv), atol=1e-12)
+    np.testing.assert_allclose(gt.axis_angle_to_matrix(rv_t).numpy(), g.axis_angle_to_matrix(rv), atol=1e-12)
+    # float32, as the network runs: to rounding
+    f32 = gt.axis_angle_to_matrix(rv_t.float())
+    assert f32.dtype == torch.float32
+    np.testing.assert_allclose(f32.numpy(), g.axis_angle_to_matrix(rv), atol=2e-6)
+
+
+def test_torch_axis_angle_is_canonical_beyond_pi():
+    u = torch.tensor([0.0, 0.6, 0.8], dtype=torch.float64)
+    q = gt.axis_angle_to_quaternion(u * 4.0)
+    assert q[0] >= 0
+    np.testing.assert_allclose(q.numpy(), g.axis_angle_to_quaternion(u.numpy() * 4.0), atol=1e-12)
+
+
+def test_torch_normalize_and_angle():
+    a, b = random_rotations(500, seed=20), random_rotations(500, seed=21)
+    qa, qb = torch.as_tensor(wxyz(a)), torch.as_tensor(wxyz(b))
+    scale = torch.as_tensor(rng(22).uniform(1e-3, 1e3, size=(500, 1)) * rng(23).choice([-1.0, 1.0], size=(500, 1)))
+    unit = gt.normalize_quaternion(qa * scale)
+    np.testing.assert_allclose(unit.numpy(), canonical(wxyz(a)), atol=TOL)
+    assert bool((unit[:, 0] >= 0).all())
+    assert torch.equal(gt.normalize_quaternion(torch.zeros(4)), torch.zeros(4))  # eps: zero stays finite
+    # the angle ignores the sign and the norm of either quaternion
+    ref = (a.inv() * b).magnitude()
+    np.testing.assert_allclose(gt.quaternion_angle(qa * scale, -qb).numpy(), ref, atol=1e-7)
+    f32 = gt.quaternion_angle(qa.float(), qb.float())
+    assert f32.dtype == torch.float32 and f32.shape == (500,)
+    np.testing.assert_allclose(f32.numpy(), ref, atol=1e-5)
+    # broadcasting, and 0 for the same rotation
+    assert gt.quaternion_angle(qa[:3], qa[:1]).shape == (3,)
+    assert float(gt.quaternion_angle(qa[0], -2 * qa[0])) < 1e-7
+
+
+@pytest.mark.parametrize("batch", [(), (5,), (2, 3)])
+def test_torch_batch_shapes(batch):
+    rv = torch.randn(batch + (3,), dtype=torch.float64)
+    q = gt.axis_angle_to_quaternion(rv)
+    assert q.shape == batch + (4,) and gt.quaternion_to_matrix(q).shape == batch + (3, 3)
+    assert gt.axis_angle_to_matrix(rv).shape == batch + (3, 3)
+    assert gt.normalize_quaternion(q).shape == batch + (4,) and gt.quaternion_angle(q, q).shape == batch
+
+
+def test_torch_gradcheck():
     torch.manual_seed(0)
     q = torch.randn(4, 4, dtype=torch.float64, requires_grad=True)
     rv = torch.randn(4, 3, dtype=torch.float64, requires_grad=True)
-    rv_small = (1e-4 * torch.randn(3, 3, dtype=torch.float64)).requires_grad_()
-    xi = torch.randn(4, 6, dtype=torch.float64, requires_grad=True)
-    xi_small = torch.cat([torch.randn(3, 3), 1e-4 * torch.randn(3, 3)], -1).double().requires_grad_()
-    R = g.quaternion_to_matrix(torch.randn(4, 4, dtype=torch.float64)).requires_grad_()
-    assert torch.autograd.gradcheck(g.quaternion_to_matrix, (q,))
-    assert torch.autograd.gradcheck(g.axis_angle_to_matrix, (rv,))
-    assert torch.autograd.gradcheck(g.axis_angle_to_matrix, (rv_small,))
-    assert torch.autograd.gradcheck(g.se3_exp, (xi,))
-    assert torch.autograd.gradcheck(g.se3_exp, (xi_small,))
-    assert torch.autograd.gradcheck(g.axis_angle_to_quaternion, (rv,))
-    assert torch.autograd.gradcheck(g.quaternion_to_axis_angle, (q,))
-    # the off-manifold perturbations of gradcheck are fine: the formulas are smooth in R
-    assert torch.autograd.gradcheck(g.matrix_to_quaternion, (R,))
+    rv_small = (1e-5 * torch.randn(3, 3, dtype=torch.float64)).requires_grad_()
+    assert torch.autograd.gradcheck(gt.quaternion_to_matrix, (q,))
+    assert torch.autograd.gradcheck(gt.axis_angle_to_quaternion, (rv,))
+    assert torch.autograd.gradcheck(gt.axis_angle_to_matrix, (rv_small,))
+    assert torch.autograd.gradcheck(gt.normalize_quaternion, (q,))
+    assert torch.autograd.gradcheck(gt.quaternion_angle, (q, torch.randn(4, 4, dtype=torch.float64)))
 
 
 @pytest.mark.parametrize(
     "fn, x",
     [
-        (g.quaternion_to_matrix, torch.tensor([1.0, 0, 0, 0])),
-        (g.axis_angle_to_matrix, torch.zeros(3)),
-        (g.axis_angle_to_quaternion, torch.zeros(3)),
-        (g.quaternion_to_axis_angle, torch.tensor([1.0, 0, 0, 0])),
-        (g.matrix_to_quaternion, torch.eye(3)),
-        (g.matrix_to_axis_angle, torch.eye(3)),
-        (g.rotation_angle, torch.eye(3)),
-        (g.se3_exp, torch.zeros(6)),
-        (g.se3_log, torch.eye(4)),
-        (g.matrix_to_pose, torch.eye(4)),
-        (g.pose_to_matrix, torch.tensor([0.0, 0, 0, 1, 0, 0, 0])),
-        (lambda T: g.translation_error(T, torch.eye(4)), torch.eye(4)),
-        (lambda R: g.rotation_error_deg(R, torch.eye(3)), torch.eye(3)),
+        (gt.quaternion_to_matrix, torch.tensor([1.0, 0, 0, 0])),
+        (gt.axis_angle_to_quaternion, torch.zeros(3)),
+        (gt.axis_angle_to_matrix, torch.zeros(3)),
+        (gt.normalize_quaternion, torch.tensor([1.0, 0, 0, 0])),
     ],
 )
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_finite_gradients_at_identity(fn, x, dtype):
+def test_torch_finite_gradients_at_identity(fn, x, dtype):
     x = x.to(dtype).requires_grad_()
-    out = fn(x)
-    (grad,) = torch.autograd.grad(out.sum(), x)
+    (grad,) = torch.autograd.grad(fn(x).sum(), x)
     assert torch.isfinite(grad).all()
 
 
-def test_gradient_values_at_identity():
+def test_torch_gradient_value_at_identity():
     rv = torch.zeros(3, dtype=torch.float64, requires_grad=True)
-    R = g.axis_angle_to_matrix(rv)
-    (grad,) = torch.autograd.grad(R[2, 1], rv)  # dR/dω_x at 0 is [e_x]×, entry (2, 1) = 1
+    (grad,) = torch.autograd.grad(gt.axis_angle_to_matrix(rv)[2, 1], rv)  # dR/dω_x at 0 is [e_x]×, entry (2, 1) = 1
     np.testing.assert_allclose(grad.numpy(), [1.0, 0, 0], atol=1e-12)
-    R = torch.eye(3, dtype=torch.float64, requires_grad=True)
-    (grad,) = torch.autograd.grad(g.matrix_to_axis_angle(R)[0], R)
-    np.testing.assert_allclose(grad.numpy()[2, 1] - grad.numpy()[1, 2], 1.0, atol=1e-12)

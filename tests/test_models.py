@@ -193,7 +193,7 @@ def _rigid_scene(B=3, H=48, W=64, seed=0):
     """Depth, intrinsics (60° fovy) and relative poses of a piecewise-planar random scene."""
     import math
 
-    from vs_lightning.geometry import axis_angle_to_matrix
+    from vs_lightning.geometry_torch import axis_angle_to_matrix
 
     g = torch.Generator().manual_seed(seed)
     depth = 1.5 + 2.5 * torch.rand(B, 1, H // 8, W // 8, generator=g)
@@ -213,7 +213,7 @@ def _rigid_motion_flow(t_size: float, r_rad: float):
     t = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1) * t_size
     w = torch.nn.functional.normalize(torch.randn(B, 3, generator=g), dim=1) * r_rad
     T = torch.eye(4).repeat(B, 1, 1)
-    T[:, :3, :3] = torch.as_tensor(aa(w))
+    T[:, :3, :3] = aa(w)
     T[:, :3, 3] = t
     flow, valid = rigid_flow(depth, K, T, (12, 16))
     inv, _ = coarse_inverse_depth(depth, (12, 16))
@@ -280,11 +280,11 @@ def test_rigid_symmetric_inference_is_inverse_consistent():
     net = FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=1, symmetric=True).eval()
     a, b = torch.randn(2, 3, 24, 32), torch.randn(2, 3, 24, 32)
     with torch.no_grad():
-        ab = pose_to_matrix(net(a, b).double())
-        ba = pose_to_matrix(net(b, a).double())
+        ab = pose_to_matrix(net(a, b).double().numpy())
+        ba = pose_to_matrix(net(b, a).double().numpy())
         aa = net(a, a)
     # rotations are exact inverses; translations agree up to the second-order term
-    assert torch.allclose(ab[:, :3, :3], invert_transform(ba)[:, :3, :3], atol=1e-5)
+    assert np.allclose(ab[:, :3, :3], invert_transform(ba)[:, :3, :3], atol=1e-5)
     assert torch.allclose(aa[:, 4:], torch.zeros(2, 3), atol=1e-6)
     one_way = FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=1, symmetric=False)
     one_way.load_state_dict(net.state_dict())
@@ -647,7 +647,7 @@ def test_models_package_is_light_and_exports_lazily():
 
 
 def test_pose_errors_match_geometry():
-    from vs_lightning.geometry import pose_to_matrix, rotation_error_deg
+    from vs_lightning.geometry import pose_to_matrix, rotation_angle
     from vs_lightning.models.module import pose_errors
 
     g = torch.Generator().manual_seed(0)
@@ -659,4 +659,5 @@ def test_pose_errors_match_geometry():
     Tp = pose_to_matrix(normalize_pose(pred).double().numpy())
     Tt = pose_to_matrix(target.double().numpy())
     assert np.allclose(t_err.numpy(), np.linalg.norm(Tp[:, :3, 3] - Tt[:, :3, 3], axis=1), atol=1e-5)
-    assert np.allclose(r_err.numpy(), rotation_error_deg(Tp[:, :3, :3], Tt[:, :3, :3]), atol=1e-3)
+    R_err = Tp[:, :3, :3].transpose(0, 2, 1) @ Tt[:, :3, :3]
+    assert np.allclose(r_err.numpy(), np.degrees(rotation_angle(R_err)), atol=1e-3)

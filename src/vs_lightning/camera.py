@@ -14,17 +14,19 @@ The module-level functions take numpy arrays or torch tensors (differentiable) w
 camera matrix ``K (..., 3, 3)`` whose leading shape broadcasts with the points' (e.g.
 ``K[:, None, None]`` of shape (B, 1, 1, 3, 3) for points (B, h, w, 3)), and return the
 inputs' array type; :class:`PinholeCamera`'s methods are the same maths in numpy float64.
+This module never imports torch: a tensor can only exist if the caller imported it.
 """
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.geometry import _check, _prep
+from vs_lightning.geometry import _check, _floats
 
 __all__ = ["PinholeCamera", "SEVEN_SCENES_CAMERA", "INTRINSICS_KEYS", "project_points", "normalize_pixels",
            "backproject_pixels"]
@@ -32,6 +34,60 @@ __all__ = ["PinholeCamera", "SEVEN_SCENES_CAMERA", "INTRINSICS_KEYS", "project_p
 Array = Any  # numpy.ndarray | torch.Tensor
 
 INTRINSICS_KEYS = ("fx", "fy", "cx", "cy", "width", "height")
+
+
+# --------------------------------------------------------------------------- numpy or torch
+
+
+class _NumpyOps:
+    """The few array operations of this module whose numpy and torch spellings differ."""
+
+    def __init__(self, dtype: np.dtype) -> None:
+        self.dtype = dtype
+
+    def stack(self, xs: list, axis: int = -1) -> np.ndarray:
+        """Stack arrays, broadcasting them together first."""
+        return np.stack(xs if len({x.shape for x in xs}) == 1 else np.broadcast_arrays(*xs), axis=axis)
+
+    def out(self, x: Any) -> np.ndarray:
+        return np.asarray(x, dtype=self.dtype)
+
+
+class _TorchOps:
+    """The same for torch."""
+
+    def __init__(self, torch: Any) -> None:
+        self.t = torch
+
+    def stack(self, xs: list, axis: int = -1) -> Any:
+        return self.t.stack(xs if len({tuple(x.shape) for x in xs}) == 1 else self.t.broadcast_tensors(*xs), dim=axis)
+
+    def out(self, x: Any) -> Any:
+        return x
+
+
+def _prep(*xs: Any) -> tuple:
+    """``(ops, *inputs)``: the backend of the inputs and the inputs in one float dtype.
+
+    Any torch tensor among the inputs selects torch (dtype: the promoted floating dtype of the
+    tensors, else torch's default; device: the first tensor's; other inputs are converted to
+    it); otherwise numpy (dtype: the promoted floating dtype of the ndarray inputs, else float64).
+    """
+    torch = sys.modules.get("torch")
+    tensors = [x for x in xs if torch is not None and isinstance(x, torch.Tensor)]
+    if tensors:
+        floats = [x.dtype for x in tensors if x.is_floating_point()]
+        dtype = floats[0] if floats else torch.get_default_dtype()
+        for d in floats[1:]:
+            dtype = torch.promote_types(dtype, d)
+        device = tensors[0].device
+        conv = [
+            x.to(dtype) if isinstance(x, torch.Tensor) else torch.as_tensor(np.array(x, order="C"), dtype=dtype, device=device)
+            for x in xs
+        ]
+        return (_TorchOps(torch), *conv)
+    dtype, *arrs = _floats(*xs)
+    return (_NumpyOps(dtype), *arrs)
 
 
 # --------------------------------------------------------------------------- functions
@@ -95,7 +151,7 @@ def backproject_pixels(uv: Array, depth: Array, K: Array) -> Array:
     fx, fy, cx, cy = _entries(K)
     x = (uv[..., 0] - cx) / fx * depth
     y = (uv[..., 1] - cy) / fy * depth
-    return ops.out(ops.stack([x, y, ops.broadcast_to(depth, x.shape)]))
+    return ops.out(ops.stack([x, y, depth]))
 
 
 # --------------------------------------------------------------------------- the camera type

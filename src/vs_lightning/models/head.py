@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from vs_lightning.geometry import normalize_quaternion
+from vs_lightning.geometry_torch import normalize_quaternion
 
 __all__ = ["PoseHead", "normalize_pose"]
 
@@ -42,5 +42,5 @@ class PoseHead(nn.Module):
 
 def normalize_pose(pose: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
     """The inference pose of a raw output: ``(..., 7) = [t, q wxyz]`` with ``q`` made unit
-    and ``w >= 0`` (:func:`vs_lightning.geometry.normalize_quaternion`; ``eps`` floors ``‖q‖``)."""
+    and ``w >= 0`` (:func:`vs_lightning.geometry_torch.normalize_quaternion`; ``eps`` floors ``‖q‖``)."""
     return torch.cat([pose[..., :3], normalize_quaternion(pose[..., 3:], eps)], dim=-1)

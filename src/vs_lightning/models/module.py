@@ -15,7 +15,7 @@ from typing import Any
 import lightning as L
 import torch
 
-from vs_lightning.geometry import normalize_quaternion, quaternion_angle
+from vs_lightning.geometry_torch import normalize_quaternion, quaternion_angle
 from vs_lightning.models.head import normalize_pose
 from vs_lightning.models.utils import build_net, instantiate_plain, to_plain
 
@@ -29,7 +29,7 @@ DEFAULT_OPTIMIZER = {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 1e
 def pose_errors(pred: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-sample translation error (m) and rotation error (deg) of the *normalised*
     prediction ``(B, 7)`` against the target ``(B, 7)``, both ``[t (m), q wxyz]``.
-    Sign-invariant in q (:func:`vs_lightning.geometry.quaternion_angle`)."""
+    Sign-invariant in q (:func:`vs_lightning.geometry_torch.quaternion_angle`)."""
     pred = normalize_pose(pred.detach().float())
     target = target.detach().float()
     t_err = (pred[:, :3] - target[:, :3]).norm(dim=1)

@@ -47,7 +47,8 @@ __all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for", "cache_d
 GRAPH_VERSION = 2
 #: the sources (relative to the package) the exported graphs come from
 NETWORK_SOURCES = ("models/flownet.py", "models/rigid.py", "models/resnet.py", "models/head.py",
-                   "models/estimator.py", "models/preprocess.py", "models/onnx_estimator.py", "geometry.py")
+                   "models/estimator.py", "models/preprocess.py", "models/onnx_estimator.py", "geometry.py",
+                   "geometry_torch.py")
 
 
 def cache_dir_for(ckpt: str | os.PathLike) -> Path:

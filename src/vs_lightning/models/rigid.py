@@ -24,8 +24,9 @@ on the translation, not as a wrong direction.
 
 Shapes: images ``(B, 3, H, W)``; maps ``(B, ·, h, w)`` with ``(h, w) = flow_map_size((H, W))``;
 flow in cells of that map (as :func:`vs_lightning.models.losses.rigid_flow`); inverse depth in
-1/m; output ``(B, 7) = [t (m), q wxyz]`` (unit quaternion, ``w ≥ 0``) like every pose network.
-Everything is plain tensor algebra (no ``torch.linalg``), so the network exports to ONNX.
+1/m; output ``(B, 7) = [t (m), q wxyz]`` (unit quaternion, ``w ≥ 0``) like every pose network;
+rotations by :mod:`vs_lightning.geometry_torch`. Everything is plain tensor algebra (no
+``torch.linalg``), so the network exports to ONNX.
 """
 
 from __future__ import annotations
@@ -37,10 +38,10 @@ import torch
 from torch import nn
 
 from vs_lightning.camera import PinholeCamera
+from vs_lightning.geometry_torch import axis_angle_to_matrix, axis_angle_to_quaternion
 from vs_lightning.models.flownet import FlowNetC, flow_map_size
 
-__all__ = ["FlowNetCRigidPose", "interaction_matrix", "solve_spd", "rotvec_to_quaternion",
-           "quaternion_to_rotmat", "rigid_point_flow"]
+__all__ = ["FlowNetCRigidPose", "interaction_matrix", "solve_spd", "rigid_point_flow"]
 
 
 def interaction_matrix(x: torch.Tensor, y: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
@@ -86,31 +87,11 @@ def solve_spd(A: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.stack(x, dim=-1)
 
 
-def rotvec_to_quaternion(rotvec: torch.Tensor) -> torch.Tensor:
-    """θu ``(..., 3)`` (rad) → unit quaternion ``(..., 4)`` wxyz, smooth at θ = 0."""
-    theta2 = (rotvec * rotvec).sum(-1, keepdim=True)
-    theta = torch.sqrt(theta2 + 1e-12)
-    half = 0.5 * theta
-    # sin(θ/2)/θ, with its Taylor series near 0 (keeps the gradient finite)
-    k = torch.where(theta2 < 1e-8, 0.5 - theta2 / 48.0, torch.sin(half) / theta)
-    return torch.cat([torch.cos(half), rotvec * k], dim=-1)
-
-
-def quaternion_to_rotmat(q: torch.Tensor) -> torch.Tensor:
-    """Unit quaternion ``(..., 4)`` wxyz → rotation matrix ``(..., 3, 3)``."""
-    w, x, y, z = q.unbind(-1)
-    return torch.stack([
-        torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        torch.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        torch.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
-
-
 def rigid_point_flow(x: torch.Tensor, y: torch.Tensor, rho: torch.Tensor, xi: torch.Tensor) -> torch.Tensor:
     """Exact displacement ``(B, N, 2)`` of normalised points ``x, y, rho (B, N)`` seen from the
     desired camera ``T_c_cs = (R(θu), t)``, ``xi = (t, θu) (B, 6)``: ``X = (x, y, 1)/ρ``,
     ``X* = Rᵀ (X − t)``, displacement ``π(X*) − (x, y)``."""
-    R = quaternion_to_rotmat(rotvec_to_quaternion(xi[:, 3:]))  # (B, 3, 3)
+    R = axis_angle_to_matrix(xi[:, 3:])  # (B, 3, 3)
     t = xi[:, :3]
     # Rᵀ (X − t) scaled by ρ (projection is scale-free): Rᵀ ((x, y, 1) − ρ t)
     P = torch.stack([x, y, torch.ones_like(x)], dim=-1) - rho[..., None] * t[:, None, :]
@@ -301,7 +282,7 @@ class FlowNetCRigidPose(nn.Module):
             xi = self._solve_refined(a2, b2, flows, inv_depth, confidence)
         else:
             xi = self.solve(flows[0], inv_depth, confidence)
-        q = rotvec_to_quaternion(xi[:, 3:])
+        q = axis_angle_to_quaternion(xi[:, 3:])
         return torch.cat([xi[:, :3], q], dim=1)
 
     def pose_from_features(self, cur2: torch.Tensor, cur3: torch.Tensor, des2: torch.Tensor,
@@ -318,10 +299,10 @@ class FlowNetCRigidPose(nn.Module):
         flows, inv_depth, confidence = self._maps_from(a2, torch.cat([cur3, des3]), b2, torch.cat([des3, cur3]))
         xi = self._solve_refined(a2, b2, flows, inv_depth, confidence)
         fwd, bwd = xi[:B], xi[B:]
-        R_b = quaternion_to_rotmat(rotvec_to_quaternion(bwd[:, 3:]))
+        R_b = axis_angle_to_matrix(bwd[:, 3:])
         t = 0.5 * (fwd[:, :3] - torch.einsum("bji,bj->bi", R_b, bwd[:, :3]))  # inv(T): t' = −Rᵀt
         w = 0.5 * (fwd[:, 3:] - bwd[:, 3:])  # inv(T): θu' = −θu
-        return torch.cat([t, rotvec_to_quaternion(w)], dim=1)
+        return torch.cat([t, axis_angle_to_quaternion(w)], dim=1)
 
     def forward(self, current: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
         B = current.shape[0]
