@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from vs_lightning.camera import (SEVEN_SCENES_CAMERA, PinholeCamera, backproject_pixels, normalize_pixels,
-                                 project_points)
+                                 point_interaction_matrix, project_points)
 from vs_lightning.errors import VSLightningError
 
 
@@ -126,3 +126,24 @@ def test_shapes_are_checked():
         project_points(np.zeros((4, 2)), np.eye(3))
     with pytest.raises(VSLightningError, match=r"K must have shape \(\.\.\., 3, 3\)"):
         normalize_pixels(np.zeros((4, 2)), np.eye(4))
+
+
+def test_point_interaction_matrix_numpy_and_torch_one_formula():
+    """One function for the image-based controllers (numpy, depth Z → ρ = 1/Z), the ONNX pose
+    solve (numpy, a grid (1, N) against per-image inverse depths (B, N)) and the rigid-flow
+    network (torch, differentiable): the same matrices, broadcast together."""
+    x, y, rho = 0.2, -0.1, 0.5
+    np.testing.assert_array_equal(point_interaction_matrix(x, y, rho),
+                                  [[-rho, 0, rho * x, x * y, -(1 + x * x), y],
+                                   [0, -rho, rho * y, 1 + y * y, -x * y, -x]])
+    rng = np.random.default_rng(0)
+    gx, gy, inv = rng.uniform(-0.5, 0.5, (1, 40)), rng.uniform(-0.4, 0.4, (1, 40)), rng.uniform(0, 2, (3, 40))
+    L = point_interaction_matrix(gx, gy, inv)
+    assert L.shape == (3, 40, 2, 6) and L.dtype == np.float64
+    t = [torch.tensor(a, dtype=torch.float32, requires_grad=True) for a in (gx, gy, inv)]
+    Lt = point_interaction_matrix(*t)
+    assert isinstance(Lt, torch.Tensor) and Lt.dtype == torch.float32 and Lt.shape == (3, 40, 2, 6)
+    np.testing.assert_allclose(Lt.detach().numpy(), L, atol=1e-6)
+    Lt.sum().backward()
+    assert all(torch.isfinite(a.grad).all() for a in t)
+    assert point_interaction_matrix(0.0, 0.0, 0.0)[0, 2] == 0.0  # a point at infinity: no translation term

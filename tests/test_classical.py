@@ -8,11 +8,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vs_lightning.camera import point_interaction_matrix
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_matrix, make_transform, relative_pose, rotation_angle, se3_exp
 from vs_lightning.servo.controllers import NEEDS_DEPTH, NEEDS_IMAGES, NEEDS_INTRINSICS, Observation
 from vs_lightning.servo.flow_ibvs import FlowIBVSController
-from vs_lightning.servo.interaction import luminance_interaction_matrix, point_interaction_matrix
+from vs_lightning.servo.interaction import luminance_interaction_matrix
 from vs_lightning.servo.photometric import PhotometricController
 from vs_lightning.servo.pnp import PnPController
 from vs_lightning.servo.episodes import Episode, make_episodes
@@ -54,7 +55,7 @@ def test_point_interaction_matrix_matches_finite_differences(rng):
     X = rng.uniform([-1, -1, 1.5], [1, 1, 4], size=(20, 3))
     xi = rng.normal(size=6) * np.array([0.01] * 3 + [0.005] * 3)
     x, y, Z = X[:, 0] / X[:, 2], X[:, 1] / X[:, 2], X[:, 2]
-    L = point_interaction_matrix(x, y, Z)
+    L = point_interaction_matrix(x, y, 1.0 / Z)
 
     def proj(t):  # the camera moves by T ← T·exp(ξ t): a fixed point seen from the new camera
         T = np.linalg.inv(se3_exp(xi * t))
@@ -71,7 +72,7 @@ def test_luminance_interaction_matrix_is_brightness_constancy(rng):
     x, y, Z = rng.uniform(-0.5, 0.5, n), rng.uniform(-0.4, 0.4, n), rng.uniform(1, 3, n)
     Ix, Iy = rng.normal(size=n), rng.normal(size=n)
     xi = rng.normal(size=6)
-    L = point_interaction_matrix(x, y, Z)
+    L = point_interaction_matrix(x, y, 1.0 / Z)
     dI = -(Ix * (L[:, 0] @ xi) + Iy * (L[:, 1] @ xi))  # İ = −∇I·ẋ
     np.testing.assert_allclose(luminance_interaction_matrix(Ix, Iy, x, y, Z) @ xi, dI, rtol=1e-12)
 

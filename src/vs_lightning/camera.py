@@ -14,6 +14,8 @@ The module-level functions take numpy arrays or torch tensors (differentiable) w
 camera matrix ``K (..., 3, 3)`` whose leading shape broadcasts with the points' (e.g.
 ``K[:, None, None]`` of shape (B, 1, 1, 3, 3) for points (B, h, w, 3)), and return the
 inputs' array type; :class:`PinholeCamera`'s methods are the same maths in numpy float64.
+:func:`point_interaction_matrix` is the first-order motion of normalised image points under
+a camera twist, the one formula behind the image-based controllers and the rigid-flow network.
 This module never imports torch: a tensor can only exist if the caller imported it.
 """
 from __future__ import annotations
@@ -29,7 +31,7 @@ from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import _check, _floats
 
 __all__ = ["PinholeCamera", "SEVEN_SCENES_CAMERA", "INTRINSICS_KEYS", "project_points", "normalize_pixels",
-           "backproject_pixels"]
+           "backproject_pixels", "point_interaction_matrix"]
 
 Array = Any  # numpy.ndarray | torch.Tensor
 
@@ -45,6 +47,8 @@ class _NumpyOps:
     def __init__(self, dtype: np.dtype) -> None:
         self.dtype = dtype
 
+    zeros_like = staticmethod(np.zeros_like)
+
     def stack(self, xs: list, axis: int = -1) -> np.ndarray:
         """Stack arrays, broadcasting them together first."""
         return np.stack(xs if len({x.shape for x in xs}) == 1 else np.broadcast_arrays(*xs), axis=axis)
@@ -58,6 +62,7 @@ class _TorchOps:
 
     def __init__(self, torch: Any) -> None:
         self.t = torch
+        self.zeros_like = torch.zeros_like
 
     def stack(self, xs: list, axis: int = -1) -> Any:
         return self.t.stack(xs if len({tuple(x.shape) for x in xs}) == 1 else self.t.broadcast_tensors(*xs), dim=axis)
@@ -152,6 +157,34 @@ def backproject_pixels(uv: Array, depth: Array, K: Array) -> Array:
     x = (uv[..., 0] - cx) / fx * depth
     y = (uv[..., 1] - cy) / fy * depth
     return ops.out(ops.stack([x, y, depth]))
+
+
+def point_interaction_matrix(x: Array, y: Array, rho: Array) -> Array:
+    """Interaction matrices of normalised image points (Chaumette & Hutchinson 2006).
+
+    For a camera twist ``ξ = [v, ω]`` (linear first) in the OpenCV camera frame, the point's
+    normalised coordinates move by ``(ẋ, ẏ) = L ξ`` with::
+
+        L = [[−ρ,  0, ρx,    xy, −(1+x²),  y],
+             [ 0, −ρ, ρy, 1+y²,     −xy, −x]]
+
+    (ρ = 1/Z, the inverse depth: ρ = 0 is a point at infinity). For the motion of the desired
+    camera seen from the current one, ``ξ = (t, θu)`` of ``T_c_cs``, ``L ξ`` is the first-order
+    displacement of the point from its current to its desired position.
+
+    Args:
+        x, y: normalised coordinates ``((u − cx)/fx, (v − cy)/fy)``, shape :math:`(...)`.
+        rho: inverse depths (1/m) of the points in the camera frame, shape :math:`(...)`; the
+            three shapes broadcast together.
+
+    Returns:
+        (..., 2, 6) matrices (rows ``ẋ``, ``ẏ``), the inputs' array type.
+    """
+    ops, x, y, rho = _prep(x, y, rho)
+    zero = ops.zeros_like(rho)
+    row_x = ops.stack([-rho, zero, rho * x, x * y, -(1 + x * x), y])
+    row_y = ops.stack([zero, -rho, rho * y, 1 + y * y, -x * y, -x])
+    return ops.out(ops.stack([row_x, row_y], axis=-2))
 
 
 # --------------------------------------------------------------------------- the camera type

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from vs_lightning.camera import point_interaction_matrix
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_quaternion, quaternion_to_matrix
 from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB, preprocess_array
@@ -48,7 +49,7 @@ GRAPH_VERSION = 2
 #: the sources (relative to the package) the exported graphs come from
 NETWORK_SOURCES = ("models/flownet.py", "models/rigid.py", "models/resnet.py", "models/head.py",
                    "models/estimator.py", "models/preprocess.py", "models/onnx_estimator.py", "geometry.py",
-                   "geometry_torch.py")
+                   "geometry_torch.py", "camera.py")
 
 
 def cache_dir_for(ckpt: str | os.PathLike) -> Path:
@@ -309,22 +310,6 @@ def _first_line(exc: BaseException) -> str:
 
 
 # --------------------------------------------------------------------------- the pose solve
-def _interaction(x, y, rho):
-    """``L (B, N, 2, 6)`` (``rigid.interaction_matrix``) for grid points ``x, y (1, N)``."""
-    L = np.zeros(rho.shape + (2, 6))
-    L[..., 0, 0] = -rho
-    L[..., 0, 2] = rho * x
-    L[..., 0, 3] = x * y
-    L[..., 0, 4] = -(1 + x * x)
-    L[..., 0, 5] = y
-    L[..., 1, 1] = -rho
-    L[..., 1, 2] = rho * y
-    L[..., 1, 3] = 1 + y * y
-    L[..., 1, 4] = -x * y
-    L[..., 1, 5] = -x
-    return L
-
-
 def _point_flow(x, y, rho, xi):
     """``rigid.rigid_point_flow``: exact displacement of the points seen from ``T_c_cs = (R(θu), t)``."""
     R = quaternion_to_matrix(axis_angle_to_quaternion(xi[:, 3:]))
@@ -348,7 +333,7 @@ def rigid_pose_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, dampi
     rho = rho.reshape(B, -1)
     wgt = wgt.reshape(B, -1)
     wgt = wgt / np.maximum(wgt.mean(axis=1, keepdims=True), 1e-6)
-    L = _interaction(x, y, rho).reshape(B, -1, 6)  # (B, 2N, 6): rows u, v of every cell
+    L = point_interaction_matrix(x, y, rho).reshape(B, -1, 6)  # (B, 2N, 6): rows u, v of every cell
     obs = obs.reshape(B, -1)
 
     def damped(w):  # Σ w LᵀL + μ·mean(diag)·I, as one matrix product

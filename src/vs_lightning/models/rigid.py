@@ -10,7 +10,8 @@ depth ``ρ`` and a confidence ``w``; the relative pose then follows from
     f(x) ≈ L(x, ρ(x)) · ξ,      ξ = (t, θu) of T_c_cs (desired camera in the current frame)
 
 with ``L`` the classical 2×6 interaction matrix of an image point (Chaumette & Hutchinson
-2006) in normalised coordinates ``x = (u − c) / f``::
+2006; :func:`vs_lightning.camera.point_interaction_matrix`) in normalised coordinates
+``x = (u − c) / f``::
 
     L = [[−ρ,  0, ρx,    xy, −(1+x²),  y],
          [ 0, −ρ, ρy, 1+y²,     −xy, −x]]
@@ -37,21 +38,11 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from vs_lightning.camera import PinholeCamera
+from vs_lightning.camera import PinholeCamera, point_interaction_matrix
 from vs_lightning.geometry_torch import axis_angle_to_matrix, axis_angle_to_quaternion
 from vs_lightning.models.flownet import FlowNetC, flow_map_size
 
-__all__ = ["FlowNetCRigidPose", "interaction_matrix", "solve_spd", "rigid_point_flow"]
-
-
-def interaction_matrix(x: torch.Tensor, y: torch.Tensor, rho: torch.Tensor) -> torch.Tensor:
-    """``L (..., 2, 6)`` of image points at normalised ``x, y (...)`` with inverse depth ``rho
-    (...)`` for the camera motion ``ξ = (t, θu)`` of the desired camera in the current frame:
-    the first-order displacement of the point's normalised coordinates is ``L ξ``."""
-    z = torch.zeros_like(rho)
-    row_u = torch.stack([-rho, z, rho * x, x * y, -(1 + x * x), y], dim=-1)
-    row_v = torch.stack([z, -rho, rho * y, 1 + y * y, -x * y, -x], dim=-1)
-    return torch.stack([row_u, row_v], dim=-2)
+__all__ = ["FlowNetCRigidPose", "solve_spd", "rigid_point_flow"]
 
 
 def solve_spd(A: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -239,7 +230,7 @@ class FlowNetCRigidPose(nn.Module):
         rho = inv_depth.flatten(1)
         wgt = confidence.flatten(1)
         wgt = wgt / wgt.mean(dim=1, keepdim=True).clamp_min(1e-6)
-        Lm = interaction_matrix(x, y, rho)  # (B, N, 2, 6)
+        Lm = point_interaction_matrix(x, y, rho)  # (B, N, 2, 6)
         eye = torch.eye(6, dtype=Lm.dtype, device=Lm.device)
 
         def damped_normal(w: torch.Tensor) -> torch.Tensor:  # Σ w LᵀL + μ·mean(diag)·I

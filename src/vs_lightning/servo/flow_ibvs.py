@@ -12,12 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vs_lightning.camera import normalize_pixels
+from vs_lightning.camera import normalize_pixels, point_interaction_matrix
 from vs_lightning.errors import VSLightningError
 from vs_lightning.servo.controllers import (NEEDS_DEPTH, NEEDS_IMAGES, NEEDS_INTRINSICS, FeatureController,
                                             Observation)
 from vs_lightning.servo.features import Feature, gray, require_inputs, valid_depth_mask
-from vs_lightning.servo.interaction import point_interaction_matrix
 from vs_lightning.servo.task import Measurement, ServoTask, StopTest
 
 __all__ = ["FlowIBVSController", "FlowPoints", "FarnebackSettings", "DIS_PRESETS"]
@@ -119,7 +118,7 @@ class FlowPoints(Feature):
         x, y = normalize_pixels(np.stack([u[ok], v[ok]], axis=-1), K).T
         fx, fy = K[0, 0], K[1, 1]
         e = -np.stack([fu[ok] / fx, fv[ok] / fy], axis=1).reshape(-1).astype(np.float64)
-        L = point_interaction_matrix(x, y, Z[ok]).reshape(-1, 6)
+        L = point_interaction_matrix(x, y, 1.0 / Z[ok].astype(np.float64)).reshape(-1, 6)
         # each point's flow in pixels, for the stop test (the task weights it with the IRLS weights)
         point_px = np.hypot(e[0::2] * fx, e[1::2] * fy)
         return Measurement(e, L, point_px=point_px, info=info)

@@ -1,39 +1,28 @@
-"""Interaction matrices of image features (Chaumette & Hutchinson 2006; Collewet & Marchand 2011).
+"""Interaction matrix of the luminance feature (Collewet & Marchand 2011).
 
-``ṡ = L ξ`` for a camera twist ``ξ = [v, ω]`` in the current OpenCV camera frame. Shared by the
-point features of ``flow_ibvs`` and the luminance feature of ``photometric``.
+``İ = L_I ξ`` for a camera twist ``ξ = [v, ω]`` in the current OpenCV camera frame. Built on the
+point interaction matrix, :func:`vs_lightning.camera.point_interaction_matrix` (also used by the
+point features of ``flow_ibvs`` and by the rigid-flow network).
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["point_interaction_matrix", "luminance_interaction_matrix"]
+from vs_lightning.camera import point_interaction_matrix
 
-
-def point_interaction_matrix(x: np.ndarray, y: np.ndarray, Z: np.ndarray) -> np.ndarray:
-    """Interaction matrices of normalised image points.
-
-    Args:
-        x, y: (N,) normalised coordinates ``((u − cx)/fx, (v − cy)/fy)``.
-        Z: (N,) depths (m) of the points in the camera frame.
-
-    Returns:
-        (N, 2, 6): rows ``L_x = [−1/Z, 0, x/Z, xy, −(1+x²), y]`` and
-        ``L_y = [0, −1/Z, y/Z, 1+y², −xy, −x]`` (twist order ``[v, ω]``).
-    """
-    x, y, iz = np.asarray(x, np.float64), np.asarray(y, np.float64), 1.0 / np.asarray(Z, np.float64)
-    zero = np.zeros_like(x)
-    Lx = np.stack([-iz, zero, x * iz, x * y, -(1 + x * x), y], axis=-1)
-    Ly = np.stack([zero, -iz, y * iz, 1 + y * y, -x * y, -x], axis=-1)
-    return np.stack([Lx, Ly], axis=-2)
+__all__ = ["luminance_interaction_matrix"]
 
 
 def luminance_interaction_matrix(Ix: np.ndarray, Iy: np.ndarray, x: np.ndarray, y: np.ndarray,
                                  Z: np.ndarray) -> np.ndarray:
-    """Collewet & Marchand's ``L_I = −(∇I_x L_x + ∇I_y L_y)``, (N, 6).
+    """Collewet & Marchand's ``L_I = −(∇I_x L_x + ∇I_y L_y)``, (N, 6) float64.
 
-    ``Ix, Iy`` are the image gradients w.r.t. the *normalised* coordinates (i.e. ``fx ∂I/∂u``,
-    ``fy ∂I/∂v``); ``x, y, Z`` as in :func:`point_interaction_matrix`.
+    Args:
+        Ix, Iy: (N,) image gradients w.r.t. the *normalised* coordinates (i.e. ``fx ∂I/∂u``,
+            ``fy ∂I/∂v``).
+        x, y: (N,) normalised coordinates ``((u − cx)/fx, (v − cy)/fy)``.
+        Z: (N,) depths (m) of the points in the camera frame.
     """
-    L = point_interaction_matrix(x, y, Z)
+    x, y, rho = np.asarray(x, np.float64), np.asarray(y, np.float64), 1.0 / np.asarray(Z, np.float64)
+    L = point_interaction_matrix(x, y, rho)
     return -(np.asarray(Ix, np.float64)[:, None] * L[:, 0] + np.asarray(Iy, np.float64)[:, None] * L[:, 1])
