@@ -6,7 +6,7 @@ import pytest
 
 from vs_lightning.geometry import euler_to_matrix
 from vs_lightning.camera import PinholeCamera
-from vs_lightning.sim.camera import look_at, opencv_to_sapien_pose, sapien_to_opencv_pose
+from vs_lightning.sim.camera import R_SAPIEN_OPENCV, look_at, opencv_to_sapien_pose
 from vs_lightning.sim.render import Material, Renderer
 from vs_lightning.sim.textures import FAMILIES, make_texture, texture_rng
 
@@ -38,7 +38,9 @@ def test_frame_conversion_round_trip(rng):
         T = np.eye(4)
         T[:3, :3] = euler_to_matrix(rng.uniform(-np.pi, np.pi, 3), "xyz")
         T[:3, 3] = rng.normal(size=3)
-        np.testing.assert_allclose(sapien_to_opencv_pose(opencv_to_sapien_pose(T)), T, atol=1e-5)
+        P = opencv_to_sapien_pose(T).to_transformation_matrix()  # the SAPIEN camera entity in the world
+        np.testing.assert_allclose(P[:3, :3] @ R_SAPIEN_OPENCV, T[:3, :3], atol=1e-5)  # back to OpenCV axes
+        np.testing.assert_allclose(P[:3, 3], T[:3, 3], atol=1e-5)
 
 
 def test_sapien_forward_is_opencv_z():

@@ -42,15 +42,6 @@ def opencv_to_sapien_pose(T_w_c: np.ndarray):
     return sapien.Pose(T[:3, 3].astype(np.float32), q.astype(np.float32))
 
 
-def sapien_to_opencv_pose(pose) -> np.ndarray:
-    """Inverse of :func:`opencv_to_sapien_pose`: ``sapien.Pose`` of a camera entity → ``T_w_c`` (4×4, OpenCV)."""
-    T_w_sapien = np.asarray(pose.to_transformation_matrix(), dtype=np.float64)
-    T = np.eye(4)
-    T[:3, :3] = T_w_sapien[:3, :3] @ R_SAPIEN_OPENCV
-    T[:3, 3] = T_w_sapien[:3, 3]
-    return T
-
-
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
     """Camera pose ``T_w_c`` (OpenCV frame) at ``eye`` looking at ``target``.
 
