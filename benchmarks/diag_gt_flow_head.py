@@ -40,14 +40,11 @@ def collect(loader, flow_hw):
 
 
 def errors(pred, target):
-    import torch
+    """Median translation (cm) and rotation (deg) errors of raw predictions."""
+    from vs_lightning.models.module import pose_errors
 
-    from vs_lightning.models.head import normalize_pose
-
-    p = normalize_pose(pred)
-    t = (p[:, :3] - target[:, :3]).norm(dim=1) * 100.0
-    d = (p[:, 3:] * target[:, 3:]).sum(-1).abs().clamp(max=1.0)
-    return float(t.median()), float(torch.rad2deg(2 * torch.acos(d)).median())
+    t_err, r_err = pose_errors(pred, target)
+    return 100.0 * float(t_err.median()), float(r_err.median())
 
 
 def fit_head(x_train, y_train, x_val, y_val, steps: int, batch: int, beta: float, seed: int):
