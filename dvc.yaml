@@ -17,6 +17,7 @@ stages:
       - src/vs_lightning/sim
       - src/vs_lightning/camera.py
       - src/vs_lightning/geometry.py
+      - src/vs_lightning/geometry_torch.py
       - src/vs_lightning/provenance.py
       - src/vs_lightning/cli.py
       - src/vs_lightning/errors.py
@@ -54,6 +55,7 @@ stages:
       - src/vs_lightning/data/transforms.py
       - src/vs_lightning/camera.py
       - src/vs_lightning/geometry.py
+      - src/vs_lightning/geometry_torch.py
       - src/vs_lightning/cli.py
       - src/vs_lightning/errors.py
     params:
@@ -124,6 +126,7 @@ stages:
       - src/vs_lightning/viz
       - src/vs_lightning/camera.py
       - src/vs_lightning/geometry.py
+      - src/vs_lightning/geometry_torch.py
       - src/vs_lightning/provenance.py
       - src/vs_lightning/cli.py
       - src/vs_lightning/errors.py
@@ -157,6 +160,7 @@ stages:
       - src/vs_lightning/models
       - src/vs_lightning/camera.py
       - src/vs_lightning/geometry.py
+      - src/vs_lightning/geometry_torch.py
       - src/vs_lightning/cli.py
       - src/vs_lightning/errors.py
     params:
@@ -187,6 +191,7 @@ stages:
       - src/vs_lightning/report.py
       - src/vs_lightning/viz
       - src/vs_lightning/geometry.py
+      - src/vs_lightning/geometry_torch.py
       - src/vs_lightning/cli.py
       - src/vs_lightning/errors.py
       - src/vs_lightning/servo/runner.py
