@@ -1,7 +1,7 @@
 """Servo benchmark entry point: `python evaluate.py scene=vssd/house` (see conf/evaluate.yaml).
 
 Thin entry point: the benchmark (:func:`vs_lightning.servo.evaluate.evaluate`: episodes and
-metrics), then its figures (:func:`vs_lightning.servo.evaluate.draw_figures`, ``outputs.*``).
+metrics), then its figures (:func:`vs_lightning.viz.benchmark.draw_figures`, ``outputs.*``).
 """
 import sys
 from pathlib import Path
@@ -21,7 +21,8 @@ from vs_lightning.cli import checks_config_groups, exits_on_user_error  # noqa: 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
 @exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
 def main(cfg: DictConfig):
-    from vs_lightning.servo.evaluate import draw_figures, evaluate
+    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.viz.benchmark import draw_figures
 
     evaluate(cfg)
     draw_figures(cfg)

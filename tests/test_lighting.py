@@ -25,7 +25,8 @@ def _cfg(out, lighting, controller="oracle", episodes=4):
 
 def test_mixed_lighting_changes_only_the_current_views(tmp_path):
     from vs_lightning.servo.episodes import LIGHTING, make_episodes
-    from vs_lightning.servo.evaluate import build_scene, evaluate
+    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.sim.scenes import build_scene
 
     m = evaluate(_cfg(tmp_path / "mixed", "mixed"))["oracle"]
     rows = list(csv.DictReader((tmp_path / "mixed" / "episodes.csv").open()))
@@ -34,7 +35,7 @@ def test_mixed_lighting_changes_only_the_current_views(tmp_path):
     assert set(m["per_lighting"]) == {"dim", "bright", "moved", "tinted"} and m["success_rate"] == 1.0
     # same poses as lighting=same; the desired image is lit as built, the current one is not
     cfg = _cfg(tmp_path, "same")
-    r, info = build_scene("vssd", "objects", cfg)
+    r, info = build_scene("vssd", "objects", cfg.camera)
     same = make_episodes(info, r, "easy", 4, 0)
     lit = make_episodes(info, r, "easy", 4, 0, lighting="mixed")
     for a, b in zip(same, lit):

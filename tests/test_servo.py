@@ -241,13 +241,10 @@ def test_benchmark_prints_one_line_per_failure_and_logs_bugs(tmp_path, capsys):
 def test_desired_views_are_well_posed_even_in_the_kitchen():
     """Every desired view carries visual structure (a blank wall — kitchen episode 0 before this
     rule: 0.4 % of pixels on an edge — is no longer drawn); the kitchen keeps its textureless look."""
-    from omegaconf import OmegaConf
-
     from vs_lightning.servo.episodes import MIN_STRUCTURED_FRACTION, make_episodes, structure_fraction
-    from vs_lightning.servo.evaluate import build_scene
+    from vs_lightning.sim.scenes import build_scene
 
-    r, info = build_scene("vssd", "kitchen", OmegaConf.create({"camera": {"width": 160, "height": 120,
-                                                                           "fovy_deg": 60.0}, "scene": {}}))
+    r, info = build_scene("vssd", "kitchen", {"width": 160, "height": 120, "fovy_deg": 60.0})
     fractions = [structure_fraction(r.render(ep.T_w_cs)[0]) for ep in make_episodes(info, r, "medium", 8, 0)]
     assert min(fractions) >= MIN_STRUCTURED_FRACTION
     assert structure_fraction(np.full((120, 160, 3), 200, np.uint8)) == 0.0

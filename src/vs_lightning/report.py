@@ -21,6 +21,7 @@ from pathlib import Path
 
 from vs_lightning.cli import structured_app
 from vs_lightning.errors import VSLightningError
+from vs_lightning.servo.results import results_table
 
 
 def _load(path: Path) -> dict:
@@ -98,13 +99,12 @@ def _cell(m: dict | None) -> str:
 
 def _same_lighting(episodes_csv: Path, n: int) -> dict:
     """Per controller: the medium run's episodes with index < ``n`` (the lighting run's poses)."""
-    import csv
-
+    from vs_lightning.servo.results import read_rows
     from vs_lightning.servo.runner import summarize
 
     if not episodes_csv.is_file() or n < 1:
         return {}
-    rows = [r for r in csv.DictReader(episodes_csv.open()) if int(r["index"]) < n
+    rows = [r for r in read_rows(episodes_csv.parent) if int(r["index"]) < n
             and (r.get("lighting") or "same") == "same"]
     return {c: summarize([r for r in rows if r["controller"] == c]) for c in dict.fromkeys(r["controller"] for r in rows)}
 
@@ -191,15 +191,7 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
              f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; tier **{meta.get('tier')}**, "
              f"{meta.get('episodes_per_scene')} episodes per scene, seed {meta.get('seed')}, robot {meta.get('robot')}.", "",
              *([training_status_line(train_metrics, _experiment(train_dir)), ""] if train_metrics else []),
-             "| controller | needs | success | precise | median t (mm) | median r (deg) | iterations | ms/iter (render / estimate / control) |",
-             "|---|---|---|---|---|---|---|---|"]
-    for c, m in report.items():
-        if not m.get("episodes"):
-            continue
-        ms = m["ms_per_iteration"]
-        lines.append(f"| {c} | {m.get('needs', '')} | {100 * m['success_rate']:.0f} % | {100 * m['precise_rate']:.0f} % | "
-                     f"{m['median_translation_error_mm']:.1f} | {m['median_rotation_error_deg']:.2f} | "
-                     f"{m['mean_iterations']:.1f} | {ms['total']:.1f} ({ms['render']:.1f} / {ms['estimate']:.1f} / {ms['control']:.1f}) |")
+             results_table(report)]
     lines += ["", "## Success / precise rate per scene", "", "| scene | " + " | ".join(report) + " |",
               "|---|" + "---|" * len(report)]
     for s in scenes:

@@ -6,7 +6,6 @@ under ``cache/``), so a killed run keeps what it finished and a rerun skips it.
 """
 from __future__ import annotations
 
-import csv
 import hashlib
 import json
 import time
@@ -17,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
+from vs_lightning.servo.results import (EPISODES_CSV, VIDEO_CACHE, EpisodeLog, cache_file, results_table,
+                                        write_results_csv)
 
 CONTROLLER_NAMES = ("cnn", "oracle", "pnp", "photometric", "flow_ibvs")
-VIDEO_CACHE = "video.npz"
 
 
 def _controller_cfgs(cfg) -> list:
@@ -56,39 +56,6 @@ def make_controller(ccfg):
         raise
 
 
-def _scenes(cfg) -> list[tuple[str, str]]:
-    kind = cfg.scene.get("kind", "vssd")
-    if kind == "all":
-        return [("vssd", str(s)) for s in cfg.scene.scenes]
-    if kind == "mesh":
-        return [("mesh", str(cfg.scene.path))]
-    if kind != "vssd":
-        raise VSLightningError(f"scene.kind={kind!r}: expected vssd, all or mesh")
-    return [("vssd", str(cfg.scene.name))]
-
-
-def _check_scenes(cfg, scenes: list[tuple[str, str]]) -> None:
-    """Every scene name exists and a mesh scene's file and settings are usable (nothing is built)."""
-    from vs_lightning.sim.vssd import BUILDERS
-
-    unknown = [name for kind, name in scenes if kind == "vssd" and name not in BUILDERS]
-    if unknown:
-        key = "scene.scenes" if cfg.scene.get("kind") == "all" else "scene.name"
-        raise VSLightningError(f"{key}: no scene {unknown[0]!r}; expected some of {list(BUILDERS)} "
-                               "(or scene=mesh scene.path=FILE)")
-    if any(kind == "mesh" for kind, _ in scenes):
-        from vs_lightning.sim.mesh_scene import check_mesh_path
-
-        check_mesh_path(scenes[0][1])
-        scale = cfg.scene.get("scale", 1.0)
-        if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not 0 < scale < float("inf"):
-            raise VSLightningError(f"scene.scale={scale!r}: expected a positive number (file units → metres)")
-        if str(cfg.scene.get("up", "auto")) not in ("auto", "y", "z"):
-            raise VSLightningError(f"scene.up={cfg.scene.get('up')!r}: expected auto, y or z")
-        if str(cfg.scene.get("framing", "auto")) not in ("auto", "object", "environment"):
-            raise VSLightningError(f"scene.framing={cfg.scene.get('framing')!r}: expected auto, object or environment")
-
-
 def whole_number(cfg, key: str, minimum: int, expected: str) -> int:
     """``cfg[key]`` (a dotted key) as an int ≥ ``minimum``; our error naming the setting for a
     string, a fraction or a bool (``int()`` would truncate 2.5 or fail with a traceback)."""
@@ -122,8 +89,8 @@ def check_settings(cfg) -> RunSelection:
     after the episodes: a bad value must not wait for them)."""
     from omegaconf import OmegaConf
 
-    from vs_lightning.camera import PinholeCamera
     from vs_lightning.servo.robots import make_robot
+    from vs_lightning.sim.scenes import scene_camera
 
     missing = _missing_keys(OmegaConf.to_container(cfg, resolve=False))  # ${hydra:...} may not resolve here
     if missing:
@@ -134,15 +101,15 @@ def check_settings(cfg) -> RunSelection:
     fovy = cfg.camera.get("fovy_deg")
     if isinstance(fovy, bool) or not isinstance(fovy, (int, float)) or not 1.0 < fovy < 179.0:
         raise VSLightningError(f"camera.fovy_deg={fovy!r}: expected a vertical field of view in (1, 179) degrees")
-    PinholeCamera.from_fov(width, height, float(fovy), 0.02, 80.0)
+    scene_camera({"width": width, "height": height, "fovy_deg": float(fovy)})
     whole_number(cfg, "max_iterations", 1, "a positive number of iterations")
     robot = make_robot(str(cfg.robot.name))
     if robot.dof == 4:  # a level camera has no view of these: found only when their turn comes, after the others
         from vs_lightning.sim.vssd import NO_LEVEL_VIEW
 
-        tilted = [name for kind, name in run.scenes if kind == "vssd" and name in NO_LEVEL_VIEW]
+        tilted = [name for kind, name in run.scenes if kind != "mesh" and name in NO_LEVEL_VIEW]
         if tilted:
-            level = [name for kind, name in run.scenes if kind == "vssd" and name not in NO_LEVEL_VIEW]
+            level = [name for kind, name in run.scenes if kind != "mesh" and name not in NO_LEVEL_VIEW]
             raise VSLightningError(
                 f"robot={robot.name}: scene {tilted[0]!r} has no view a level camera can hold (its views look down "
                 f"at its content); run it with robot=free_flyer" + (f", or scene.scenes=[{','.join(level)}]" if level else ""))
@@ -159,25 +126,6 @@ def check_settings(cfg) -> RunSelection:
     whole_number(cfg, "outputs.plot_episodes", 0, "a whole number ≥ 0")
     whole_number(cfg, "outputs.grid_rows", 0, "a whole number ≥ 0")
     return run
-
-
-def build_scene(kind: str, name: str, cfg):
-    """Renderer + SceneInfo for a VSSD scene or a user mesh."""
-    from vs_lightning.camera import PinholeCamera
-    from vs_lightning.sim.render import Renderer
-    from vs_lightning.sim.vssd import BACKGROUND, build_vssd_scene
-
-    cam = PinholeCamera.from_fov(int(cfg.camera.width), int(cfg.camera.height), float(cfg.camera.fovy_deg), 0.02, 80.0)
-    if kind == "mesh":
-        from vs_lightning.sim.mesh_scene import build_mesh_scene, load_mesh_geometry
-
-        sc = cfg.scene
-        mesh = load_mesh_geometry(name)  # a bad file fails here, before the renderer starts
-        r = Renderer(cam, background=(0.45, 0.5, 0.6))
-        return r, build_mesh_scene(name, r, float(sc.get("scale", 1.0)), cam.fovy_deg, str(sc.get("framing", "auto")),
-                                   str(sc.get("up", "auto")), int(cfg.get("seed", 0)), mesh=mesh)
-    r = Renderer(cam, background=BACKGROUND.get(name))
-    return r, build_vssd_scene(name, r)
 
 
 def controller_fingerprints(cfg, ccfgs, controllers) -> dict[str, str]:
@@ -200,7 +148,7 @@ def controller_fingerprints(cfg, ccfgs, controllers) -> dict[str, str]:
     return out
 
 
-def _check_resume(out: Path, log: "EpisodeLog", cfg, ccfgs, controllers, restart_stale: bool) -> None:
+def _check_resume(out: Path, log: EpisodeLog, cfg, ccfgs, controllers, restart_stale: bool) -> None:
     """A rerun skips finished episodes only if the same code, settings and checkpoint produced
     them (``out/run.json``). Stale rows are an error naming the controller, or, with
     ``restart_stale=true`` (what ``dvc repro`` passes: its outputs persist across runs so a killed
@@ -223,52 +171,6 @@ def _check_resume(out: Path, log: "EpisodeLog", cfg, ccfgs, controllers, restart
     _write_json(path, {"fingerprints": {**old, **now}})
 
 
-class EpisodeLog:
-    """Append-only ``episodes.csv``; knows which (controller, episode key) pairs are done."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.rows: list[dict] = []
-        if path.is_file():
-            with path.open(newline="") as f:
-                self.rows = list(csv.DictReader(f))
-        self.done = {(r["controller"], r["key"]) for r in self.rows}
-
-    def drop(self, controller: str) -> None:
-        """Remove a controller's rows (rewrites the file atomically)."""
-        keep = [r for r in self.rows if r["controller"] != controller]
-        if len(keep) == len(self.rows):
-            return
-        tmp = self.path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as f:
-            if keep:
-                w = csv.DictWriter(f, fieldnames=list(keep[0]))
-                w.writeheader()
-                w.writerows(keep)
-        tmp.replace(self.path)
-        self.rows = keep
-        self.done = {(r["controller"], r["key"]) for r in keep}
-
-    def append(self, row: dict) -> None:
-        new = not self.path.is_file() or self.path.stat().st_size == 0
-        if self.rows and list(row) != list(self.rows[0]):
-            row = {k: row.get(k, "") for k in self.rows[0]}
-        with self.path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(row))
-            if new:
-                w.writeheader()
-            w.writerow(row)
-            f.flush()
-        self.rows.append({k: str(v) for k, v in row.items()})
-        self.done.add((row["controller"], row["key"]))
-
-
-def cache_file(cache_dir: Path, controller: str, key: str) -> Path:
-    """``cache/<controller>__<key>.npz``: one episode's initial / desired / final images, its goal
-    position and its traces (``trace_<name>``), for the figures (``viz/benchmark.py``)."""
-    return Path(cache_dir) / f"{controller}__{key.replace('|', '_').replace(':', '_')}.npz"
-
-
 def _save_cache(cache: Path, res, goal) -> None:
     cache.mkdir(parents=True, exist_ok=True)
     path = cache_file(cache, res.controller, res.key)
@@ -287,18 +189,6 @@ def _save_video_frames(cache: Path, res) -> None:
     tmp.replace(cache / VIDEO_CACHE)
 
 
-def _table(metrics_by_ctrl: dict[str, dict]) -> str:
-    head = f"{'controller':<12} {'needs':<26} {'succ%':>6} {'prec%':>6} {'med mm':>8} {'med deg':>8} {'iters':>6} {'ms/it':>7}"
-    lines = [head, "-" * len(head)]
-    for name, m in metrics_by_ctrl.items():
-        if not m.get("episodes"):
-            continue
-        lines.append(f"{name:<12} {m.get('needs', ''):<26} {100 * m['success_rate']:6.1f} {100 * m['precise_rate']:6.1f} "
-                     f"{m['median_translation_error_mm']:8.1f} {m['median_rotation_error_deg']:8.2f} "
-                     f"{m['mean_iterations']:6.1f} {m['ms_per_iteration']['total']:7.1f}")
-    return "\n".join(lines)
-
-
 @dataclass(frozen=True)
 class RunSelection:
     """Which episodes a benchmark config runs: scenes, tier, episodes per scene, seed, lighting."""
@@ -313,9 +203,10 @@ class RunSelection:
     def from_config(cls, cfg) -> "RunSelection":
         """Checked before anything loads (bad tier / episodes / seed / lighting / scene fail here)."""
         from vs_lightning.servo.episodes import check_tier, episode_lighting
+        from vs_lightning.sim.scenes import check_scenes, scene_list
 
         tier = "paper_house" if cfg.episode.name == "paper_house" else str(cfg.tier)
-        scenes = _scenes(cfg)
+        scenes = scene_list(cfg.scene)
         if tier == "paper_house" and scenes != [("vssd", "house")]:
             raise VSLightningError("episode=paper_house runs in scene=vssd/house only")
         if tier != "paper_house":
@@ -324,7 +215,7 @@ class RunSelection:
         seed = whole_number(cfg, "seed", 0, "a whole number ≥ 0")
         lighting = str(cfg.episode.get("lighting", "same"))
         episode_lighting(lighting, 0)
-        _check_scenes(cfg, scenes)
+        check_scenes(cfg.scene, scenes)
         return cls(scenes, tier, n_eps, seed, lighting)
 
     def keys(self) -> set[str]:
@@ -352,7 +243,7 @@ def evaluate(cfg) -> dict[str, Any]:
         t0 = time.perf_counter()
         controllers.append(make_controller(cc))
         startup[controllers[-1].name] = time.perf_counter() - t0
-    log = EpisodeLog(out / "episodes.csv")
+    log = EpisodeLog(out / EPISODES_CSV)
     _check_resume(out, log, cfg, ccfgs, controllers, bool(cfg.get("restart_stale", False)))
     _run_episodes(cfg, run, controllers, robot, log, out, startup)
     keys = run.keys()
@@ -366,20 +257,21 @@ def evaluate(cfg) -> dict[str, Any]:
     else:
         metrics = {**metrics_by_ctrl, "_meta": meta}
         _write_json(out / "metrics_by_controller.json", metrics)
-        _write_comparison_csv(out, metrics_by_ctrl)
+        write_results_csv(out / "metrics_by_controller.csv", metrics_by_ctrl)
     _write_json(out / "metrics.json", metrics)
-    print(_table(metrics_by_ctrl))
+    print(results_table(metrics_by_ctrl))
     print(f"results in {out}")
     return metrics_by_ctrl
 
 
-def _run_episodes(cfg, run: RunSelection, controllers, robot, log: "EpisodeLog", out: Path, startup: dict) -> None:
+def _run_episodes(cfg, run: RunSelection, controllers, robot, log: EpisodeLog, out: Path, startup: dict) -> None:
     """Every (scene, controller, episode) not yet in the log, scene by scene (one renderer each);
     each finished episode is logged and cached at once."""
     from tqdm import tqdm
 
     from vs_lightning.servo.episodes import make_episodes
     from vs_lightning.servo.runner import run_episode
+    from vs_lightning.sim.scenes import build_scene
 
     # with: closing the bar (an error too) ends its line, so an error prints on a line of its own
     with tqdm(total=len(run.scenes) * len(controllers) * run.n_episodes, desc="servo episodes", unit="ep",
@@ -389,7 +281,7 @@ def _run_episodes(cfg, run: RunSelection, controllers, robot, log: "EpisodeLog",
             renderer = info = episodes = None
             for ctrl, i in [(c, i) for c in controllers for i in range(run.n_episodes)]:
                 if renderer is None:
-                    renderer, info = build_scene(kind, name, cfg)
+                    renderer, info = build_scene(kind, name, cfg.camera, cfg.scene, int(cfg.get("seed", 0)))
                     episodes = make_episodes(info, renderer, run.tier, run.n_episodes, run.seed, robot, run.lighting)
                 ep = episodes[i]
                 if (ctrl.name, ep.key) in log.done:
@@ -446,31 +338,7 @@ def _paper_house_metrics(r: dict) -> dict[str, Any]:
     return out
 
 
-def draw_figures(cfg) -> list[Path]:
-    """The figures of the run described by ``cfg`` (``cfg.outputs``), from what :func:`evaluate`
-    wrote into ``cfg.out_dir`` (see :func:`vs_lightning.viz.benchmark.draw_benchmark`)."""
-    from vs_lightning.viz.benchmark import draw_benchmark
-
-    run = RunSelection.from_config(cfg)
-    return draw_benchmark(cfg.out_dir, int(cfg.outputs.plot_episodes), int(cfg.outputs.grid_rows),
-                          bool(cfg.outputs.video), keys=run.keys(), tier=run.tier)
-
-
 def _write_json(path: Path, obj) -> None:
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(obj, indent=2))
     tmp.replace(path)
-
-
-def _write_comparison_csv(out: Path, metrics_by_ctrl: dict) -> None:
-    with (out / "metrics_by_controller.csv").open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["controller", "needs", "episodes", "success_rate", "precise_rate", "median_translation_error_mm",
-                    "median_rotation_error_deg", "mean_iterations", "ms_render", "ms_estimate", "ms_control", "ms_total"])
-        for name, m in metrics_by_ctrl.items():
-            if not m.get("episodes"):
-                continue
-            ms = m["ms_per_iteration"]
-            w.writerow([name, m["needs"], m["episodes"], m["success_rate"], m["precise_rate"],
-                        m["median_translation_error_mm"], m["median_rotation_error_deg"], m["mean_iterations"],
-                        ms["render"], ms["estimate"], ms["control"], ms["total"]])

@@ -4,7 +4,7 @@ Criteria (the paper's): indoor, outdoor and object-centric scenes; large enough 
 motions; non-homogeneous lighting; varied texture, with ``kitchen`` largely textureless.
 
 Held out from training by construction: these layouts are hand-designed here (the training
-generator in :mod:`vs_lightning.data.render` places random clutter in random rooms/yards), and
+generator in :mod:`vs_lightning.sim.training_scenes` places random clutter in random rooms/yards), and
 every texture comes from the ``EVAL_DOMAIN`` seed space, disjoint from ``TRAIN_DOMAIN``
 (see :mod:`vs_lightning.sim.textures`). No mesh files are shared (training uses none).
 """
@@ -167,5 +167,5 @@ NO_LEVEL_VIEW = frozenset({"tabletop"})
 def build_vssd_scene(name: str, renderer: Renderer) -> SceneInfo:
     """Populate ``renderer`` with VSSD scene ``name`` (one of :data:`SCENES`, or ``tabletop``)."""
     if name not in BUILDERS:
-        raise VSLightningError(f"scene vssd/{name!r} does not exist; expected one of {list(SCENES)}")
+        raise VSLightningError(f"no scene {name!r}; expected one of {list(BUILDERS)}")
     return BUILDERS[name](renderer)

@@ -2,8 +2,8 @@
 
 ``servo/evaluate.py`` writes ``episodes.csv``, ``metrics*.json`` / ``metrics_by_controller.csv``
 and, per episode, ``cache/<controller>__<key>.npz`` (initial / desired / final images, the goal
-position and the traces; ``cache/video.npz`` holds the frames of the first episode). This step
-reads them back and draws, into the same directory:
+position and the traces; ``cache/video.npz`` holds the frames of the first episode): the layout
+of :mod:`vs_lightning.servo.results`. This step reads them back and draws, into the same directory:
 
 * ``plots/<scene>_<controller>_<index>.png`` and ``images/`` — Fig.-4-style plots and image sets
   of the first ``plot_episodes`` episodes per scene and controller;
@@ -16,7 +16,6 @@ Callable after the fact (a resumed or copied run):
 """
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,9 +24,9 @@ from types import SimpleNamespace
 import numpy as np
 from vs_lightning.cli import MISSING, structured_app
 from vs_lightning.errors import VSLightningError
-from vs_lightning.servo.evaluate import VIDEO_CACHE, cache_file
+from vs_lightning.servo.results import EPISODES_CSV, VIDEO_CACHE, cache_file, read_rows
 
-__all__ = ["draw_benchmark", "load_cached_episode", "grid_rows"]
+__all__ = ["draw_benchmark", "draw_figures", "load_cached_episode", "grid_rows"]
 
 TRACE_PREFIX = "trace_"
 
@@ -77,11 +76,10 @@ def grid_rows(rows: list[dict], cache_dir: Path, max_rows: int) -> list[tuple[di
 
 
 def _read_rows(out: Path, keys: set[str] | None, tier: str | None) -> list[dict]:
-    path = out / "episodes.csv"
+    path = out / EPISODES_CSV
     if not path.is_file():
         raise VSLightningError(f"{path} not found: run the benchmark first (python evaluate.py out_dir={out})")
-    with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = read_rows(out)
     return [r for r in rows if (not keys or r["key"] in keys) and (tier is None or r["tier"] == tier)]
 
 
@@ -136,6 +134,17 @@ def draw_benchmark(out_dir, plot_episodes: int = 3, grid_rows_max: int = 10, vid
         z = np.load(frames)
         written.append(episode_video(list(z["frames"]), z["desired"], out / "episode.mp4"))
     return [Path(p) for p in written if p is not None]
+
+
+def draw_figures(cfg) -> list[Path]:
+    """The figures of the benchmark run described by an ``evaluate.py`` config (``cfg.outputs``),
+    from what :func:`vs_lightning.servo.evaluate.evaluate` wrote into ``cfg.out_dir``: only that
+    run's episodes (:meth:`~vs_lightning.servo.evaluate.RunSelection.keys`) and tier."""
+    from vs_lightning.servo.evaluate import RunSelection
+
+    run = RunSelection.from_config(cfg)
+    return draw_benchmark(cfg.out_dir, int(cfg.outputs.plot_episodes), int(cfg.outputs.grid_rows),
+                          bool(cfg.outputs.video), keys=run.keys(), tier=run.tier)
 
 
 @dataclass
