@@ -209,3 +209,33 @@ def test_evaluate_cnn_heals_a_truncated_cache_entry(exported_rigid, ckpts, tmp_p
     assert cache_damage(folder) is None
     np.testing.assert_allclose(_poses(OnnxPoseEstimator.from_checkpoint(ckpts["rigid"])), exported_rigid[1],
                                rtol=0, atol=1e-6)
+
+
+def test_both_estimators_are_one_interface(ckpts, tmp_path, one_torch_thread):
+    """Eager and ONNX Runtime estimators implement RelativePoseEstimator with the same methods;
+    their batches agree with their single predictions and with each other."""
+    import inspect
+
+    from vs_lightning.models.estimator import PoseEstimator, RelativePoseEstimator
+    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
+    from vs_lightning.servo.contraction import NoMotionEstimator
+
+    eager = PoseEstimator.from_checkpoint(ckpts["rigid"])
+    onnx = OnnxPoseEstimator.from_checkpoint(ckpts["rigid"], cache=tmp_path / "c")
+    methods = {n for n, v in vars(RelativePoseEstimator).items() if callable(v) and not n.startswith("_")}
+    assert methods == {"set_desired", "predict", "predict_pose", "predict_batch", "predict_pose_batch"}
+    for est in (eager, onnx, NoMotionEstimator()):
+        assert isinstance(est, RelativePoseEstimator)
+        for name in methods:  # the same signature as the interface's
+            assert list(inspect.signature(getattr(est, name)).parameters) == \
+                [p for p in inspect.signature(getattr(RelativePoseEstimator, name)).parameters if p != "self"], name
+    rng = np.random.default_rng(2)
+    desired = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    currents = [np.roll(desired, k, axis=1) for k in (1, 4)]
+    for est in (eager, onnx):
+        batch = est.predict_batch(currents, [desired, desired])
+        est.set_desired(desired)
+        np.testing.assert_allclose(batch[1], est.predict(currents[1]), atol=1e-6)  # the same pose, pair by pair
+        assert batch.shape == (2, 4, 4) and est.predict_pose_batch(currents, [desired] * 2).shape == (2, 7)
+    np.testing.assert_allclose(onnx.predict_batch(currents, [desired] * 2), eager.predict_batch(currents, [desired] * 2),
+                               atol=1e-4)

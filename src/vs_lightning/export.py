@@ -12,30 +12,18 @@ is checked against PyTorch with onnxruntime when it is installed (``check=false`
 from __future__ import annotations
 
 import json
-import warnings
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
 import torch
-from torch import nn
 
 from vs_lightning.cli import structured_app
 from vs_lightning.errors import VSLightningError
-from vs_lightning.models.head import normalize_pose
+from vs_lightning.models.onnx_export import PoseExportWrapper, check_outputs, export_graph
 
 __all__ = ["PoseExportWrapper", "export_onnx", "export_from_config", "main"]
-
-
-class PoseExportWrapper(nn.Module):
-    """net + quaternion normalisation (what inference uses)."""
-
-    def __init__(self, net: nn.Module) -> None:
-        super().__init__()
-        self.net = net
-
-    def forward(self, current: torch.Tensor, desired: torch.Tensor) -> torch.Tensor:
-        return normalize_pose(self.net(current, desired))
 
 
 def export_onnx(
@@ -45,7 +33,8 @@ def export_onnx(
     check: bool = True,
     atol: float = 1e-4,
 ) -> dict[str, Any]:
-    """Write the ONNX model; returns ``{"out", "image_size", "max_abs_diff"}``."""
+    """Write the ONNX model; returns ``{"out", "image_size", "max_abs_diff"}``. With ``check``,
+    the graph is written only if its poses on random inputs are within ``atol`` of PyTorch's."""
     from vs_lightning.models.estimator import PoseEstimator
 
     est = PoseEstimator.from_checkpoint(ckpt, device="cpu")
@@ -55,33 +44,25 @@ def export_onnx(
     h, w = est.image_size
     gen = torch.Generator().manual_seed(0)
     example = (torch.randn(2, 3, h, w, generator=gen), torch.randn(2, 3, h, w, generator=gen))
-    with torch.no_grad(), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # TracerWarnings on shape checks (shapes are fixed but N)
-        torch.onnx.export(
-            model,
-            example,
-            str(out),
-            input_names=["current", "desired"],
-            output_names=["pose"],
-            dynamic_axes={"current": {0: "batch"}, "desired": {0: "batch"}, "pose": {0: "batch"}},
-            opset_version=int(opset),
-            dynamo=False,
-        )
+    tmp = export_graph(model, example, ["current", "desired"], ["pose"], out, opset=opset)
     info: dict[str, Any] = {"out": str(out), "image_size": [h, w], "max_abs_diff": None}
     if check:
         try:
             import onnxruntime as ort
         except ImportError:  # pragma: no cover
+            os.replace(tmp, out)
             return info
-        sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+        sess = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"])
         x = (torch.randn(3, 3, h, w, generator=gen), torch.randn(3, 3, h, w, generator=gen))
         with torch.no_grad():
             ref = model(*x).numpy()
         got = sess.run(["pose"], {"current": x[0].numpy(), "desired": x[1].numpy()})[0]
-        diff = float(abs(got - ref).max())
+        ok, diff = check_outputs(got, ref, atol)
         info["max_abs_diff"] = diff
-        if not diff <= atol:
+        if not ok:
+            tmp.unlink(missing_ok=True)
             raise VSLightningError(f"ONNX export {out}: outputs differ from PyTorch by {diff:.2e} (> {atol:g})")
+    os.replace(tmp, out)
     return info
 
 

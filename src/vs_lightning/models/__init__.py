@@ -7,7 +7,8 @@ pulls in torch but not Lightning or Hydra.
 - :class:`~vs_lightning.models.flownet.FlowNetSPose`, :class:`~vs_lightning.models.resnet.ResNet18Pose`
 - :class:`~vs_lightning.models.losses.PoseNetLoss`, :class:`~vs_lightning.models.losses.LearnedPoseLoss`
 - :class:`~vs_lightning.models.module.PoseRegressor` (LightningModule; imports Lightning)
-- :class:`~vs_lightning.models.estimator.PoseEstimator` (checkpoint -> ``predict(current, desired)``)
+- :class:`~vs_lightning.models.estimator.PoseEstimator` (checkpoint -> ``predict(current, desired)``), one
+  :class:`~vs_lightning.models.estimator.RelativePoseEstimator` (the interface the ONNX path implements too)
 - :func:`~vs_lightning.models.training.train` (what ``python train.py`` runs)
 """
 
@@ -26,6 +27,7 @@ _LAZY = {
     "LearnedPoseLoss": "losses",
     "PoseRegressor": "module",
     "PoseEstimator": "estimator",
+    "RelativePoseEstimator": "estimator",
     "load_flownet_weights": "transfer",
     "train": "training",
 }

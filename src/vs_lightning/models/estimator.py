@@ -1,8 +1,10 @@
-"""Inference without Lightning: :class:`PoseEstimator`.
+"""Inference without Lightning: the estimator interface :class:`RelativePoseEstimator` and its
+eager implementation :class:`PoseEstimator` (the ONNX Runtime one is
+:class:`vs_lightning.models.onnx_estimator.OnnxPoseEstimator`).
 
 Loads a training checkpoint (``checkpoints/best.ckpt`` or ``last.ckpt``), rebuilds the
 network from the checkpoint's ``hyper_parameters`` and preprocesses images exactly as
-training did (:func:`vs_lightning.models.preprocess.preprocess_array` with the stored
+training did (:func:`vs_lightning.preprocess.preprocess_array` with the stored
 ``image_size`` and ``mean``). Imports torch/numpy (+ OpenCV through the preprocessing and
 Hydra's ``instantiate`` for the network), not Lightning, so start-up stays short.
 """
@@ -12,7 +14,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -22,7 +24,36 @@ from vs_lightning.errors import VSLightningError
 from vs_lightning.models.head import normalize_pose
 from vs_lightning.models.utils import build_net
 
-__all__ = ["PoseEstimator", "load_checkpoint", "build_net_from_hparams"]
+__all__ = ["RelativePoseEstimator", "PoseEstimator", "load_checkpoint", "build_net_from_hparams"]
+
+
+@runtime_checkable
+class RelativePoseEstimator(Protocol):
+    """What the CNN feature, the live loop and the contraction diagnostic ask of a pose network.
+
+    Images are uint8 H×W×3 RGB of any size (resized to ``image_size = (H, W)``, the network's
+    input). Poses are ``T_c_cs``: the desired camera in the current camera frame (OpenCV frames,
+    metres), as 4×4 float64 matrices, or as ``[t (m), q wxyz, w >= 0]`` (7,) vectors.
+    Implemented by :class:`PoseEstimator` (eager PyTorch, any device) and
+    :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator` (ONNX Runtime, CPU).
+    """
+
+    image_size: tuple[int, int]
+
+    def set_desired(self, desired_rgb: np.ndarray) -> None:
+        """Keep the desired image for the calls that pass none (once per servo episode)."""
+
+    def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
+        """(7,) pose of one pair (``desired_rgb=None``: the one of :meth:`set_desired`)."""
+
+    def predict(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
+        """(4, 4) ``T_c_cs`` of one pair (``desired_rgb=None``: the one of :meth:`set_desired`)."""
+
+    def predict_pose_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
+        """(N, 7) poses of N pairs."""
+
+    def predict_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
+        """(N, 4, 4) ``T_c_cs`` of N pairs."""
 
 
 
@@ -56,10 +87,11 @@ def build_net_from_hparams(hparams: Mapping[str, Any]) -> nn.Module:
 
 
 class PoseEstimator:
-    """Relative pose of the desired camera in the current camera, from two RGB images.
+    """Relative pose of the desired camera in the current camera, from two RGB images, on the
+    eager PyTorch network (a :class:`RelativePoseEstimator`).
 
     ``predict(current_rgb, desired_rgb) -> T_c_cs`` (4×4 float64): both uint8 H×W×3
-    RGB, any size (resized to the training ``image_size``).
+    RGB, any size (resized to the training ``image_size``); batches go through the network at once.
     """
 
     def __init__(
@@ -70,13 +102,14 @@ class PoseEstimator:
         device: str | torch.device = "cpu",
         hparams: Mapping[str, Any] | None = None,
     ) -> None:
-        from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB
+        from vs_lightning.preprocess import FLOWNET_MEAN_RGB
 
         self.device = torch.device(device)
         self.net = net.to(self.device).eval()
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.mean = tuple(float(m) for m in (mean if mean is not None else FLOWNET_MEAN_RGB))
         self.hparams = dict(hparams or {})
+        self._desired_rgb: np.ndarray | None = None
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, device: str | torch.device = "cpu") -> "PoseEstimator":
@@ -104,7 +137,7 @@ class PoseEstimator:
 
     def preprocess(self, rgb: np.ndarray, what: str = "image") -> torch.Tensor:
         """uint8 H×W×3 RGB -> 3×H×W float32, exactly as in training."""
-        from vs_lightning.models.preprocess import preprocess_array
+        from vs_lightning.preprocess import preprocess_array
 
         return torch.from_numpy(preprocess_array(self._check_image(rgb, what), self.image_size, mean=self.mean))
 
@@ -129,12 +162,24 @@ class PoseEstimator:
 
         return np.asarray(pose_to_matrix(self.predict_pose_batch(currents, desireds)), dtype=np.float64)
 
-    def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray) -> np.ndarray:
-        """(7,) float64 ``[t (m), q wxyz]``."""
-        return self.predict_pose_batch([current_rgb], [desired_rgb])[0]
+    def set_desired(self, desired_rgb: np.ndarray) -> None:
+        """Keep ``desired_rgb`` for :meth:`predict` / :meth:`predict_pose` calls without one (the
+        eager network has no per-image encoder to run ahead: it is preprocessed per call)."""
+        self._desired_rgb = self._check_image(desired_rgb, "desired")
 
-    def predict(self, current_rgb: np.ndarray, desired_rgb: np.ndarray) -> np.ndarray:
+    def _desired(self, desired_rgb: np.ndarray | None) -> np.ndarray:
+        if desired_rgb is not None:
+            return desired_rgb
+        if self._desired_rgb is None:
+            raise VSLightningError("PoseEstimator: pass desired_rgb or call set_desired(desired_rgb) first")
+        return self._desired_rgb
+
+    def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
+        """(7,) float64 ``[t (m), q wxyz]``."""
+        return self.predict_pose_batch([current_rgb], [self._desired(desired_rgb)])[0]
+
+    def predict(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
         """``T_c_cs`` (4×4 float64): the desired camera's pose in the current camera frame."""
-        return self.predict_batch([current_rgb], [desired_rgb])[0]
+        return self.predict_batch([current_rgb], [self._desired(desired_rgb)])[0]
 
     __call__ = predict

@@ -18,7 +18,7 @@ Other networks export as one graph ``(current, desired) -> pose``. The graphs ar
 a checkpoint on first use into a cache folder keyed by the checkpoint's content
 (``$VS_LIGHTNING_CACHE`` or ``~/.cache/vs_lightning``, ``onnx/<sha256[:16]>-<code digest>/``) and checked
 against the eager network there (``max_abs_diff`` in its ``servo.json``); later loads import
-only numpy, OpenCV and onnxruntime. Preprocessing is :mod:`vs_lightning.models.preprocess`'s.
+only numpy, OpenCV and onnxruntime. Preprocessing is :mod:`vs_lightning.preprocess`'s.
 
 A cache entry can be damaged after it was written (a partial copy, a full disk, bit rot): its
 ``servo.json`` records the SHA-256 of every graph and of its own content, and a load checks
@@ -38,7 +38,7 @@ import numpy as np
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_quaternion, quaternion_to_matrix
-from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB, preprocess_array
+from vs_lightning.preprocess import FLOWNET_MEAN_RGB, preprocess_array
 from vs_lightning.provenance import file_digest
 
 __all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for", "cache_damage"]
@@ -47,7 +47,8 @@ __all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for", "cache_d
 GRAPH_VERSION = 2
 #: the sources (relative to the package) the exported graphs come from
 NETWORK_SOURCES = ("models/flownet.py", "models/rigid.py", "models/resnet.py", "models/head.py",
-                   "models/estimator.py", "models/preprocess.py", "models/onnx_estimator.py", "geometry.py")
+                   "models/estimator.py", "preprocess.py", "models/onnx_estimator.py", "models/onnx_export.py",
+                   "geometry.py")
 
 
 def cache_dir_for(ckpt: str | os.PathLike) -> Path:
@@ -67,13 +68,12 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
     the poses of random inputs); returns (and writes) ``servo.json``.
     Files are written under temporary names and renamed, ``servo.json`` (with the graphs'
     SHA-256) last, so a failed export leaves no cache entry that loads."""
-    import warnings
-
     import torch
     from torch import nn
 
     from vs_lightning.models.estimator import PoseEstimator
     from vs_lightning.models.head import normalize_pose
+    from vs_lightning.models.onnx_export import PoseExportWrapper, check_outputs, export_graph
 
     est = PoseEstimator.from_checkpoint(ckpt, device="cpu")
     net = est.net.eval()
@@ -108,36 +108,22 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
                 flows, inv_depth, confidence = self.net._maps_from(c2, c3, desired2, desired3)
             return flows[0], inv_depth, confidence
 
-    class Pair(nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.net = net
-
-        def forward(self, current, desired):
-            return normalize_pose(self.net(current, desired))
-
-    def export(module, args, names, outputs, path, dynamic=True):
-        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")  # per process: two exports may race
-        dyn = {n: {0: "batch"} for n in names + outputs} if dynamic else None
-        with torch.no_grad(), warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # TracerWarnings on the (fixed) shape checks
-            torch.onnx.export(module.eval(), args, str(tmp), input_names=names, output_names=outputs,
-                              dynamic_axes=dyn, opset_version=int(opset), dynamo=False)
-        return tmp
-
     files = {}
     with torch.no_grad():
         ref = normalize_pose(net(cur, des)).numpy()
         if split:
             d2, d3 = net.encode(des)
-            files["encoder.onnx"] = export(Encoder(), (des,), ["image"], ["conv2", "conv3"], out / "encoder.onnx")
-            files["matcher.onnx"] = export(Matcher(), (cur[:1], d2[:1], d3[:1]), ["current", "desired2", "desired3"],
-                                           ["flow", "inv_depth", "confidence"], out / "matcher.onnx", dynamic=False)
+            files["encoder.onnx"] = export_graph(Encoder(), (des,), ["image"], ["conv2", "conv3"], out / "encoder.onnx",
+                                                 opset)
+            files["matcher.onnx"] = export_graph(Matcher(), (cur[:1], d2[:1], d3[:1]),
+                                                 ["current", "desired2", "desired3"], ["flow", "inv_depth", "confidence"],
+                                                 out / "matcher.onnx", opset, dynamic_batch=False)
             solver = {"grid_uv": net.grid_uv[0].numpy().astype(float).tolist(), "focal": float(net.focal),
                       "cell": list(net.cell), "damping": net.damping, "gn_iterations": net.gn_iterations,
                       "robust_px": net.robust_px, "symmetric": net.symmetric}
         else:
-            files["pair.onnx"] = export(Pair(), (cur, des), ["current", "desired"], ["pose"], out / "pair.onnx")
+            files["pair.onnx"] = export_graph(PoseExportWrapper(net), (cur, des), ["current", "desired"], ["pose"],
+                                              out / "pair.onnx", opset)
     meta = {"source": str(ckpt), "image_size": [h, w], "mean": list(est.mean), "split": split,
             "model": type(net).__name__, "graph_version": GRAPH_VERSION}
     if split:
@@ -145,8 +131,8 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
     probe = OnnxPoseEstimator(files, meta, threads=1)
     got = np.concatenate([probe.predict_pose_tensors(cur[i:i + 1].numpy(), des[i:i + 1].numpy())
                           for i in range(len(cur))])
-    diff = float(np.abs(got - ref).max())
-    if not np.all(np.abs(got - ref) <= atol + rtol * np.abs(ref)):  # numpy.allclose's test
+    ok, diff = check_outputs(got, ref, atol, rtol)
+    if not ok:
         for f in files.values():
             f.unlink(missing_ok=True)
         raise VSLightningError(f"ONNX servo graphs of {ckpt}: outputs differ from PyTorch by {diff:.2e} "
@@ -192,12 +178,14 @@ def cache_damage(folder: str | os.PathLike) -> str | None:
 
 
 class OnnxPoseEstimator:
-    """``T_c_cs`` from two RGB images on ONNX Runtime (see the module docstring).
+    """``T_c_cs`` from two RGB images on ONNX Runtime (see the module docstring); a
+    :class:`~vs_lightning.models.estimator.RelativePoseEstimator`.
 
     ``set_desired(rgb)`` once per episode, then ``predict(current_rgb)`` per iteration; or
     ``predict(current_rgb, desired_rgb)`` (the desired image is re-encoded only when it is a
-    different array). Images: uint8 H×W×3 RGB, any size (resized to the network's). One pair
-    per call (the servo loop's case).
+    different array). Images: uint8 H×W×3 RGB, any size (resized to the network's). The graphs
+    take one pair per call (the servo loop's case); ``predict_batch`` runs its pairs in turn,
+    encoding each distinct desired image once.
     """
 
     def __init__(self, graphs: dict[str, str | os.PathLike], meta: dict[str, Any], threads: int = 1):
@@ -298,6 +286,19 @@ class OnnxPoseEstimator:
         T[:3, :3] = quaternion_to_matrix(p[None, 3:])[0]
         T[:3, 3] = p[:3]
         return T
+
+    def predict_pose_batch(self, currents, desireds) -> np.ndarray:
+        """``(N, 7)`` float64 poses of N pairs (in turn; a desired image repeated as the same
+        array is encoded once)."""
+        if len(currents) != len(desireds):
+            raise VSLightningError(f"predict_batch: {len(currents)} current images but {len(desireds)} desired images")
+        return np.stack([self.predict_pose(c, d) for c, d in zip(currents, desireds)]) if len(currents) else np.zeros((0, 7))
+
+    def predict_batch(self, currents, desireds) -> np.ndarray:
+        """``(N, 4, 4)`` float64 ``T_c_cs`` of N pairs (as :meth:`predict`, pair by pair)."""
+        if len(currents) != len(desireds):
+            raise VSLightningError(f"predict_batch: {len(currents)} current images but {len(desireds)} desired images")
+        return np.stack([self.predict(c, d) for c, d in zip(currents, desireds)]) if len(currents) else np.zeros((0, 4, 4))
 
     __call__ = predict
 
