@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vs_lightning.servo.live import (CameraConfig, CameraSource, LiveConfig, SimCamera, SinkConfig, load_config,
-                                     run_live, saturate)
+from vs_lightning.servo.live import CameraConfig, CameraSource, LiveConfig, SimCamera, SinkConfig, load_config, run_live
+from vs_lightning.servo.task import saturate
 
 ROOT = Path(__file__).resolve().parents[1]
 CNN = {"ckpt": "shipped", "gain": 0.25, "stop_translation_m": 0.004, "stop_rotation_deg": 0.3, "stop_patience": 3,
@@ -138,20 +138,18 @@ def test_watchdog_saturation_and_callable_sink(tmp_path):
     assert not np.any(sent[0][0]) and not any(np.any(tw) for tw, _ in sent[2:5]) and not np.any(sent[-1][0])
     assert np.isclose(np.linalg.norm(sent[1][0][:3]), 0.3)  # 1 m/iter × 20 Hz saturated to 0.3 m/s
     assert summary["reason"] == "no more frames"
-    np.testing.assert_allclose(saturate(np.array([3.0, 4, 0, 0, 0, 2]), 1.0, 1.0), [0.6, 0.8, 0, 0, 0, 1.0])
+    # the one saturation (servo/task.py): m and degrees, per iteration in the task, per second here
+    np.testing.assert_allclose(saturate(np.array([3.0, 4, 0, 0, 0, 2]), 1.0, np.degrees(1.0)), [0.6, 0.8, 0, 0, 0, 1.0])
 
 
 def test_cli_folder_camera_to_csv(tmp_path):
     """`python -m vs_lightning.servo.live camera=folder ... sink=csv` with the shipped model on
     rendered frames of the objects scene."""
-    from omegaconf import OmegaConf
-
     from vs_lightning.servo.episodes import make_episodes
-    from vs_lightning.servo.evaluate import build_scene
+    from vs_lightning.sim.scenes import build_scene
     import cv2
 
-    r, info = build_scene("vssd", "objects", OmegaConf.create({"camera": {"width": 160, "height": 120,
-                                                                           "fovy_deg": 60.0}, "scene": {}}))
+    r, info = build_scene("vssd", "objects", {"width": 160, "height": 120, "fovy_deg": 60.0})
     ep = make_episodes(info, r, "easy", 1, 0)[0]
     frames = tmp_path / "frames"
     frames.mkdir()

@@ -27,10 +27,11 @@ code, reported in mm; rotations in radians inside, reported in degrees.
 The views use their own seed space (``SeedSequence([SEED_SPACE, seed, scene index, view])``),
 disjoint from the benchmark's episode seeds (:func:`~vs_lightning.servo.episodes.make_episodes`).
 
-Estimators: anything with ``predict_batch(currents, desireds) -> (N, 4, 4) T_c_cs`` (the API of
-:class:`vs_lightning.models.estimator.PoseEstimator`). An estimator whose class sets
-``needs_truth = True`` is also passed ``truth=`` (the (N, 4, 4) true ``T_c_cs``); only the
-reference :class:`OracleEstimator` does, so a learned estimator only ever sees the two images.
+Estimators: a :class:`~vs_lightning.models.estimator.RelativePoseEstimator` (the network, eager or
+on ONNX Runtime; the diagnostic calls its ``predict_batch(currents, desireds) -> (N, 4, 4) T_c_cs``)
+or a reference below. An estimator whose class sets ``needs_truth = True`` is also passed
+``truth=`` (the (N, 4, 4) true ``T_c_cs``); only the reference :class:`OracleEstimator` does, so a
+learned estimator only ever sees the two images.
 
 The CLI is ``diagnose.py`` (conf/diagnose.yaml), which calls :func:`diagnose`.
 """
@@ -65,10 +66,24 @@ ESTIMATORS = ("cnn", "oracle", "zero")
 
 
 class NoMotionEstimator:
-    """Always answers "the desired camera is where I am": ``T_c_cs = I`` (error ratio 1, gain 0)."""
+    """Always answers "the desired camera is where I am": ``T_c_cs = I`` (error ratio 1, gain 0);
+    a :class:`~vs_lightning.models.estimator.RelativePoseEstimator` that ignores its images."""
 
     name = "zero"
     needs_truth = False
+    image_size = (0, 0)  # any: the images are not read
+
+    def set_desired(self, desired_rgb: np.ndarray) -> None:
+        pass
+
+    def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
+        return np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+
+    def predict(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
+        return np.eye(4)
+
+    def predict_pose_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
+        return np.tile(self.predict_pose(None), (len(currents), 1))
 
     def predict_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
         """(N, 4, 4) float64 identities for N image pairs."""
@@ -115,9 +130,12 @@ def check_settings(scenes, views_per_scene, seed, camera_width, camera_height) -
         raise VSLightningError(f"camera {camera_width}x{camera_height}: expected at least 8x8 pixels")
 
 
-def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu"):
-    """``"cnn"`` (a :class:`~vs_lightning.models.estimator.PoseEstimator` from ``ckpt``),
-    ``"oracle"`` or ``"zero"`` (:class:`NoMotionEstimator`)."""
+def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", backend: str = "torch"):
+    """``"cnn"`` (the network of ``ckpt`` as a
+    :class:`~vs_lightning.models.estimator.RelativePoseEstimator`: ``backend="torch"``, the eager
+    :class:`~vs_lightning.models.estimator.PoseEstimator` on ``device``, one batch per view; or
+    ``"onnx"``, the servo loop's :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator`),
+    ``"oracle"`` (:class:`OracleEstimator`) or ``"zero"`` (:class:`NoMotionEstimator`)."""
     if kind == "zero":
         return NoMotionEstimator()
     if kind == "oracle":
@@ -129,10 +147,17 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu"):
             f"ckpt={ckpt!r}: checkpoint not found. Train one with `python train.py` (or `dvc repro train`; "
             "the pipeline writes outputs/train/checkpoints/best.ckpt), or pass ckpt=PATH or ckpt=shipped "
             "(estimator=oracle or estimator=zero need none)")
-    from vs_lightning.models.estimator import PoseEstimator
+    if backend not in ("torch", "onnx"):
+        raise VSLightningError(f"backend={backend!r}: expected torch or onnx")
     from vs_lightning.models.release import resolve_checkpoint
 
     path, _ = resolve_checkpoint(str(ckpt), announce=False)
+    if backend == "onnx":
+        from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
+
+        return OnnxPoseEstimator.from_checkpoint(path)
+    from vs_lightning.models.estimator import PoseEstimator
+
     return PoseEstimator.from_checkpoint(str(path), device=device)
 
 
@@ -263,7 +288,8 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
     """Error ratios of ``estimator`` per displacement size on held-out VSSD views.
 
     Args:
-        estimator: has ``predict_batch(currents, desireds) -> (N, 4, 4)`` float ``T_c_cs``, where
+        estimator: a :class:`~vs_lightning.models.estimator.RelativePoseEstimator` or a reference
+            estimator; its ``predict_batch(currents, desireds) -> (N, 4, 4)`` float ``T_c_cs``, where
             ``currents``/``desireds`` are lists of uint8 (H, W, 3) RGB images (``camera_height`` ×
             ``camera_width``); it is called once per view with that view's 13 pairs. If it sets
             ``needs_truth = True`` it is called with ``truth=`` (N, 4, 4) true ``T_c_cs`` as well.
@@ -295,7 +321,7 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
     from tqdm import tqdm
 
     from vs_lightning.servo.episodes import LIGHTING, TIERS, episode_lighting, sample_desired
-    from vs_lightning.servo.evaluate import build_scene
+    from vs_lightning.sim.scenes import build_scene, builtin_kind
     from vs_lightning.sim.vssd import SCENES
 
     scenes = [str(s) for s in scenes]
@@ -314,7 +340,7 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
     bar = tqdm(total=len(scenes) * views_per_scene, desc="contraction views", unit="view", disable=not progress)
     for scene in scenes:
         t0 = time.perf_counter()
-        renderer, info = build_scene("vssd", scene, SimpleNamespace(camera=cam))  # one renderer per scene
+        renderer, info = build_scene(builtin_kind(scene), scene, cam)  # one renderer per scene
         secs["build"] += time.perf_counter() - t0
         for view in range(views_per_scene):
             # VSSD scenes keep their position as before; others a stable hash of the name

@@ -15,14 +15,14 @@ declared, so the table of results can say honestly what each method used.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.servo.features import Feature, pose_measurement
+from vs_lightning.servo.features import Feature, Observation, pose_measurement
 from vs_lightning.servo.task import ControlOutput, Measurement, ServoTask, StopTest
+
+if TYPE_CHECKING:
+    from vs_lightning.models.estimator import RelativePoseEstimator
 
 __all__ = ["Observation", "ControlOutput", "Controller", "FeatureController", "pbvs_task", "OracleController",
            "CNNController", "NEEDS_IMAGES", "NEEDS_INTRINSICS", "NEEDS_DEPTH", "NEEDS_GROUND_TRUTH"]
@@ -31,23 +31,6 @@ NEEDS_IMAGES = "images"
 NEEDS_INTRINSICS = "intrinsics"
 NEEDS_DEPTH = "depth"
 NEEDS_GROUND_TRUTH = "ground_truth"
-
-
-@dataclass
-class Observation:
-    """What a camera sees at one instant. Fields a controller did not declare are ``None``.
-
-    Attributes:
-        rgb: (H, W, 3) uint8 image.
-        depth: (H, W) float32 metres (0 = no surface), if the controller needs depth.
-        K: (3, 3) intrinsics (OpenCV convention), if it needs intrinsics.
-        T_w_c: (4, 4) ground-truth camera pose (OpenCV camera frame), if it needs ground truth.
-    """
-
-    rgb: np.ndarray
-    depth: np.ndarray | None = None
-    K: np.ndarray | None = None
-    T_w_c: np.ndarray | None = None
 
 
 class Controller(ABC):
@@ -117,19 +100,17 @@ class GroundTruthPose(Feature):
 
 
 class NetworkPose(Feature):
-    """``T_c_cs`` regressed by the network from the current and the desired image."""
+    """``T_c_cs`` regressed by the network from the current and the desired image, through any
+    :class:`~vs_lightning.models.estimator.RelativePoseEstimator` (eager or ONNX Runtime)."""
 
-    def __init__(self, estimator: Any):
+    def __init__(self, estimator: RelativePoseEstimator):
         self.estimator = estimator
-        self._desired_rgb = None
 
     def set_desired(self, desired: Observation) -> None:
-        self._desired_rgb = desired.rgb
-        if hasattr(self.estimator, "set_desired"):  # ONNX: preprocessed and encoded once per episode
-            self.estimator.set_desired(desired.rgb)
+        self.estimator.set_desired(desired.rgb)  # ONNX: preprocessed and encoded once per episode
 
     def measure(self, current: Observation) -> Measurement:
-        return pose_measurement(self.estimator.predict(current.rgb, self._desired_rgb))
+        return pose_measurement(self.estimator.predict(current.rgb))
 
 
 class OracleController(FeatureController):

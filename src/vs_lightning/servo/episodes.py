@@ -103,7 +103,9 @@ def structure_fraction(rgb: np.ndarray) -> float:
     """Fraction of pixels whose grey-level gradient magnitude exceeds :data:`MIN_GRADIENT`."""
     import cv2
 
-    g = rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+    from vs_lightning.servo.features import gray
+
+    g = gray(rgb, np.float32)
     gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8)
     gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3, scale=1 / 8)
     return float((np.hypot(gx, gy) > MIN_GRADIENT).mean())

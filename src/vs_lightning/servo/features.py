@@ -1,7 +1,7 @@
 """Visual features: what a controller measures (ViSP ``vpBasicFeature`` style).
 
-A :class:`Feature` is given the desired observation once per episode and then measures the
-current one: the error ``s − s*`` and its interaction matrix, as a
+An :class:`Observation` is what the camera hands over at one instant. A :class:`Feature` is
+given the desired observation once per episode and then measures the current one: the error ``s − s*`` and its interaction matrix, as a
 :class:`~vs_lightning.servo.task.Measurement`. How that becomes a twist is the servo task's
 business (``servo/task.py``). The features of this package:
 
@@ -16,28 +16,42 @@ the check that the runner handed over what a feature needs).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.servo.task import Measurement
 
-if TYPE_CHECKING:
-    from vs_lightning.servo.controllers import Observation
+__all__ = ["Observation", "Feature", "pose_measurement", "LUMA_WEIGHTS", "gray", "valid_depth_mask", "require_inputs"]
 
-__all__ = ["Feature", "pose_measurement", "gray", "valid_depth_mask", "require_inputs"]
+
+@dataclass
+class Observation:
+    """What a camera sees at one instant. Fields a controller did not declare are ``None``.
+
+    Attributes:
+        rgb: (H, W, 3) uint8 image.
+        depth: (H, W) float32 metres (0 = no surface), if the controller needs depth.
+        K: (3, 3) intrinsics (OpenCV convention), if it needs intrinsics.
+        T_w_c: (4, 4) ground-truth camera pose (OpenCV camera frame), if it needs ground truth.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray | None = None
+    K: np.ndarray | None = None
+    T_w_c: np.ndarray | None = None
 
 
 class Feature(ABC):
     """What is measured. Subclasses implement :meth:`set_desired` and :meth:`measure`."""
 
     @abstractmethod
-    def set_desired(self, desired: "Observation") -> None:
+    def set_desired(self, desired: Observation) -> None:
         """Take ``s*`` from the desired observation (once per episode); raise if it is unusable."""
 
     @abstractmethod
-    def measure(self, current: "Observation") -> Measurement:
+    def measure(self, current: Observation) -> Measurement:
         """``s − s*`` (and ``L``) of the current observation."""
 
 
@@ -68,14 +82,25 @@ def pose_measurement(T_c_cs: np.ndarray, **info) -> Measurement:
                        info={"est_translation_mm": 1000 * t_err, "est_rotation_deg": r_err, **info})
 
 
-def gray(rgb: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 RGB → (H, W) uint8 grey (a grey image is returned as uint8)."""
-    import cv2
+#: ITU-R BT.601 luma weights of (R, G, B): OpenCV's ``RGB2GRAY``
+LUMA_WEIGHTS = (0.299, 0.587, 0.114)
 
+
+def gray(rgb: np.ndarray, dtype=np.uint8) -> np.ndarray:
+    """(H, W, 3) uint8 RGB → (H, W) grey, BT.601 weights (:data:`LUMA_WEIGHTS`); a grey image is
+    returned as it is, in ``dtype``.
+
+    ``dtype=np.uint8``: OpenCV's conversion, rounded to grey levels (what keypoint detectors and
+    optical flow take); ``np.float32``: the weighted sum unrounded (grey-level differences and
+    gradients, e.g. the photometric trace and the desired views' structure test)."""
     rgb = np.ascontiguousarray(rgb)
     if rgb.ndim == 2:
-        return rgb.astype(np.uint8)
-    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        return rgb.astype(dtype)
+    if np.dtype(dtype) == np.uint8:
+        import cv2
+
+        return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    return (rgb.astype(np.float32) @ np.array(LUMA_WEIGHTS, np.float32)).astype(dtype, copy=False)
 
 
 def valid_depth_mask(depth: np.ndarray, max_jump: float) -> np.ndarray:
@@ -89,7 +114,7 @@ def valid_depth_mask(depth: np.ndarray, max_jump: float) -> np.ndarray:
     return (lo > 0) & (hi - lo < max_jump * np.maximum(lo, 1e-6))
 
 
-def require_inputs(obs: "Observation", who: str, depth: bool = True) -> None:
+def require_inputs(obs: Observation, who: str, depth: bool = True) -> None:
     """Raise unless the observation carries the image, ``K`` and (if ``depth``) the depth map."""
     if obs.rgb is None or obs.K is None or (depth and obs.depth is None):
         raise VSLightningError(f"{who} controller needs the image, the intrinsics K and the depth map "

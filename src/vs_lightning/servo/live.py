@@ -3,10 +3,13 @@
     python -m vs_lightning.servo.live desired=goal.png camera=opencv camera.source=0 sink=udp \\
         sink.host=192.168.1.10 sink.port=9000 rate_hz=10
 
-Every ``1 / rate_hz`` s: read the newest frame from a **camera source**, estimate ``T_c_cs``
-with a controller that needs images only (the CNN; ``controller.*`` as in ``conf/controller/cnn.yaml``),
-turn it into a twist with the PBVS law, **saturate** it and send it to a **velocity sink** —
-until the controller's stop test holds, ``max_frames``, or Ctrl-C.
+Every ``1 / rate_hz`` s: read the newest frame from a **camera source**, run the servo loop's body
+(:func:`vs_lightning.servo.runner.servo_step`, as the benchmark's episode does: estimate ``T_c_cs``
+with a controller that needs images only — the CNN, ``controller.*`` as in
+``conf/controller/cnn.yaml`` — and the PBVS law), keep what the robot can execute
+(``Quadrotor.project`` for ``robot=quadrotor``), **saturate** it and send it to a **velocity sink** —
+until the controller's stop test holds, ``max_frames``, or Ctrl-C. This module adds only the
+camera, the sink, the pacing and the watchdog.
 
 Sources (``camera=``): ``opencv`` (``cv2.VideoCapture``: a device index or a stream URL),
 ``folder`` (the images of a folder in name order), ``sim`` (a VSSD scene rendered at the pose the
@@ -27,7 +30,6 @@ from __future__ import annotations
 import csv
 import importlib
 import json
-import math
 import socket
 import sys
 import threading
@@ -51,7 +53,8 @@ class CameraConfig:
     source: str = "0"  # opencv: device index or stream URL
     path: str = ""  # folder: the images' folder
     loop: bool = False  # folder: start again after the last image
-    # sim: a VSSD scene and one of the benchmark's episodes (its initial pose; desired=sim uses its goal)
+    # sim: a built-in scene (sim/scenes.py) and one of the benchmark's episodes (its initial pose;
+    # desired=sim uses its goal)
     scene: str = "objects"
     tier: str = "easy"
     episode: int = 0
@@ -178,16 +181,17 @@ class SimCamera(CameraSource):
     moves exactly as in :func:`vs_lightning.servo.runner.run_episode`."""
 
     def __init__(self, cfg: CameraConfig, robot_name: str = "free_flyer"):
-        from omegaconf import OmegaConf
-
         from vs_lightning.servo.episodes import make_episodes
-        from vs_lightning.servo.evaluate import build_scene
         from vs_lightning.servo.robots import make_robot
+        from vs_lightning.sim.scenes import build_scene, builtin_kind
 
-        scene_cfg = OmegaConf.create({"camera": {"width": cfg.width, "height": cfg.height, "fovy_deg": cfg.fovy_deg},
-                                      "scene": {}})
         self.robot = make_robot(robot_name)
-        self.renderer, self.info = build_scene("vssd", cfg.scene, scene_cfg)
+        try:
+            kind = builtin_kind(cfg.scene)
+        except VSLightningError as exc:
+            raise VSLightningError(f"camera.scene: {exc}") from None
+        camera = {"width": cfg.width, "height": cfg.height, "fovy_deg": cfg.fovy_deg}
+        self.renderer, self.info = build_scene(kind, cfg.scene, camera)
         self.episode = make_episodes(self.info, self.renderer, cfg.tier, cfg.episode + 1, cfg.seed, self.robot)[cfg.episode]
         self.T_w_c = self.episode.T_w_c0.copy()
         self.lockstep, self.timeout = bool(cfg.lockstep), float(cfg.lockstep_timeout_s)
@@ -322,22 +326,15 @@ def make_sink(cfg: LiveConfig) -> Sink:
 
 
 # --------------------------------------------------------------------------- the loop
-def saturate(twist: np.ndarray, max_linear: float, max_angular_rad: float) -> np.ndarray:
-    """Scale ``v`` and ``ω`` down (direction kept) to at most ``max_linear`` m/s and ``max_angular_rad`` rad/s."""
-    out = np.array(twist, dtype=np.float64)
-    for sl, lim in ((slice(0, 3), max_linear), (slice(3, 6), max_angular_rad)):
-        n = float(np.linalg.norm(out[sl]))
-        if n > lim:
-            out[sl] *= lim / n
-    return out
-
-
 def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | None = None,
              controller=None, stop: threading.Event | None = None) -> dict:
     """Run the loop (module docstring); returns a summary. ``source``, ``sink`` and ``controller``
     override the configured ones (tests, notebooks); ``stop`` ends the loop from another thread."""
-    from vs_lightning.servo.controllers import CNNController, Observation
-    from vs_lightning.servo.robots import make_robot
+    from vs_lightning.servo.controllers import CNNController
+    from vs_lightning.servo.features import Observation
+    from vs_lightning.servo.robots import LEVEL_CAMERA, make_robot
+    from vs_lightning.servo.runner import servo_step
+    from vs_lightning.servo.task import saturate
 
     robot = make_robot(cfg.robot)
     source = source or make_source(cfg)
@@ -360,7 +357,6 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
                   *FIELDS[2:8], "converged", "reason", "ms_estimate"])
     period = 1.0 / cfg.rate_hz if cfg.rate_hz > 0 else 0.0
     dt = period if period > 0 else 1.0  # velocity = per-iteration twist / dt
-    max_ang = math.radians(cfg.max_angular_dps)
     stop = stop or threading.Event()
     sim_driven_here = isinstance(source, SimCamera) and cfg.camera.driven_by == "loop"
     if isinstance(source, SimCamera) and cfg.camera.driven_by not in ("loop", "sink"):
@@ -381,27 +377,27 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
             else:
                 last_frame_t = now
                 t0 = time.perf_counter()
-                try:
-                    est = ctrl.estimate(Observation(rgb=got[0]))  # the PBVS feature (t, θu) of T_c_cs
-                    ok = est is not None and est.error is not None and bool(np.all(np.isfinite(est.error)))
+                try:  # the servo loop's body: the PBVS feature (t, θu) of T_c_cs, then the law
+                    step = servo_step(ctrl, Observation(rgb=got[0]))
                 except VSLightningError as exc:  # e.g. a frame the network cannot take
-                    est, ok = None, False
+                    step = None
                     print(f"live: frame {frame}: {exc}", file=sys.stderr)
-                ms = 1000 * (time.perf_counter() - t0)
-                if not ok:
+                ms = 1000 * (step.seconds_estimate if step is not None else time.perf_counter() - t0)
+                if step is None or step.output is None or getattr(step.estimate, "error", None) is None:
                     twist, why = np.zeros(6), "watchdog: non-finite estimate"
                 else:
-                    est_row = [*est.error[:3], *np.degrees(est.error[3:])]
-                    res = ctrl.control(est)
-                    converged = bool(res.converged)
+                    est = step.estimate.error
+                    est_row = [*est[:3], *np.degrees(est[3:])]
+                    converged = step.converged
                     # at the goal: stand still (evaluate.py stops there without the last step)
-                    twist = np.zeros(6) if converged else np.asarray(res.twist, np.float64) / dt
+                    twist = np.zeros(6) if converged else step.twist / dt
                     why = "converged" if converged else ""
-                    if not np.all(np.isfinite(twist)):
+                    if not step.finite:
                         twist, why = np.zeros(6), "watchdog: non-finite command"
-            if robot.dof == 4:  # a level forward camera: world up is camera −y, keep the yaw rate only
-                twist[3] = twist[5] = 0.0
-            twist = saturate(twist, cfg.max_linear_mps, max_ang)
+            # what the robot can execute; the live loop does not know the camera's pose, a quadrotor's
+            # camera is level (world up = camera −y: only the yaw rate of ω is kept)
+            twist = robot.project(LEVEL_CAMERA, twist) + 0.0  # + 0.0: no −0 in the log
+            twist = saturate(twist, cfg.max_linear_mps, cfg.max_angular_dps)  # m/s and deg/s
             sink.send(twist, {"frame": frame, "t": now, "converged": converged, "reason": why})
             if sim_driven_here:
                 source.command(twist, dt)

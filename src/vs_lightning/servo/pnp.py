@@ -14,9 +14,9 @@ import numpy as np
 
 from vs_lightning.camera import backproject_pixels
 from vs_lightning.errors import VSLightningError
-from vs_lightning.servo.controllers import (NEEDS_DEPTH, NEEDS_IMAGES, NEEDS_INTRINSICS, FeatureController,
-                                            Observation, pbvs_task)
-from vs_lightning.servo.features import Feature, gray, pose_measurement, require_inputs, valid_depth_mask
+from vs_lightning.servo.controllers import NEEDS_DEPTH, NEEDS_IMAGES, NEEDS_INTRINSICS, FeatureController, pbvs_task
+from vs_lightning.servo.features import (Feature, Observation, gray, pose_measurement, require_inputs,
+                                         valid_depth_mask)
 from vs_lightning.servo.task import Measurement
 
 __all__ = ["PnPController", "KeypointPnPPose", "DETECTORS"]

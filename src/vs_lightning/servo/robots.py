@@ -66,6 +66,11 @@ class Quadrotor:
         return self.level(T)  # remove numerical drift of roll/pitch
 
 
+#: a level camera (optical axis horizontal, image y axis pointing down): the pose the live loop
+#: assumes of a quadrotor's camera, whose real pose it does not know
+LEVEL_CAMERA = Quadrotor().level(np.eye(4))
+
+
 def make_robot(name: str):
     from vs_lightning.errors import VSLightningError
 

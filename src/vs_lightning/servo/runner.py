@@ -1,5 +1,7 @@
 """The servo loop: render → estimate → control → move, until the controller stops or 200 iterations.
 
+Its body (estimate → control: :func:`servo_step`) is the live loop's too (``servo/live.py``).
+
 Outcome against ground truth (docs/benchmark.md): **success** when the final translation error is below
 10 % of the desired camera's distance to the scene point at its image centre and the rotation
 error below 10°; **precise** when below 1 cm and 1°. Leaving the scene bounds, a non-finite
@@ -13,13 +15,15 @@ from __future__ import annotations
 import time
 import traceback
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import relative_pose, rotation_angle
-from vs_lightning.servo.controllers import (NEEDS_DEPTH, NEEDS_GROUND_TRUTH, NEEDS_INTRINSICS, Controller,
-                                            Observation)
+from vs_lightning.servo.controllers import NEEDS_DEPTH, NEEDS_GROUND_TRUTH, NEEDS_INTRINSICS, Controller
+from vs_lightning.servo.features import Observation, gray
+from vs_lightning.servo.task import ControlOutput
 
 SUCCESS_FRACTION = 0.10
 SUCCESS_ROT_DEG = 10.0
@@ -80,8 +84,52 @@ def _delta(T_w_c, T_w_cs) -> list:
     return [*(1000 * T[:3, 3]).tolist(), *e.tolist()]
 
 
-def _gray(rgb: np.ndarray) -> np.ndarray:
-    return rgb.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+@dataclass
+class ServoStep:
+    """One pass of the loop body shared by :func:`run_episode` and the live loop
+    (:func:`vs_lightning.servo.live.run_live`): the controller's estimate, its command, and the
+    seconds each took.
+
+    Attributes:
+        estimate: what ``controller.estimate`` returned (a :class:`~vs_lightning.servo.task.Measurement`
+            for feature controllers).
+        output: ``controller.control(estimate)``; ``None`` when the estimate's error was not finite
+            (the task is not asked to act on it).
+        twist: (6,) float64 ``[v, ω]``, camera frame, per iteration: the (saturated) command, NaN
+            when there is none.
+        seconds_estimate, seconds_control: wall time of the two stages.
+    """
+
+    estimate: Any
+    output: ControlOutput | None
+    twist: np.ndarray
+    seconds_estimate: float
+    seconds_control: float
+
+    @property
+    def finite(self) -> bool:
+        """A usable command: a (6,) twist of finite numbers."""
+        return self.output is not None and self.twist.shape == (6,) and bool(np.all(np.isfinite(self.twist)))
+
+    @property
+    def converged(self) -> bool:
+        """The controller's own stop test holds."""
+        return self.output is not None and bool(self.output.converged)
+
+
+def servo_step(controller: Controller, current: Observation) -> ServoStep:
+    """estimate → control (the task saturates the step): the loop body. Moving the robot is the
+    caller's: :func:`run_episode` applies ``robot.step`` to the simulated camera, the live loop
+    sends what the robot can execute (``robot.project``) to its sink. Errors propagate."""
+    t1 = time.perf_counter()
+    est = controller.estimate(current)
+    t2 = time.perf_counter()
+    error = getattr(est, "error", None)
+    if error is not None and not np.all(np.isfinite(error)):
+        return ServoStep(est, None, np.full(6, np.nan), t2 - t1, 0.0)
+    out = controller.control(est)
+    t3 = time.perf_counter()
+    return ServoStep(est, out, np.asarray(out.twist, dtype=np.float64), t2 - t1, t3 - t2)
 
 
 def judge_outcome(failure: str, t_err_m: float, r_err_deg: float, desired_distance_m: float) -> tuple[bool, bool, str]:
@@ -125,7 +173,7 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
     traces = {k: [] for k in ("twist", "t_err_mm", "r_err_deg", "photometric", "position")}
     times = np.zeros(3)
     failure, converged, it = "", False, 0
-    gray_des = _gray(desired.rgb)
+    gray_des = gray(desired.rgb, np.float32)
     first_rgb = None
     current = None
     frames: list = []
@@ -141,24 +189,19 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
             e_t, e_r = pose_error(T, episode.T_w_cs)
             traces["t_err_mm"].append(1000 * e_t)
             traces["r_err_deg"].append(e_r)
-            traces["photometric"].append(float(np.mean((_gray(current.rgb) - gray_des) ** 2)))
+            traces["photometric"].append(float(np.mean((gray(current.rgb, np.float32) - gray_des) ** 2)))
             traces["position"].append(T[:3, 3].copy())
-            t1 = time.perf_counter()
-            est = controller.estimate(current)
-            t2 = time.perf_counter()
-            out = controller.control(est)
-            t3 = time.perf_counter()
-            times += (t_render, t2 - t1, t3 - t2)
+            step = servo_step(controller, current)
+            times += (t_render, step.seconds_estimate, step.seconds_control)
             it += 1
-            twist = np.asarray(out.twist, dtype=np.float64)
-            traces["twist"].append(twist.copy())
-            if twist.shape != (6,) or not np.all(np.isfinite(twist)):
+            traces["twist"].append(step.twist.copy())
+            if not step.finite:
                 failure = "non-finite command"
                 break
-            if out.converged:
+            if step.converged:
                 converged = True
                 break
-            T = robot.step(T, twist)
+            T = robot.step(T, step.twist)
             if np.any(T[:3, 3] < info.scene_min) or np.any(T[:3, 3] > info.scene_max):
                 failure = "left the scene bounds"
                 break

@@ -118,9 +118,11 @@ class FailureCounter:
 
 
 def saturate(twist: np.ndarray, max_step_m: float | None, max_step_deg: float | None) -> np.ndarray:
-    """Scale the translation and rotation parts of a (6,) twist down to the step limits (direction kept).
+    """Scale the translation and rotation parts of a (6,) twist ``[v, ω]`` (ω in rad) down to
+    ``max_step_m`` and ``max_step_deg`` (degrees), direction kept; ``None``: no limit.
 
-    Keeps large, wrong estimates from throwing the camera out of the scene.
+    The units are the twist's: per iteration for the servo task (keeps large, wrong estimates
+    from throwing the camera out of the scene), per second for the live loop's velocity limits.
     """
     v, w = twist[:3].copy(), twist[3:].copy()
     if max_step_m is not None and np.linalg.norm(v) > max_step_m:
