@@ -57,7 +57,7 @@ JITTER = {"brightness": 0.2, "contrast": 0.2, "saturation": 0.2, "hue": 0.02}
 
 def _old_decoded(self, seq, frame, kind, cache):
     from vs_lightning.data.files import read_color, read_depth
-    from vs_lightning.models.preprocess import resize_image
+    from vs_lightning.preprocess import resize_image
 
     key = (id(seq), frame, kind)
     if cache is not None and key in cache:
@@ -90,7 +90,7 @@ def _old_decoded(self, seq, frame, kind, cache):
 
 def _old_image(self, seq, frame, gen, cache=None):
     from vs_lightning.data.pairs import normalize_image, preprocess_image
-    from vs_lightning.models.preprocess import image_to_float
+    from vs_lightning.preprocess import image_to_float
 
     rgb = self._decoded(seq, frame, "color", cache)
     if self.color_jitter is None:

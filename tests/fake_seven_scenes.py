@@ -123,7 +123,7 @@ def make_tree(root: str | Path, scenes: Mapping[str, Mapping] | None = None,
 
 def decode_rgb(image_chw, mean=None) -> tuple[int, int, int]:
     """Undo the mean subtraction at pixel (0, 0) → the (R, G, B) written by :func:`frame_rgb`."""
-    from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB
+    from vs_lightning.preprocess import FLOWNET_MEAN_RGB
 
     m = FLOWNET_MEAN_RGB if mean is None else mean
     px = [float(image_chw[c, 0, 0]) + m[c] for c in range(3)]

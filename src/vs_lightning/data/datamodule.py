@@ -41,7 +41,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.data.pairs import SevenScenesPairs
-from vs_lightning.models.preprocess import as_hw as _as_hw
+from vs_lightning.preprocess import as_hw as _as_hw
 
 __all__ = ["PairDataModule", "PairSampler", "seed_worker"]
 

@@ -27,8 +27,8 @@ from vs_lightning.data.files import (DEPTH_INVALID_RAW, DEPTH_SCALE_MM_PER_M, im
 from vs_lightning.data.layout import (SPLIT_FILES, SequenceInfo, _check_root, frame_path, load_sequence,
                                       resolve_scenes, split_sequences)
 from vs_lightning.errors import VSLightningError
-from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB, image_to_float, normalize_array, preprocess_array, resize_image
-from vs_lightning.models.preprocess import as_hw as _as_hw
+from vs_lightning.preprocess import FLOWNET_MEAN_RGB, image_to_float, normalize_array, preprocess_array, resize_image
+from vs_lightning.preprocess import as_hw as _as_hw
 
 __all__ = [
     "FLOWNET_MEAN_RGB",
@@ -39,7 +39,7 @@ __all__ = [
     "denormalize_image",
 ]
 
-# the network's input contract lives in vs_lightning.models.preprocess (FLOWNET_MEAN_RGB re-exported here)
+# the network's input contract lives in vs_lightning.preprocess (FLOWNET_MEAN_RGB re-exported here)
 
 log = logging.getLogger(__name__)
 
@@ -77,7 +77,7 @@ def denormalize_image(image: torch.Tensor, mean: Sequence[float] = FLOWNET_MEAN_
 
 def preprocess_image(rgb_uint8: np.ndarray, image_size: Sequence[int] | None,
                      mean: Sequence[float] = FLOWNET_MEAN_RGB) -> torch.Tensor:
-    """The network's input preprocessing (:func:`vs_lightning.models.preprocess.preprocess_array`)
+    """The network's input preprocessing (:func:`vs_lightning.preprocess.preprocess_array`)
     as a 3×H×W float32 tensor: resize with ``cv2.INTER_AREA``, /255, minus FlowNet's mean."""
     return torch.from_numpy(preprocess_array(rgb_uint8, image_size, mean))
 

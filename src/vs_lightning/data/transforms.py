@@ -123,7 +123,7 @@ class PairColorJitter:
         """:meth:`apply` on a batch, on its device: ``images (B, 3, H, W)`` normalised network
         inputs (``[0, 1]`` minus ``mean``, FlowNet's by default), ``params (B, 8)`` from
         :meth:`sample_params`; each image gets its own factors and order. Returns new images."""
-        from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB
+        from vs_lightning.preprocess import FLOWNET_MEAN_RGB
 
         m = torch.tensor(FLOWNET_MEAN_RGB if mean is None else mean, dtype=images.dtype,
                          device=images.device).view(1, 3, 1, 1)

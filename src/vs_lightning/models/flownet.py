@@ -368,7 +368,7 @@ class FlowNetSPose(nn.Module):
     quaternion (4) regressors.
 
     ``forward(current, desired)`` with each ``(B, 3, H, W)`` (preprocessed as in
-    :func:`vs_lightning.models.preprocess.preprocess_array`) returns the raw pose
+    :func:`vs_lightning.preprocess.preprocess_array`) returns the raw pose
     ``(B, 7) = [t (m), q wxyz un-normalised]``; normalise with
     :func:`vs_lightning.models.head.normalize_pose` at inference.
 

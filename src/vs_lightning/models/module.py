@@ -101,7 +101,7 @@ class PoseRegressor(L.LightningModule):
         if "image_size" in net:
             net["image_size"] = image_size
         if mean is None:
-            from vs_lightning.models.preprocess import FLOWNET_MEAN_RGB
+            from vs_lightning.preprocess import FLOWNET_MEAN_RGB
 
             mean = FLOWNET_MEAN_RGB
         self.save_hyperparameters(
