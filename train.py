@@ -1,7 +1,8 @@
 """Train the pose regressor: ``python train.py [overrides]`` (see conf/train.yaml).
 
 Thin entry point: Hydra composes conf/train.yaml, everything else happens in
-:func:`vs_lightning.models.training.train`.
+:func:`vs_lightning.models.training.train`; its data step is
+:func:`vs_lightning.data.render.ensure_training_data` (a missing default data set is rendered first).
 """
 from __future__ import annotations
 
@@ -23,9 +24,10 @@ from vs_lightning.cli import checks_config_groups, exits_on_user_error  # noqa: 
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
 @exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
 def main(cfg: DictConfig) -> float | None:
+    from vs_lightning.data.render import ensure_training_data
     from vs_lightning.models.training import train
 
-    return train(cfg)
+    return train(cfg, prepare_data=ensure_training_data)
 
 
 if __name__ == "__main__":

@@ -10,10 +10,9 @@ import json
 import logging
 import math
 import os
-import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -181,10 +180,14 @@ def _write_json(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
-def train(cfg: DictConfig, callbacks: list[Any] | None = None) -> float | None:
+def train(cfg: DictConfig, callbacks: list[Any] | None = None,
+          prepare_data: Callable[[DictConfig], None] | None = None) -> float | None:
     """Fit the model described by ``cfg``; returns ``cfg.optimized_metric`` (for sweepers).
 
     ``callbacks`` are added to those of ``cfg.callbacks`` (for programmatic use/tests).
+    ``prepare_data(cfg)`` runs once the settings are checked and before the data is opened:
+    ``train.py`` passes :func:`vs_lightning.data.render.ensure_training_data` (render the
+    default synthetic data when it is missing); the training itself renders nothing.
 
     Writes into the run dir: ``checkpoints/{last,best}.ckpt``, ``config.yaml`` (the
     resolved config), the logger's files and ``metrics.json`` (final validation
@@ -202,7 +205,9 @@ def train(cfg: DictConfig, callbacks: list[Any] | None = None) -> float | None:
     # checkpoints, metrics) is touched
     check_train_config(cfg)
     run_dir = output_dir(cfg)
-    ensure_training_data(cfg)
+    if prepare_data is not None:
+        prepare_data(cfg)
+    check_training_data(cfg)
     if cfg.get("threads"):
         import torch
 
@@ -281,27 +286,18 @@ def train(cfg: DictConfig, callbacks: list[Any] | None = None) -> float | None:
     return None
 
 
-def ensure_training_data(cfg: DictConfig) -> None:
-    """A missing ``data.root``: render it when the config says so (``data.render_if_missing``,
-    the synthetic default: params.yaml's render settings, the data ``dvc repro`` renders);
-    otherwise an error that names the command which makes it."""
+def check_training_data(cfg: DictConfig) -> None:
+    """A missing ``data.root`` is an error that names the command which makes it (checked after
+    the ``prepare_data`` step of :func:`train`, which may have rendered it)."""
     root = OmegaConf.select(cfg, "data.root", default=None)
     if root is None or Path(str(root)).expanduser().exists():
         return
-    root = Path(str(root))
-    if not cfg.data.get("render_if_missing", False):
-        raise VSLightningError(
-            f"data.root={root}: directory not found; expected a 7-Scenes-format folder holding scene folders "
-            f"(e.g. chess/, fire/). Synthetic data: `python -m vs_lightning.data.render out_dir={root}` "
-            "(or `dvc repro prepare` for data/synthetic)")
-    from vs_lightning.data.render import pipeline_config, render_dataset
-
-    params = Path(str(OmegaConf.select(cfg, "paths.root_dir", default="."))) / "params.yaml"
-    rcfg = pipeline_config(params, root)
-    print(f"data.root={root} does not exist: rendering the default synthetic data set first ({rcfg.num_scenes} "
-          f"scenes, {rcfg.width}x{rcfg.height}, settings of {params if params.is_file() else 'RenderConfig'}, as "
-          "`dvc repro` renders them; data.render_if_missing=false turns this off)", file=sys.stderr, flush=True)
-    render_dataset(rcfg)
+    hint = ("; data.render_if_missing=true renders it when training through train.py" if
+            cfg.data.get("render_if_missing", False) else "")
+    raise VSLightningError(
+        f"data.root={root}: directory not found; expected a 7-Scenes-format folder holding scene folders "
+        f"(e.g. chess/, fire/). Synthetic data: `python -m vs_lightning.data.render out_dir={root}` "
+        f"(or `dvc repro prepare` for data/synthetic){hint}")
 
 
 def _finish_loggers(trainer) -> None:

@@ -3,7 +3,7 @@
 The benchmark's scenes (VSSD, the CAD table-top) are for measuring; choosing a design on them
 would tune on the test set. This module runs any controller through the same loop
 (:func:`vs_lightning.servo.runner.run_episode`) in scenes drawn by the training-data renderer's
-generators (:func:`vs_lightning.data.render.build_training_scene`) at scene indices the rendered
+generators (:func:`vs_lightning.sim.training_scenes.build_training_scene`) at scene indices the rendered
 datasets never use (:data:`FIRST_INDEX` on), and records, per iteration, what the controller
 *measured* (its feature's sizes: for PBVS the estimated ``‖t‖`` and rotation angle) beside the
 ground-truth error. Uses: choosing a stop rule (``benchmarks/stop_rule_study.py``) and
@@ -73,7 +73,7 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
     Episodes are drawn by :func:`vs_lightning.servo.episodes.make_episodes`, so they are a pure
     function of (scene, tier, seed, index). Images are not kept (``record_images=False``)."""
     from vs_lightning.camera import PinholeCamera
-    from vs_lightning.data.render import build_training_scene
+    from vs_lightning.sim.training_scenes import build_training_scene
     from vs_lightning.servo.episodes import make_episodes
     from vs_lightning.servo.robots import make_robot
     from vs_lightning.servo.runner import run_episode

@@ -1,0 +1,84 @@
+"""The training scene family: procedural rooms and yards of axis-aligned clutter.
+
+Drawn for the synthetic training data (:mod:`vs_lightning.data.render`) and for servo runs away
+from the benchmark (:mod:`vs_lightning.servo.onpolicy`). Held apart from the evaluation scenes
+(:mod:`vs_lightning.sim.vssd`, :mod:`vs_lightning.sim.cad_scene`): layouts of their own and
+textures from the ``TRAIN_DOMAIN`` seed space only (:mod:`vs_lightning.sim.textures`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from vs_lightning.sim.builders import (SceneInfo, TextureSource, add_random_lights, add_room, box_top_and_faces,
+                                       obstacle_box, yaw_matrix)
+from vs_lightning.sim.textures import FAMILIES, TRAIN_DOMAIN
+
+__all__ = ["SCENE_PREFIX", "build_training_scene"]
+
+#: training scene ``index`` is named ``train_scene_<index:03d>`` (its folder in a rendered data set)
+SCENE_PREFIX = "train_scene_"
+
+
+def build_training_scene(renderer, index: int, seed: int, outdoor: bool):
+    """Populate ``renderer`` with training scene ``index`` (a room or a yard); returns SceneInfo."""
+    rng = np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index]))
+    tex = TextureSource(TRAIN_DOMAIN, seed * 100_000 + index)
+    targets, obstacles = [], []
+    weak = rng.random() < 0.25  # some weakly textured scenes: mostly "plain" surfaces
+    weights = [6 if f == "plain" else 1 for f in FAMILIES] if weak else None
+
+    if not outdoor:
+        size = np.array([rng.uniform(4.0, 8.0), rng.uniform(4.0, 8.0), rng.uniform(2.6, 3.6)])
+        walls = [tex.material(rng, FAMILIES, weights) for _ in range(4)]
+        add_room(renderer, size, walls, tex.material(rng, FAMILIES, weights), tex.material(rng, FAMILIES, weights))
+        n = int(rng.integers(6, 16))
+        for _ in range(n):
+            half = rng.uniform([0.1, 0.1, 0.1], [0.6, 0.6, 0.6])
+            if rng.random() < 0.2:  # tall shelf-like
+                half[2] = rng.uniform(0.6, 1.1)
+            c = np.array([rng.uniform(half.max() + 0.2, size[0] - half.max() - 0.2),
+                          rng.uniform(half.max() + 0.2, size[1] - half.max() - 0.2), half[2]])
+            if rng.random() < 0.2:  # stacked on the floor of a wall? float against a wall at height
+                c[2] = rng.uniform(0.8, 2.0)
+            yaw = float(rng.uniform(-np.pi, np.pi))
+            renderer.add_box(c, half, yaw_matrix(yaw), tex.material(rng, FAMILIES, weights))
+            targets.append(box_top_and_faces(c, half, yaw))
+            obstacles.append(obstacle_box(c, half))
+        # wall points
+        for _ in range(12):
+            wall = rng.integers(4)
+            p = np.array([rng.uniform(0.3, size[0] - 0.3), rng.uniform(0.3, size[1] - 0.3), rng.uniform(0.3, 2.2)])
+            p[wall // 2] = 0.0 if wall % 2 == 0 else size[wall // 2]
+            targets.append(p[None])
+        lo, hi = np.array([0.5, 0.5, 0.9]), size - np.array([0.5, 0.5, 0.4])
+        lights = add_random_lights(renderer, rng, np.array([0.3, 0.3, 1.5]), size - 0.3, indoor=True,
+                                   uneven=float(rng.uniform(0, 1)))
+        scene_min, scene_max = np.zeros(3), size
+    else:
+        half_extent = rng.uniform(8.0, 14.0)
+        ground = tex.material(rng, FAMILIES, weights, scale_range=(0.8, 3.0))
+        renderer.add_box((0, 0, -0.05), (half_extent, half_extent, 0.05), material=ground)
+        n = int(rng.integers(8, 20))
+        for _ in range(n):
+            half = rng.uniform([0.4, 0.4, 0.5], [2.5, 2.5, 3.0])
+            ang, rad = rng.uniform(-np.pi, np.pi), rng.uniform(3.5, half_extent - 2.5)
+            c = np.array([rad * np.cos(ang), rad * np.sin(ang), half[2]])
+            yaw = float(rng.uniform(-np.pi, np.pi))
+            renderer.add_box(c, half, yaw_matrix(yaw), tex.material(rng, FAMILIES, weights, (0.5, 2.5)))
+            targets.append(box_top_and_faces(c, half, yaw))
+            obstacles.append(obstacle_box(c, half))
+        for _ in range(int(rng.integers(3, 8))):  # small ground clutter near the camera region
+            half = rng.uniform(0.1, 0.4, 3)
+            c = np.array([*rng.uniform(-3.0, 3.0, 2), half[2]])
+            renderer.add_box(c, half, yaw_matrix(float(rng.uniform(-np.pi, np.pi))), tex.material(rng))
+            targets.append(c[None] + [[0, 0, half[2]]])
+            obstacles.append(obstacle_box(c, half))
+        lo, hi = np.array([-3.0, -3.0, 0.9]), np.array([3.0, 3.0, 2.5])
+        lights = add_random_lights(renderer, rng, np.array([-6, -6, 2.0]), np.array([6, 6, 6.0]), indoor=False,
+                                   uneven=float(rng.uniform(0, 0.6)))
+        scene_min, scene_max = np.array([-half_extent, -half_extent, 0]), np.array([half_extent, half_extent, 10])
+    info = SceneInfo(name=f"{SCENE_PREFIX}{index:03d}", camera_min=lo, camera_max=hi,
+                     targets=np.concatenate(targets, axis=0), scene_min=scene_min, scene_max=scene_max,
+                     distance_range=(0.8, 4.0), obstacles=np.asarray(obstacles).reshape(-1, 2, 3),
+                     meta={"kind": "yard" if outdoor else "room", "weak_texture": bool(weak), "lights": lights})
+    return info
