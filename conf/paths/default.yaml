@@ -4,4 +4,3 @@ root_dir: ${oc.env:VS_LIGHTNING_ROOT,.}
 data_dir: ${paths.root_dir}/data
 log_dir: ${paths.root_dir}/outputs
 output_dir: ${hydra:runtime.output_dir}
-work_dir: ${hydra:runtime.cwd}

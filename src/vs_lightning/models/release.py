@@ -95,46 +95,6 @@ def export_weights(ckpt: str | os.PathLike, out: str | os.PathLike = SHIPPED_WEI
     return out
 
 
-def model_card(weights: str | os.PathLike, command: str, data: str, diagnose_json: str | os.PathLike,
-               servo_metrics: dict[str, str | os.PathLike], notes: str = "") -> str:
-    """Markdown model card of shipped ``weights``: how it was made (``command``, ``data``), the
-    contraction tables (a ``diagnose.py`` ``contraction.json``) and a servo table (one row per
-    ``name → evaluate.py metrics.json``)."""
-    import datetime
-    import json
-
-    import torch
-
-    from vs_lightning.servo.contraction import format_tables
-
-    w = torch.load(weights, map_location="cpu", weights_only=False)
-    hp, rel = w["hyper_parameters"], w.get("release", {})
-    n_params = sum(v.numel() for v in w["state_dict"].values())
-    lines = [f"# Model card: `{Path(weights).name}`", "",
-             f"- network: `{hp['net']['_target_']}` ({n_params / 1e6:.2f} M parameters), input "
-             f"{hp['image_size'][1]}×{hp['image_size'][0]} RGB pairs (current, desired); output `T_c_cs`",
-             f"- trained: {rel.get('global_step', '?')} steps, `{command}`",
-             f"- data: {data}",
-             f"- card written: {datetime.date.today().isoformat()}",
-             f"- network config: `{json.dumps(hp['net'])}`", ""]
-    if notes:
-        lines += [notes, ""]
-    diag = json.loads(Path(diagnose_json).read_text())
-    lines += ["## Contraction (`python diagnose.py ckpt=shipped`)", "", format_tables(diag), ""]
-    lines += ["## Servo benchmark", "", "| run | success | precise | median final t (mm) | median final r (°) "
-              "| iterations | ms/iter (render / estimate / control) |", "|---|---|---|---|---|---|---|"]
-    for name, path in servo_metrics.items():
-        m = json.loads(Path(path).read_text())
-        ms = m.get("ms_per_iteration", {})
-        ms_txt = (f"{ms.get('total', float('nan')):.1f} ({ms.get('render', float('nan')):.1f} / "
-                  f"{ms.get('estimate', float('nan')):.1f} / {ms.get('control', float('nan')):.1f})"
-                  if isinstance(ms, dict) else str(ms))
-        lines.append(f"| {name} | {100 * m['success_rate']:.0f} % | {100 * m['precise_rate']:.0f} % | "
-                     f"{m['median_translation_error_mm']:.1f} | {m['median_rotation_error_deg']:.2f} | "
-                     f"{m['mean_iterations']:.1f} | {ms_txt} |")
-    return "\n".join(lines) + "\n"
-
-
 @dataclass
 class ReleaseConfig:
     """``python -m vs_lightning.models.release ckpt=PATH [out=PATH]``"""

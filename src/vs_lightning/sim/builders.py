@@ -15,7 +15,7 @@ import numpy as np
 
 from vs_lightning.geometry import euler_to_matrix
 from vs_lightning.sim.render import Material, Renderer
-from vs_lightning.sim.textures import FAMILIES, make_texture, texture_rng
+from vs_lightning.sim.textures import FAMILIES, random_texture, texture_rng
 
 
 @dataclass
@@ -67,10 +67,7 @@ class TextureSource:
     def next(self, families=FAMILIES, weights=None) -> tuple[str, np.ndarray]:
         rng = texture_rng(self.domain, self.base + self.k)
         self.k += 1
-        fams = tuple(families)
-        p = None if weights is None else np.asarray(weights, float) / np.sum(weights)
-        fam = fams[int(rng.choice(len(fams), p=p))]
-        return fam, make_texture(fam, rng, self.size)
+        return random_texture(rng, self.size, families, weights)
 
     def material(self, rng: np.random.Generator, families=FAMILIES, weights=None,
                  scale_range=(0.3, 1.5), tint: bool = True) -> Material:
