@@ -50,8 +50,9 @@ $(VK_STAMP): $(STAMP) scripts/ensure_vulkan.sh
 	@t=$$(date +%s); scripts/ensure_vulkan.sh $(PY) && echo "[install] vulkan check: $$(( $$(date +%s) - t )) s"
 	@touch $@
 
-# pytest is in the lock (make test needs nothing else); pyproject's [dev] extra adds ruff, pinned
-# (read from pyproject.toml: one list). --no-deps: the rest is installed already, from the lock.
+# pytest and import-linter (the import contracts' test) are in the lock (make test needs nothing
+# else); pyproject's [dev] extra adds ruff, pinned (read from pyproject.toml: one list). --no-deps:
+# the rest is installed already, from the lock.
 DEV_REQS = $(PY) -c "import tomllib; print(' '.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['dev']))"
 dev: install
 	$(PIP) install -q --no-deps $$($(DEV_REQS))

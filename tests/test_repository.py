@@ -64,12 +64,14 @@ def test_the_check_finds_a_large_file(tmp_path):
 
 
 def test_dev_tools_are_pinned_extras_not_files():
-    """ruff comes from pyproject's [dev] extra, pinned (make dev installs it); its pytest is the lock's."""
+    """ruff comes from pyproject's [dev] extra, pinned (make dev installs it); its pytest and
+    import-linter (tests/test_imports.py) are the lock's, with import-linter's grimp."""
     import tomllib
 
     dev = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["optional-dependencies"]["dev"]
     pins = dict(req.split("==") for req in dev)
-    assert set(pins) >= {"ruff", "pytest"}, dev
+    assert set(pins) >= {"ruff", "pytest", "import-linter"}, dev
     lock = (REPO / "requirements.lock").read_text().splitlines()
-    assert f"pytest=={pins['pytest']}" in lock
+    assert f"pytest=={pins['pytest']}" in lock and f"import-linter=={pins['import-linter']}" in lock
+    assert any(line.startswith("grimp==") for line in lock)
     assert not list(REPO.glob("*.whl"))
