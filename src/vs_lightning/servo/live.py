@@ -392,7 +392,7 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
                     # at the goal: stand still (evaluate.py stops there without the last step)
                     twist = np.zeros(6) if converged else step.twist / dt
                     why = "converged" if converged else ""
-                    if not step.finite:
+                    if not converged and not step.finite:
                         twist, why = np.zeros(6), "watchdog: non-finite command"
             # what the robot can execute; the live loop does not know the camera's pose, a quadrotor's
             # camera is level (world up = camera −y: only the yaw rate of ω is kept)
