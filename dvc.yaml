@@ -49,6 +49,9 @@ stages:
       - conf/trainer
       - src/vs_lightning/models
       - src/vs_lightning/data/datamodule.py
+      - src/vs_lightning/data/render.py   # train.py renders missing data (its data step)
+      - src/vs_lightning/sim
+      - src/vs_lightning/preprocess.py
       - src/vs_lightning/data/files.py
       - src/vs_lightning/data/layout.py
       - src/vs_lightning/data/pairs.py
@@ -125,6 +128,7 @@ stages:
       - src/vs_lightning/models
       - src/vs_lightning/viz
       - src/vs_lightning/camera.py
+      - src/vs_lightning/preprocess.py
       - src/vs_lightning/geometry.py
       - src/vs_lightning/geometry_torch.py
       - src/vs_lightning/provenance.py
@@ -159,6 +163,7 @@ stages:
       - src/vs_lightning/sim
       - src/vs_lightning/models
       - src/vs_lightning/camera.py
+      - src/vs_lightning/preprocess.py
       - src/vs_lightning/geometry.py
       - src/vs_lightning/geometry_torch.py
       - src/vs_lightning/cli.py
@@ -195,6 +200,7 @@ stages:
       - src/vs_lightning/cli.py
       - src/vs_lightning/errors.py
       - src/vs_lightning/servo/runner.py
+      - src/vs_lightning/servo/results.py
       - src/vs_lightning/servo/contraction.py
       - src/vs_lightning/servo/controllers.py
       - src/vs_lightning/servo/features.py

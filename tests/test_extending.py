@@ -82,8 +82,11 @@ def test_a_new_controller_joins_controller_all_and_runs(tmp_path, monkeypatch):
 
 def test_a_registered_scene_joins_scene_all_and_the_diagnostic(monkeypatch):
     import vs_lightning.servo.contraction as contraction
-    from vs_lightning.servo.evaluate import _scenes
     from vs_lightning.sim import vssd
+    from vs_lightning.sim.scenes import scene_list
+
+    def _scenes(cfg):  # what the benchmark runs: scene_list with the robot's camera
+        return scene_list(cfg.scene, level_camera=cfg.robot.name == "quadrotor")
 
     monkeypatch.setitem(vssd.BUILDERS, "toyroom", vssd.BUILDERS["objects"])  # the recipe: one registration
     cfg = _compose(ROOT / "conf", "evaluate", ["scene=all"])

@@ -20,11 +20,22 @@ from vs_lightning.camera import PinholeCamera
 from vs_lightning.errors import VSLightningError
 from vs_lightning.sim.vssd import BUILDERS, SCENES
 
-__all__ = ["KINDS", "BUILT_IN", "builtin_kind", "scene_camera", "scene_list", "check_scenes", "build_scene"]
+__all__ = ["KINDS", "BUILT_IN", "CAD_SCENES", "built_in", "builtin_kind", "scene_camera", "scene_list", "check_scenes", "build_scene"]
 
 KINDS = ("vssd", "cad", "mesh", "all")
-#: the built-in held-out scenes by name: their ``scene.kind`` (a mesh scene is named by its file)
-BUILT_IN = {name: "vssd" if name in SCENES else "cad" for name in BUILDERS}
+#: built-in scenes drawn from CAD assets (``scene=cad/…``); every other registered one is a VSSD-style scene
+CAD_SCENES = frozenset({"tabletop"})
+
+
+def built_in() -> dict[str, str]:
+    """The built-in held-out scenes by name, in registry order: their ``scene.kind``. Read from
+    :data:`vs_lightning.sim.vssd.BUILDERS` at each call, so a scene registered there (the recipe of
+    docs/extending.md) is one everywhere."""
+    return {name: "cad" if name in CAD_SCENES else "vssd" for name in BUILDERS}
+
+
+#: the built-in scenes as registered at import (a mesh scene is named by its file)
+BUILT_IN = built_in()
 #: clipping planes of every evaluation camera (metres)
 NEAR_M, FAR_M = 0.02, 80.0
 
@@ -32,9 +43,10 @@ NEAR_M, FAR_M = 0.02, 80.0
 def builtin_kind(name: str) -> str:
     """``scene.kind`` of a built-in scene; a :class:`VSLightningError` listing every built-in
     scene when ``name`` is none of them."""
-    if name not in BUILT_IN:
-        raise VSLightningError(f"no scene {name!r}; expected one of {list(BUILT_IN)} (or scene=mesh scene.path=FILE)")
-    return BUILT_IN[name]
+    kinds = built_in()
+    if name not in kinds:
+        raise VSLightningError(f"no scene {name!r}; expected one of {list(kinds)} (or scene=mesh scene.path=FILE)")
+    return kinds[name]
 
 
 def scene_camera(camera: PinholeCamera | Mapping[str, Any] | Any) -> PinholeCamera:
@@ -58,7 +70,8 @@ def scene_list(scene, level_camera: bool = False) -> list[tuple[str, str]]:
             from vs_lightning.sim.vssd import held_out_scenes
 
             names = held_out_scenes(level_camera)
-        return [(BUILT_IN.get(str(s), "vssd"), str(s)) for s in names]
+        kinds = built_in()
+        return [(kinds.get(str(s), "vssd"), str(s)) for s in names]
     if kind == "mesh":
         return [("mesh", str(scene.path))]
     if kind not in ("vssd", "cad"):
@@ -115,6 +128,6 @@ def build_scene(kind: str, name: str, camera, scene=None, seed: int = 0):
     from vs_lightning.sim.vssd import BACKGROUND, build_vssd_scene
 
     if builtin_kind(name) != kind:
-        raise VSLightningError(f"scene {name!r} is a {BUILT_IN[name]} scene, not {kind}")
+        raise VSLightningError(f"scene {name!r} is a {builtin_kind(name)} scene, not {kind}")
     r = Renderer(cam, background=BACKGROUND.get(name))
     return r, build_vssd_scene(name, r)
