@@ -24,7 +24,9 @@ def test_every_scene_config_has_its_builders_kind():
         assert scene_list(cfg) == [(group, cfg.name)]
         check_scenes(cfg, scene_list(cfg))
     every = OmegaConf.load(ROOT / "conf" / "scene" / "all.yaml")
-    assert scene_list(every) == [(BUILT_IN[n], n) for n in every.scenes] and ("cad", "tabletop") in scene_list(every)
+    assert every.scenes is None  # scenes: null = every registered held-out scene, in registry order
+    assert scene_list(every) == list((kind, n) for n, kind in BUILT_IN.items()) and ("cad", "tabletop") in scene_list(every)
+    assert ("cad", "tabletop") not in scene_list(every, level_camera=True)
 
 
 def test_an_unknown_scene_names_all_six():
