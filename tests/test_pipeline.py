@@ -19,7 +19,7 @@ TINY = {
                        "trainer.val_check_interval=2 trainer.num_sanity_val_steps=0 "
                        "threads=1 callbacks.last_checkpoint.every_n_train_steps=2"},
     "diagnose": {"views_per_scene": 1, "lighting_views_per_scene": 1, "seed": 1},
-    "evaluate": {"tier": "easy", "episodes": 1, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,photometric]",
+    "evaluate": {"tier": "easy", "episodes": 1, "jobs": 2, "seed": 0, "scenes": "[objects]", "controllers": "[cnn,oracle,photometric]",
                  "lighting_episodes": 2, "tier_episodes": 1, "quadrotor_episodes": 1, "quadrotor_scenes": "[objects]",
                  "camera_width": 96, "camera_height": 72,
                  "extra": "max_iterations=12 outputs.video=false outputs.plot_episodes=1"},
