@@ -60,7 +60,9 @@ def measure(data: str, experiment: str, threads: int, workers: int, steps: int, 
     dm.setup("fit")
     model = build_model(cfg).train()
     if "cl" in extras:
-        model = model.to(memory_format=torch.channels_last)
+        for p in model.parameters():  # Module.to(memory_format=) refuses the non-4-D ones
+            if p.dim() == 4:
+                p.data = p.data.contiguous(memory_format=torch.channels_last)
     if "compile" in extras:
         model.net = torch.compile(model.net)
     opt = instantiate_plain(model.hparams.optimizer, model.parameters())  # the preset's optimiser
