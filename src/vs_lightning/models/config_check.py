@@ -83,6 +83,12 @@ def check_train_config(cfg: DictConfig) -> None:
     _number(cfg, "max_minutes", low=0, strict=True)
     _number(cfg, "threads", low=1, integer=True)
     init = _get(cfg, "init_weights")
-    if init not in (None, "", "shipped") and not Path(str(init)).expanduser().is_file():
+    if init not in (None, ""):
+        check_init_weights(str(init))
+
+
+def check_init_weights(init: str) -> None:
+    """``init_weights``: ``shipped`` or an existing file; else one error naming the setting."""
+    if init != "shipped" and not Path(init).expanduser().is_file():
         raise VSLightningError(f"init_weights={init}: no such file (expected a .ckpt of train.py, a released .pt, "
                                "or init_weights=shipped)")

@@ -71,10 +71,10 @@ def load_init_weights(model, init: str) -> dict[str, Any]:
     from vs_lightning.models.estimator import load_checkpoint
     from vs_lightning.models.release import SHIPPED_WEIGHTS
 
+    from vs_lightning.models.config_check import check_init_weights
+
+    check_init_weights(init)
     path = SHIPPED_WEIGHTS if init == "shipped" else Path(init).expanduser()
-    if not Path(path).is_file():
-        raise VSLightningError(f"init_weights={init}: no such file (expected a .ckpt of train.py, a released .pt, "
-                               "or init_weights=shipped)")
     try:
         ckpt = load_checkpoint(path)
     except VSLightningError as exc:
