@@ -180,6 +180,14 @@ def test_init_weights_warm_starts_from_a_checkpoint_of_the_same_network(data_roo
     assert m["status"] == "finished" and m["global_step"] == 1  # a fresh run, not a resume
     assert m["init_weights"]["path"] == str(ckpt)
 
+    # the same network at another input size keeps its field of view: its focal (input pixels)
+    # scales with the width, every other tensor is the checkpoint's
+    wide = build_model(compose_cfg(tiny_overrides(data_root, tmp_path / "wide", init_weights=str(ckpt),
+                                                  **{"data.image_size": "[30,40]"})))
+    assert wide.init_report["focal_rescaled_by"] == pytest.approx(40 / 32)
+    assert float(wide.net.focal) == pytest.approx(float(saved["log_focal"].exp()) * 40 / 32, rel=1e-6)
+    assert "focal_rescaled_by" not in model.init_report
+
     with pytest.raises(VSLightningError, match=r"init_weights=.*holds another network.*width"):
         build_model(compose_cfg(tiny_overrides(data_root, tmp_path / "x", init_weights=str(ckpt),
                                                **{"model.width": 0.25})))

@@ -89,8 +89,32 @@ def load_init_weights(model, init: str) -> dict[str, Any]:
         raise VSLightningError(f"init_weights={init}: holds another network ({shown or str(exc)[:200]}); "
                                "choose the model=... it was trained with") from exc
     step = int(ckpt.get("global_step", (ckpt.get("release") or {}).get("global_step", -1)))
-    log.info("init_weights=%s: network weights loaded (%d tensors, trained %d steps there)", init, len(state), step)
-    return {"path": str(path), "tensors": len(state), "source_global_step": step}
+    rescaled = _keep_field_of_view(model.net, (ckpt.get("hyper_parameters") or {}).get("net") or {})
+    log.info("init_weights=%s: network weights loaded (%d tensors, trained %d steps there)%s", init, len(state), step,
+             f"; learned focal rescaled x{rescaled:.4g} to the new input width" if rescaled else "")
+    out = {"path": str(path), "tensors": len(state), "source_global_step": step}
+    if rescaled:
+        out["focal_rescaled_by"] = rescaled
+    return out
+
+
+def _keep_field_of_view(net, source_net_cfg) -> float | None:
+    """A network with a learnable focal in *input pixels* (``log_focal``) started from weights
+    trained at another input size keeps its field of view: the focal scales with the input width
+    (the principal point is the centre either way). Returns the factor, or None if nothing changed."""
+    if not hasattr(net, "log_focal") or not source_net_cfg.get("image_size"):
+        return None
+    old_w = float(list(source_net_cfg["image_size"])[1])
+    new_w = float(net.image_size[1])
+    if old_w == new_w:
+        return None
+    import math
+
+    import torch
+
+    with torch.no_grad():
+        net.log_focal.add_(math.log(new_w / old_w))
+    return new_w / old_w
 
 
 def build_callbacks(cfg: DictConfig) -> list[Any]:
