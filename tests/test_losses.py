@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.models.losses import LearnedPoseLoss, PoseNetLoss
+from vs_lightning.models.losses import ContractionLoss, LearnedPoseLoss, PoseNetLoss
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -100,6 +100,45 @@ def test_learned_loss_formula_and_gradients():
     # beta sets the starting balance: exp(s_x - s_q) = beta
     b = LearnedPoseLoss(beta=250.0)
     assert math.exp(float(b.s_x - b.s_q)) == pytest.approx(250.0, rel=1e-5)
+
+
+def test_contraction_loss_is_the_error_ratio_per_pair():
+    """Each pair's |t̂ − t| / (|t| + ε_t) and ∠(q̂, q) / (∠q + ε_r), averaged; SciPy's rotations as
+    the reference for the angles; plus the PoseNet term with its weight."""
+    from scipy.spatial.transform import Rotation
+
+    pred = PRED.clone()
+    pred[:, 3:] /= pred[:, 3:].norm(dim=1, keepdim=True)
+    loss = ContractionLoss(eps_t_m=0.005, eps_r_deg=0.25, rotation_weight=2.0, absolute_weight=0.0)
+    out = loss(pred, TARGET)
+    p, t = pred.double().numpy(), TARGET.double().numpy()
+    rt, rr = [], []
+    for a, b in zip(p, t):
+        rt.append(np.linalg.norm(a[:3] - b[:3]) / (np.linalg.norm(b[:3]) + 0.005))
+        ra, rb = Rotation.from_quat(a[3:], scalar_first=True), Rotation.from_quat(b[3:], scalar_first=True)
+        rr.append((ra.inv() * rb).magnitude() / (rb.magnitude() + math.radians(0.25)))
+    assert float(out["ratio_t"]) == pytest.approx(np.mean(rt), rel=1e-5)
+    assert float(out["ratio_r"]) == pytest.approx(np.mean(rr), rel=1e-4)  # float32
+    assert float(out["loss"]) == pytest.approx(np.mean(rt) + 2.0 * np.mean(rr), rel=1e-4)
+    # a 5 mm pair's 5 mm error weighs as much as a 20 cm pair's 20 cm error (the ratio), not 1/40 of it
+    small = torch.tensor([[0.010, 0, 0, 1, 0, 0, 0]]), torch.tensor([[0.005, 0, 0, 1, 0, 0, 0]])
+    large = torch.tensor([[0.400, 0, 0, 1, 0, 0, 0]]), torch.tensor([[0.200, 0, 0, 1, 0, 0, 0]])
+    r_small, r_large = (float(loss(*pair)["ratio_t"]) for pair in (small, large))
+    assert r_small == pytest.approx(0.005 / 0.010) and r_large == pytest.approx(0.2 / 0.205, rel=1e-6)
+    with_abs = ContractionLoss(rotation_weight=2.0, absolute_weight=0.5, beta=10.0)(pred, TARGET)
+    _, lt, lq = _hand(pred, TARGET, "m", "l2", 0.0)
+    assert float(with_abs["loss"]) == pytest.approx(np.mean(rt) + 2.0 * np.mean(rr) + 0.5 * (lt + 10 * lq), rel=1e-4)
+
+
+def test_contraction_loss_zero_error_and_zero_motion_gradients_are_finite():
+    target = torch.tensor([[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [0.02, 0.0, 0.0, 0.99, 0.1, 0.0, 0.0]])
+    target[:, 3:] /= target[:, 3:].norm(dim=1, keepdim=True)
+    pred = target.clone().requires_grad_(True)
+    out = ContractionLoss()(pred, target)
+    out["loss"].backward()
+    assert float(out["loss"].detach()) < 1e-4 and torch.isfinite(pred.grad).all()
+    with pytest.raises(VSLightningError, match="eps_t_m"):
+        ContractionLoss(eps_t_m=0)
 
 
 def test_bad_settings_raise():

@@ -121,6 +121,16 @@ def test_fast_dev_run_each_model(model, data_root, tmp_path):
     assert (tmp_path / "config.yaml").is_file()
 
 
+def test_contraction_loss_trains_the_default_network(data_root, tmp_path):
+    """loss=contraction: a real fit of the default network; its error ratios are logged."""
+    train(compose_cfg(tiny_overrides(data_root, tmp_path, loss="contraction", logger="csv",
+                                     **{"trainer.max_steps": 2})))
+    m = read_metrics(tmp_path)
+    assert m["status"] == "finished" and m["global_step"] == 2
+    header = (tmp_path / "csv" / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert {"train/ratio_t", "train/ratio_r", "train/loss_t"} <= set(header)
+
+
 def test_spec_cli_on_real_format_tree(tmp_path):
     """`python train.py model=flownet loss.beta=5e5 data=sevenscenes data.root=ROOT
     'data.scenes=[chess,fire]' logger=csv trainer.fast_dev_run=true` on a fake real-format tree."""

@@ -24,6 +24,7 @@ _LAZY = {
     "PoseHead": "head",
     "normalize_pose": "head",
     "PoseNetLoss": "losses",
+    "ContractionLoss": "losses",
     "LearnedPoseLoss": "losses",
     "PoseRegressor": "module",
     "PoseEstimator": "estimator",

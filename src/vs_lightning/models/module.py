@@ -208,7 +208,7 @@ class PoseRegressor(L.LightningModule):
         # not Lightning's 0-based batch index
         self.log("step", float(self.global_step + 1), on_step=True, on_epoch=False, batch_size=bs)
         self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=False, batch_size=bs)
-        for key in ("loss_t", "loss_q", "s_x", "s_q", "flow_epe", "depth_err"):
+        for key in ("loss_t", "loss_q", "s_x", "s_q", "ratio_t", "ratio_r", "flow_epe", "depth_err"):
             if key in out:
                 self.log(f"train/{key}", out[key], on_step=True, on_epoch=False, batch_size=bs)
         return loss
