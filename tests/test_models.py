@@ -316,6 +316,15 @@ def test_rigid_refinement_rematches_around_the_rigid_flow_of_the_estimate():
     with torch.no_grad():
         assert not torch.allclose(refined(a, b), plain(a, b))
         assert torch.allclose(refined(a, a)[:, 4:], torch.zeros(2, 3), atol=1e-6)
+    # training trains the refinement: the loss's one-way pose goes through it, with gradients
+    refined.symmetric = plain.symmetric = False
+    with torch.no_grad():
+        assert torch.allclose(refined.forward_with_aux(a, b)[0], refined(a, b))
+        assert torch.allclose(plain.forward_with_aux(a, b)[0], plain(a, b))
+        assert not torch.allclose(refined.forward_with_aux(a, b)[0], plain.forward_with_aux(a, b)[0])
+    refined.train()
+    refined.forward_with_aux(a, b)[0].square().sum().backward()
+    assert all(torch.isfinite(p.grad).all() for p in refined.parameters() if p.grad is not None)
     with pytest.raises(ValueError, match="refine_iterations"):
         FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=0, refine_iterations=1)
 

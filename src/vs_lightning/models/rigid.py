@@ -212,12 +212,6 @@ class FlowNetCRigidPose(nn.Module):
         confidence = torch.sigmoid(out[:, 1:2])
         return flows, inv_depth, confidence
 
-    def _maps(self, current: torch.Tensor, desired: torch.Tensor):
-        """Flow pyramid, inverse depth and confidence of (current, desired), both encoded in one batch."""
-        B = current.shape[0]
-        conv2, conv3 = self.encode(torch.cat([current, desired]))
-        return self._maps_from(conv2[:B], conv3[:B], conv2[B:], conv3[B:])
-
     def solve(self, flow: torch.Tensor, inv_depth: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
         """``ξ = (t, θu) (B, 6)`` from flow ``(B, 2, h, w)`` (cells), inverse depth and confidence
         ``(B, 1, h, w)``: damped weighted least squares, then Gauss–Newton on the exact model."""
@@ -308,6 +302,10 @@ class FlowNetCRigidPose(nn.Module):
     def forward_with_aux(self, current: torch.Tensor, desired: torch.Tensor) -> tuple[torch.Tensor, dict]:
         """``(pose (B, 7), {"flows": [flow2 … flow6], "inv_depth": (B, 1, h, w),
         "confidence": (B, 1, h, w)})``."""
-        flows, inv_depth, confidence = self._maps(current, desired)
-        return self._pose(flows, inv_depth, confidence), {"flows": flows, "inv_depth": inv_depth,
-                                                          "confidence": confidence}
+        B = current.shape[0]
+        conv2, conv3 = self.encode(torch.cat([current, desired]))
+        a2, b2 = conv2[:B], conv2[B:]
+        flows, inv_depth, confidence = self._maps_from(a2, conv3[:B], b2, conv3[B:])
+        # with refine_iterations > 0 the refinement is trained as it runs at inference
+        pose = self._pose(flows, inv_depth, confidence, a2=a2, b2=b2)
+        return pose, {"flows": flows, "inv_depth": inv_depth, "confidence": confidence}
