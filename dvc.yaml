@@ -84,7 +84,7 @@ stages:
         'scene.scenes=${evaluate.scenes}' tier=${evaluate.tier} episodes=${evaluate.episodes}
         seed=${evaluate.seed} camera.width=${evaluate.camera_width}
         camera.height=${evaluate.camera_height} out_dir=outputs/evaluate/medium progress=false
-        restart_stale=true ${evaluate.extra}"
+        restart_stale=true outputs.plot_episodes=${evaluate.plot_episodes} ${evaluate.extra}"
         "python evaluate.py scene=all controller=all episode.lighting=mixed
         'controller.names=${evaluate.controllers}' 'scene.scenes=${evaluate.scenes}'
         tier=${evaluate.tier} episodes=${evaluate.lighting_episodes} seed=${evaluate.seed}

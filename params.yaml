@@ -33,6 +33,10 @@ evaluate:                  # python evaluate.py scene=all controller=all
   controllers: 'null'
   extra: ''                # more evaluate.py overrides, e.g. 'max_iterations=100'
   jobs: 2                  # benchmark runs side by side (1: one after another)
+  # Fig.-4 plots + image sets of the medium run's first N episodes per scene and controller: a
+  # plot costs ~2 s of matplotlib on the 2-core machine, so 3 (evaluate.py's default) were
+  # 90 plots, ~3 min of the stage's CPU time
+  plot_episodes: 1
   lighting_episodes: 4     # per scene, episode.lighting=mixed: one per lighting condition (dim, bright, moved, tinted)
   tier_episodes: 2         # per scene, easy and hard tiers
   quadrotor_episodes: 2    # per scene, robot=quadrotor, the medium tier

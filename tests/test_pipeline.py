@@ -41,7 +41,11 @@ def test_pipeline_all_stages_tiny(tmp_path):
         shutil.copy(ROOT / name, work / name)
     for name in ("conf", "src"):
         shutil.copytree(ROOT / name, work / name, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
-    (work / "params.yaml").write_text(yaml.safe_dump(TINY))
+    # the project's params with the tiny sizes over them: a knob added to params.yaml is here too
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    for section, values in TINY.items():
+        params[section] = {**params.get(section, {}), **values}
+    (work / "params.yaml").write_text(yaml.safe_dump(params))
     assert _dvc(work, "init", "--no-scm", "-q").returncode == 0
     p = _dvc(work, "repro")
     assert p.returncode == 0, (p.stdout[-3000:], p.stderr[-3000:])
