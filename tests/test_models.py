@@ -368,7 +368,7 @@ def test_normalize_pose_unit_and_sign():
 
 GROUPS = {
     "model": ["flownet", "flownet_small", "flownetc_small", "flownetc_rigid", "resnet18"],
-    "loss": ["posenet", "learned"],
+    "loss": ["posenet", "learned", "contraction"],
     "optim": ["adam", "adamw"],
     "scheduler": ["step", "cosine", "onecycle", "constant"],
     "trainer": ["cpu", "gpu", "ddp"],
