@@ -143,19 +143,20 @@ stages:
   diagnose:
     # estimator contraction: error ratio per displacement size on held-out views (a fast proxy
     # for servo success); the benchmark's scenes and camera, its own seeds
-    cmd:
-      - >-
-        python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose progress=false
+    # the same light, and the current views under other lights than the desired one (dim, bright,
+    # moved, tinted in turn): two one-thread runs, side by side (vs_lightning/side_by_side.py)
+    cmd: >-
+        python -m vs_lightning.side_by_side --jobs ${evaluate.jobs} --logs outputs/logs/diagnose
+        "python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose progress=false
         'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        views_per_scene=${diagnose.views_per_scene} seed=${diagnose.seed}
-      # the current views under other lights than the desired one (dim, bright, moved, tinted in turn)
-      - >-
-        python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose/lighting progress=false
+        views_per_scene=${diagnose.views_per_scene} seed=${diagnose.seed}"
+        "python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose/lighting progress=false
         'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
-        views_per_scene=${diagnose.lighting_views_per_scene} seed=${diagnose.seed} lighting=mixed
+        views_per_scene=${diagnose.lighting_views_per_scene} seed=${diagnose.seed} lighting=mixed"
     deps:
       - outputs/train/checkpoints/best.ckpt
       - diagnose.py
+      - src/vs_lightning/side_by_side.py
       - conf/diagnose.yaml
       - src/vs_lightning/servo/contraction.py
       - src/vs_lightning/servo/episodes.py
@@ -170,6 +171,7 @@ stages:
       - src/vs_lightning/errors.py
     params:
       - diagnose
+      - evaluate.jobs
       - evaluate.scenes
       - evaluate.camera_width
       - evaluate.camera_height
