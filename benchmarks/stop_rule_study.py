@@ -70,6 +70,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ckpt", default="shipped", help="checkpoint path or 'shipped' (default)")
     ap.add_argument("--scenes", type=int, default=8, help="training-family scenes (default 8)")
     ap.add_argument("--episodes", type=int, default=4, help="episodes per scene (default 4)")
+    ap.add_argument("--weak-scenes", type=int, default=0,
+                    help="how many of the scenes are weakly textured ones (default 0: the indices as they "
+                         "come; 2 of 8 keeps the textureless case in a small sample)")
     ap.add_argument("--tier", default="medium")
     ap.add_argument("--lighting", default="same", help="as evaluate.py's episode.lighting")
     ap.add_argument("--seed", type=int, default=0)
@@ -101,7 +104,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     bar = tqdm(total=args.scenes * args.episodes, desc="rollouts", unit="episode")
     for run in rollouts(ctrl, args.scenes, args.episodes, args.tier, args.seed, args.max_iterations,
-                        lighting=args.lighting):
+                        lighting=args.lighting, weak_scenes=args.weak_scenes):
         res = run.result
         runs.append({"scene_index": run.scene_index, "episode": res.index, "lighting": res.lighting,
                      "t_err_mm": res.traces["t_err_mm"], "r_err_deg": res.traces["r_err_deg"],
@@ -130,7 +133,8 @@ def main(argv=None) -> int:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
-    head = (f"Stop rules replayed on {len(runs)} CNN runs ({args.scenes} training-family scenes × {args.episodes}, "
+    head = (f"Stop rules replayed on {len(runs)} CNN runs ({args.scenes} training-family scenes"
+            f"{f', {args.weak_scenes} of them weakly textured' if args.weak_scenes else ''} × {args.episodes}, "
             f"tier {args.tier}, lighting {args.lighting}, gain {gain:g}, {args.max_iterations} iterations, "
             f"ckpt {args.ckpt}; {seconds:.0f} s)")
     md = [head, "", "| rule | success | precise | median final t (mm) | p90 (mm) | iterations | cut short |",
@@ -138,6 +142,14 @@ def main(argv=None) -> int:
     for r in rows:
         md.append(f"| {r['name']} | {100 * r['success']:.0f} % | {100 * r['precise']:.0f} % | {r['median_t_mm']:.1f} | "
                   f"{r['p90_t_mm']:.1f} | {r['mean_iterations']:.0f} | {r['cut_short']} |")
+    from vs_lightning.sim.training_scenes import is_weakly_textured
+
+    md += ["", f"Per scene, {rules[1]['name']}:", "",
+           "| scene index | weakly textured | success | precise | median final t (mm) |", "|---|---|---|---|---|"]
+    for idx in sorted({r["scene_index"] for r in runs}):
+        sub = replay([r for r in runs if r["scene_index"] == idx], rules[1])
+        md.append(f"| {idx} | {'yes' if is_weakly_textured(idx, args.seed) else 'no'} | {100 * sub['success']:.0f} % | "
+                  f"{100 * sub['precise']:.0f} % | {sub['median_t_mm']:.1f} |")
     (out / "rules.md").write_text("\n".join(md) + "\n")
     (out / "meta.json").write_text(json.dumps(vars(args) | {"gain": gain, "seconds": seconds}, indent=2))
     _figure(runs, out / "stop_rule_study.png")

@@ -53,3 +53,32 @@ def test_stop_rule_study_cli_refuses_a_missing_checkpoint_in_one_line(tmp_path):
     errors = [line for line in p.stderr.splitlines() if line.startswith("error:")]
     assert p.returncode == 2 and len(errors) == 1 and "controller.ckpt" in errors[0] and "nope.ckpt" in errors[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_scene_indices_keep_weakly_textured_scenes_in_a_small_sample():
+    """weak_scenes=K: K of the n indices are weakly textured training scenes (the generator's own
+    flag), the others the first indices as before; 0 is the old selection."""
+    from vs_lightning.servo.onpolicy import scene_indices
+    from vs_lightning.sim.training_scenes import is_weakly_textured
+
+    assert scene_indices(8, 0, 0) == [FIRST_INDEX + k for k in range(8)]
+    idx = scene_indices(8, 0, 2)
+    assert idx[:6] == [FIRST_INDEX + k for k in range(6)] and len(set(idx)) == 8
+    assert all(is_weakly_textured(i, 0) for i in idx[6:]) and all(i >= FIRST_INDEX + 6 for i in idx[6:])
+    import pytest
+
+    with pytest.raises(ValueError, match="weak_scenes=9"):
+        scene_indices(8, 0, 9)
+
+
+def test_is_weakly_textured_is_the_generators_own_flag():
+    from vs_lightning.camera import PinholeCamera
+    from vs_lightning.sim.render import Renderer
+    from vs_lightning.servo.onpolicy import scene_indices
+    from vs_lightning.sim.training_scenes import build_training_scene, is_weakly_textured
+
+    weak = scene_indices(1, 0, 1)[0]
+    for index in (FIRST_INDEX, weak):
+        info = build_training_scene(Renderer(PinholeCamera.from_fov(32, 24, 60.0, 0.02, 80.0)), index, 0, False)
+        assert info.meta["weak_texture"] == is_weakly_textured(index, 0)
+    assert is_weakly_textured(weak, 0) and not is_weakly_textured(FIRST_INDEX, 0)

@@ -19,7 +19,7 @@ from typing import Iterator
 
 import numpy as np
 
-__all__ = ["FIRST_INDEX", "TrainingSceneRun", "rollouts", "MeasuringController"]
+__all__ = ["FIRST_INDEX", "TrainingSceneRun", "rollouts", "scene_indices", "MeasuringController"]
 
 #: training scenes rendered for datasets use indices 0 … num_scenes − 1; these start far above
 FIRST_INDEX = 100_000
@@ -61,13 +61,33 @@ class TrainingSceneRun:
     measured_rotation_deg: np.ndarray  # (iterations,)
 
 
+def scene_indices(n_scenes: int, seed: int = 0, weak_scenes: int = 0) -> list[int]:
+    """The training-family scene indices :func:`rollouts` uses: ``FIRST_INDEX + k`` for the first
+    ``n_scenes − weak_scenes``, then the first weakly textured indices above them."""
+    from vs_lightning.sim.training_scenes import is_weakly_textured
+
+    if not 0 <= weak_scenes <= n_scenes:
+        raise ValueError(f"weak_scenes={weak_scenes}: expected 0 … n_scenes ({n_scenes})")
+    out = [FIRST_INDEX + k for k in range(n_scenes - weak_scenes)]
+    index = FIRST_INDEX + n_scenes - weak_scenes
+    while len(out) < n_scenes:
+        if is_weakly_textured(index, seed):
+            out.append(index)
+        index += 1
+    return out
+
+
 def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: str = "medium", seed: int = 0,
              max_iterations: int = 200, camera_width: int = 160, camera_height: int = 120,
              camera_fovy_deg: float = 60.0, lighting: str = "same", outdoor_fraction: float = 0.3,
-             robot: str = "free_flyer") -> Iterator[TrainingSceneRun]:
+             robot: str = "free_flyer", weak_scenes: int = 0) -> Iterator[TrainingSceneRun]:
     """Run ``controller`` on ``episodes_per_scene`` episodes of ``tier`` in each of ``n_scenes``
     training-family scenes (indices ``FIRST_INDEX + k``; rooms and yards as the renderer draws
     them), yielding one :class:`TrainingSceneRun` per episode.
+
+    ``weak_scenes``: that many of the ``n_scenes`` are weakly textured ones (the first such
+    indices above the others; :func:`~vs_lightning.sim.training_scenes.is_weakly_textured`), so a
+    small sample cannot miss the textureless case by chance (0: the indices as they come).
 
     ``lighting`` is the benchmark's ``episode.lighting`` (``same``, ``dim``, …, ``mixed``).
     Episodes are drawn by :func:`vs_lightning.servo.episodes.make_episodes`, so they are a pure
@@ -82,8 +102,7 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
     measuring = MeasuringController(controller)
     bot = make_robot(robot)
     cam = PinholeCamera.from_fov(int(camera_width), int(camera_height), float(camera_fovy_deg), 0.02, 80.0)
-    for k in range(int(n_scenes)):
-        index = FIRST_INDEX + k
+    for index in scene_indices(int(n_scenes), int(seed), int(weak_scenes)):
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), index, 7]))
         outdoor = bool(rng.random() < outdoor_fraction)
         sky = tuple(rng.uniform([0.4, 0.5, 0.6], [0.7, 0.8, 1.0])) if outdoor else None

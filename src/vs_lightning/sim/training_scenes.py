@@ -19,12 +19,25 @@ __all__ = ["SCENE_PREFIX", "build_training_scene"]
 SCENE_PREFIX = "train_scene_"
 
 
+WEAK_TEXTURE_FRACTION = 0.25  # scenes whose surfaces are mostly "plain" (little for the flow to match)
+
+
+def _scene_rng(index: int, seed: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index]))
+
+
+def is_weakly_textured(index: int, seed: int) -> bool:
+    """Whether training scene ``index`` (of ``seed``) is one of the weakly textured ones, without
+    building it (the scene generator's first draw)."""
+    return bool(_scene_rng(index, seed).random() < WEAK_TEXTURE_FRACTION)
+
+
 def build_training_scene(renderer, index: int, seed: int, outdoor: bool):
     """Populate ``renderer`` with training scene ``index`` (a room or a yard); returns SceneInfo."""
-    rng = np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index]))
+    rng = _scene_rng(index, seed)
     tex = TextureSource(TRAIN_DOMAIN, seed * 100_000 + index)
     targets, obstacles = [], []
-    weak = rng.random() < 0.25  # some weakly textured scenes: mostly "plain" surfaces
+    weak = rng.random() < WEAK_TEXTURE_FRACTION  # some weakly textured scenes: mostly "plain" surfaces
     weights = [6 if f == "plain" else 1 for f in FAMILIES] if weak else None
 
     if not outdoor:
