@@ -41,6 +41,7 @@ import torch
 from torch import nn
 
 from vs_lightning.camera import backproject_pixels, project_points
+from vs_lightning.geometry_torch import quaternion_angle
 
 __all__ = ["PoseNetLoss", "LearnedPoseLoss", "ContractionLoss", "pose_loss_terms", "rigid_flow", "flow_epe", "coarse_inverse_depth"]
 
@@ -245,22 +246,14 @@ class ContractionLoss(nn.Module):
         self.eps_t, self.eps_r = float(eps_t_m), math.radians(float(eps_r_deg))
         self.rotation_weight, self.absolute_weight, self.beta = float(rotation_weight), float(absolute_weight), float(beta)
 
-    @staticmethod
-    def _angle(q_a: torch.Tensor, q_b: torch.Tensor) -> torch.Tensor:
-        """Angle between orientations (radians), sign- and norm-invariant, with a finite gradient at 0."""
-        aw, av = q_a[..., :1], -q_a[..., 1:]
-        bw, bv = q_b[..., :1], q_b[..., 1:]
-        w = (aw * bw - (av * bv).sum(-1, keepdim=True))[..., 0]
-        v = aw * bv + bw * av + torch.cross(av, bv, dim=-1)
-        return 2.0 * torch.atan2(torch.sqrt((v * v).sum(-1) + 1e-14), torch.abs(w))
-
     def forward(self, pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
         t_hat, q_hat = pred[..., :3], pred[..., 3:7]
         t, q = target[..., :3], target[..., 3:7]
         identity = torch.zeros_like(q)
         identity[..., 0] = 1.0
         ratio_t = torch.sqrt(((t_hat - t) ** 2).sum(-1) + 1e-14) / (t.norm(dim=-1) + self.eps_t)
-        ratio_r = self._angle(q_hat, q) / (self._angle(identity, q).detach() + self.eps_r)
+        # the angle between orientations, sign- and norm-invariant (a zero subgradient at 0)
+        ratio_r = quaternion_angle(q_hat, q) / (quaternion_angle(identity, q).detach() + self.eps_r)
         ratio_t, ratio_r = ratio_t.mean(), ratio_r.mean()
         loss = ratio_t + self.rotation_weight * ratio_r
         out = {"ratio_t": ratio_t.detach(), "ratio_r": ratio_r.detach()}
