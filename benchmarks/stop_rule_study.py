@@ -80,6 +80,8 @@ def main(argv=None) -> int:
     ap.add_argument("--gain", type=float, default=None, help="PBVS gain (default: conf/controller/cnn.yaml's)")
     ap.add_argument("--out", default=str(ROOT / "outputs" / "stop_rule_study"))
     args = ap.parse_args(argv)
+    if not 0 <= args.weak_scenes <= args.scenes:
+        ap.error(f"--weak-scenes {args.weak_scenes}: expected 0 … --scenes ({args.scenes})")
 
     import yaml
     from tqdm import tqdm

@@ -82,3 +82,13 @@ def test_is_weakly_textured_is_the_generators_own_flag():
         info = build_training_scene(Renderer(PinholeCamera.from_fov(32, 24, 60.0, 0.02, 80.0)), index, 0, False)
         assert info.meta["weak_texture"] == is_weakly_textured(index, 0)
     assert is_weakly_textured(weak, 0) and not is_weakly_textured(FIRST_INDEX, 0)
+
+
+def test_stop_rule_study_cli_refuses_more_weak_scenes_than_scenes(tmp_path):
+    import subprocess
+
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "stop_rule_study.py"), "--scenes", "2",
+                        "--weak-scenes", "3", "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2 and "--weak-scenes 3: expected 0 … --scenes (2)" in p.stderr
+    assert "Traceback" not in p.stderr and not (tmp_path / "out").exists()

@@ -212,6 +212,17 @@ class FlowNetCRigidPose(nn.Module):
         confidence = torch.sigmoid(out[:, 1:2])
         return flows, inv_depth, confidence
 
+    def adapt_to_source_size(self, source_image_size: Sequence[int]) -> float | None:
+        """After loading weights trained at input size ``(H, W)`` ``source_image_size``: keep their
+        field of view — the learned focal is in input pixels, so it scales with the width (the
+        principal point is the centre either way). Returns the factor, or None at the same width."""
+        factor = float(self.image_size[1]) / float(source_image_size[1])
+        if factor == 1.0:
+            return None
+        with torch.no_grad():
+            self.log_focal.add_(math.log(factor))
+        return factor
+
     def solve(self, flow: torch.Tensor, inv_depth: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
         """``ξ = (t, θu) (B, 6)`` from flow ``(B, 2, h, w)`` (cells), inverse depth and confidence
         ``(B, 1, h, w)``: damped weighted least squares, then Gauss–Newton on the exact model."""

@@ -99,22 +99,11 @@ def load_init_weights(model, init: str) -> dict[str, Any]:
 
 
 def _keep_field_of_view(net, source_net_cfg) -> float | None:
-    """A network with a learnable focal in *input pixels* (``log_focal``) started from weights
-    trained at another input size keeps its field of view: the focal scales with the input width
-    (the principal point is the centre either way). Returns the factor, or None if nothing changed."""
-    if not hasattr(net, "log_focal") or not source_net_cfg.get("image_size"):
-        return None
-    old_w = float(list(source_net_cfg["image_size"])[1])
-    new_w = float(net.image_size[1])
-    if old_w == new_w:
-        return None
-    import math
-
-    import torch
-
-    with torch.no_grad():
-        net.log_focal.add_(math.log(new_w / old_w))
-    return new_w / old_w
+    """Let a network whose weights depend on the input size adapt to the source's
+    (``net.adapt_to_source_size``, e.g. the rigid head's focal in input pixels); the factor or None."""
+    adapt = getattr(net, "adapt_to_source_size", None)
+    size = source_net_cfg.get("image_size")
+    return adapt(tuple(int(v) for v in size)) if adapt is not None and size else None
 
 
 def build_callbacks(cfg: DictConfig) -> list[Any]:
