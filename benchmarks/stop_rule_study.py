@@ -73,6 +73,10 @@ def main(argv=None) -> int:
     ap.add_argument("--weak-scenes", type=int, default=0,
                     help="how many of the scenes are weakly textured ones (default 0: the indices as they "
                          "come; 2 of 8 keeps the textureless case in a small sample)")
+    ap.add_argument("--blank-scenes", type=int, default=0,
+                    help="blank rooms on top of --scenes (default 0): flat untextured walls and furniture "
+                         "with one or two small textured patches, the textureless kitchen's kind of scene "
+                         "drawn from the training family")
     ap.add_argument("--tier", default="medium")
     ap.add_argument("--lighting", default="same", help="as evaluate.py's episode.lighting")
     ap.add_argument("--seed", type=int, default=0)
@@ -82,6 +86,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if not 0 <= args.weak_scenes <= args.scenes:
         ap.error(f"--weak-scenes {args.weak_scenes}: expected 0 … --scenes ({args.scenes})")
+    if args.blank_scenes < 0:
+        ap.error(f"--blank-scenes {args.blank_scenes}: expected >= 0")
 
     import yaml
     from tqdm import tqdm
@@ -104,11 +110,12 @@ def main(argv=None) -> int:
         return 2
     runs = []
     t0 = time.perf_counter()
-    bar = tqdm(total=args.scenes * args.episodes, desc="rollouts", unit="episode")
+    bar = tqdm(total=(args.scenes + args.blank_scenes) * args.episodes, desc="rollouts", unit="episode")
     for run in rollouts(ctrl, args.scenes, args.episodes, args.tier, args.seed, args.max_iterations,
-                        lighting=args.lighting, weak_scenes=args.weak_scenes):
+                        lighting=args.lighting, weak_scenes=args.weak_scenes, blank_scenes=args.blank_scenes):
         res = run.result
-        runs.append({"scene_index": run.scene_index, "episode": res.index, "lighting": res.lighting,
+        runs.append({"scene_index": run.scene_index, "scene": run.scene_name, "kind": run.scene_kind,
+                     "episode": res.index, "lighting": res.lighting,
                      "t_err_mm": res.traces["t_err_mm"], "r_err_deg": res.traces["r_err_deg"],
                      "meas_t_mm": run.measured_translation_mm, "meas_r_deg": run.measured_rotation_deg,
                      "desired_distance_m": res.desired_distance_m,
@@ -136,7 +143,8 @@ def main(argv=None) -> int:
         w.writeheader()
         w.writerows(rows)
     head = (f"Stop rules replayed on {len(runs)} CNN runs ({args.scenes} training-family scenes"
-            f"{f', {args.weak_scenes} of them weakly textured' if args.weak_scenes else ''} × {args.episodes}, "
+            f"{f', {args.weak_scenes} of them weakly textured' if args.weak_scenes else ''}"
+            f"{f', + {args.blank_scenes} blank rooms' if args.blank_scenes else ''} × {args.episodes}, "
             f"tier {args.tier}, lighting {args.lighting}, gain {gain:g}, {args.max_iterations} iterations, "
             f"ckpt {args.ckpt}; {seconds:.0f} s)")
     md = [head, "", "| rule | success | precise | median final t (mm) | p90 (mm) | iterations | cut short |",
@@ -146,12 +154,28 @@ def main(argv=None) -> int:
                   f"{r['p90_t_mm']:.1f} | {r['mean_iterations']:.0f} | {r['cut_short']} |")
     from vs_lightning.sim.training_scenes import is_weakly_textured
 
+    def texture_of(r) -> str:
+        if r["kind"] == "blank_room":
+            return "blank room"
+        return "weak" if is_weakly_textured(r["scene_index"], args.seed) else "textured"
+
     md += ["", f"Per scene, {rules[1]['name']}:", "",
-           "| scene index | weakly textured | success | precise | median final t (mm) |", "|---|---|---|---|---|"]
-    for idx in sorted({r["scene_index"] for r in runs}):
-        sub = replay([r for r in runs if r["scene_index"] == idx], rules[1])
-        md.append(f"| {idx} | {'yes' if is_weakly_textured(idx, args.seed) else 'no'} | {100 * sub['success']:.0f} % | "
+           "| scene | texture | success | precise | median final t (mm) |", "|---|---|---|---|---|"]
+    for name in sorted({r["scene"] for r in runs}):
+        sub_runs = [r for r in runs if r["scene"] == name]
+        sub = replay(sub_runs, rules[1])
+        md.append(f"| {name} | {texture_of(sub_runs[0])} | {100 * sub['success']:.0f} % | "
                   f"{100 * sub['precise']:.0f} % | {sub['median_t_mm']:.1f} |")
+    by_texture = {}
+    for r in runs:
+        by_texture.setdefault(texture_of(r), []).append(r)
+    if len(by_texture) > 1:
+        md += ["", f"Per kind of scene, {rules[1]['name']}:", "",
+               "| texture | runs | success | precise | median final t (mm) |", "|---|---|---|---|---|"]
+        for kind, sub_runs in sorted(by_texture.items()):
+            sub = replay(sub_runs, rules[1])
+            md.append(f"| {kind} | {len(sub_runs)} | {100 * sub['success']:.0f} % | {100 * sub['precise']:.0f} % | "
+                      f"{sub['median_t_mm']:.1f} |")
     (out / "rules.md").write_text("\n".join(md) + "\n")
     (out / "meta.json").write_text(json.dumps(vars(args) | {"gain": gain, "seconds": seconds}, indent=2))
     _figure(runs, out / "stop_rule_study.png")

@@ -40,12 +40,15 @@ def ckpts(tmp_path_factory):
         "rigid_one_way": _ckpt(tmp_path_factory, {"_target_": "vs_lightning.models.rigid.FlowNetCRigidPose",
                                                   "width": 0.125, "image_size": [32, 48], "symmetric": False,
                                                   "robust_px": 2.0}, "rigid1"),
+        "rigid_lcn": _ckpt(tmp_path_factory, {"_target_": "vs_lightning.models.rigid.FlowNetCRigidPose",
+                                              "width": 0.125, "image_size": [32, 48], "input_norm": "raw+lcn",
+                                              "lcn_sigma_px": 2.0}, "rigidlcn"),
         "flownet_small": _ckpt(tmp_path_factory, {"_target_": "vs_lightning.models.flownet.FlowNetSPose",
                                                   "width": 0.125, "image_size": [32, 48], "fc_dim": 16}, "fs"),
     }
 
 
-@pytest.mark.parametrize("which", ["rigid", "rigid_one_way", "flownet_small"])
+@pytest.mark.parametrize("which", ["rigid", "rigid_one_way", "rigid_lcn", "flownet_small"])
 def test_onnx_poses_match_the_eager_network(ckpts, which, tmp_path, one_torch_thread):
     from vs_lightning.models.estimator import PoseEstimator
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator

@@ -92,3 +92,35 @@ def test_stop_rule_study_cli_refuses_more_weak_scenes_than_scenes(tmp_path):
                        timeout=120)
     assert p.returncode == 2 and "--weak-scenes 3: expected 0 … --scenes (2)" in p.stderr
     assert "Traceback" not in p.stderr and not (tmp_path / "out").exists()
+
+
+def test_blank_rooms_are_textureless_training_family_scenes_the_rollouts_can_add():
+    """blank_scenes=K adds K blank rooms (build_blank_room): far fewer textured pixels than the
+    family's scenes, episodes still well-posed (make_episodes' own check), runs labelled."""
+    import cv2
+
+    from vs_lightning.camera import PinholeCamera
+    from vs_lightning.servo.episodes import make_episodes
+    from vs_lightning.sim.render import Renderer
+    from vs_lightning.servo.onpolicy import BLANK_PREFIX, build_blank_room
+    from vs_lightning.sim.training_scenes import build_training_scene
+
+    cam = PinholeCamera.from_fov(80, 60, 60.0, 0.02, 80.0)
+
+    def textured_fraction(build) -> float:
+        r = Renderer(cam)
+        info = build(r)
+        fr = []
+        for ep in make_episodes(info, r, "medium", 2, 0):
+            gray = cv2.cvtColor(r.render(ep.T_w_cs)[0], cv2.COLOR_RGB2GRAY).astype(np.float32)
+            fr.append(float((np.hypot(cv2.Sobel(gray, cv2.CV_32F, 1, 0), cv2.Sobel(gray, cv2.CV_32F, 0, 1)) > 40).mean()))
+        del r
+        return float(np.mean(fr)), info
+
+    blank, info = textured_fraction(lambda r: build_blank_room(r, FIRST_INDEX, 0))
+    family, _ = textured_fraction(lambda r: build_training_scene(r, FIRST_INDEX, 0, False))
+    assert info.name == f"{BLANK_PREFIX}{FIRST_INDEX:03d}" and info.meta["kind"] == "blank_room"
+    assert blank < 0.5 * family, (blank, family)
+    runs = list(rollouts(OracleController(), n_scenes=0, blank_scenes=1, episodes_per_scene=1, max_iterations=5,
+                         camera_width=64, camera_height=48))
+    assert [(r.scene_name, r.scene_kind) for r in runs] == [(info.name, "blank_room")]

@@ -197,6 +197,13 @@ def test_init_weights_warm_starts_from_a_checkpoint_of_the_same_network(data_roo
     assert wide.init_report["focal_rescaled_by"] == pytest.approx(40 / 32)
     assert float(wide.net.focal) == pytest.approx(float(saved["log_focal"].exp()) * 40 / 32, rel=1e-6)
     assert "focal_rescaled_by" not in model.init_report
+    # and with the photometric channels added (model.input_norm=raw+lcn): the first convolution
+    # is widened with zeros, said in the report, every other tensor is the checkpoint's
+    both = build_model(compose_cfg(tiny_overrides(data_root, tmp_path / "both", init_weights=str(ckpt),
+                                                  **{"model.input_norm": "raw+lcn", "model.lcn_sigma_px": 2.0})))
+    assert both.init_report["widened"] == ["flownet.conv1.0.weight"]
+    w = both.net.state_dict()["flownet.conv1.0.weight"]
+    assert torch.equal(w[:, :3], saved["flownet.conv1.0.weight"]) and not w[:, 3:].any()
 
     with pytest.raises(VSLightningError, match=r"init_weights=.*holds another network.*width"):
         build_model(compose_cfg(tiny_overrides(data_root, tmp_path / "x", init_weights=str(ckpt),

@@ -19,6 +19,9 @@ init_inverse_depth: 0.5
 robust_px: 0.0        # Cauchy re-weighting of flow residuals (measured: no gain on the diagnostic)
 symmetric: true       # inference averages (current, desired) with the inverse of (desired, current)
 refine_iterations: 0  # rounds of 1/4 matching around the estimate's rigid flow after the solve (docs/model.md)
+input_norm: none      # none | lcn: local contrast normalisation of each channel (a light's gain and shading cancel) | raw+lcn: both, stacked
+lcn_sigma_px: 4.0     # lcn's Gaussian, input pixels
+lcn_eps: 0.01         # lcn's contrast floor, in [0, 1] image units (blank regions stay quiet)
 # Auxiliary losses (need data.return_depth=true): flow end-point error on the pyramid (as
 # flownetc_small) and L1 on the predicted inverse depth (1/m) against the rendered depth.
 flow_weight: 1.0

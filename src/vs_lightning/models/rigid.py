@@ -40,7 +40,8 @@ from torch import nn
 
 from vs_lightning.camera import PinholeCamera, point_interaction_matrix
 from vs_lightning.geometry_torch import axis_angle_to_matrix, axis_angle_to_quaternion
-from vs_lightning.models.flownet import FlowNetC, flow_map_size
+from vs_lightning.models.flownet import FlowNetC, _conv, _init_port_weights, flow_map_size
+from vs_lightning.models.photometric import input_channels, make_input_norm, widen_first_conv
 
 __all__ = ["FlowNetCRigidPose", "solve_spd", "rigid_point_flow"]
 
@@ -124,6 +125,13 @@ class FlowNetCRigidPose(nn.Module):
             matching stage again (desired features warped by it, correlated, soft-argmax residual
             and learned refinement), and the pose is solved again from that flow; needs
             ``fine_displacement > 0``. The same modules run each time (no new weights).
+        input_norm: ``"none"`` (the input contract's mean-subtracted RGB goes to conv1) or
+            ``"lcn"``: per-channel local contrast normalisation first
+            (:class:`~vs_lightning.models.photometric.LocalContrastNorm`, Gaussian ``lcn_sigma_px``
+            input pixels, floor ``lcn_eps``), which cancels a change of light's per-channel gain
+            and slow shading; no weights, so checkpoints load either way. ``"raw+lcn"``: both,
+            stacked (a 6-channel first convolution; weights trained on the raw input load with
+            zeros for the added channels, :meth:`adapt_source_state`).
     """
 
     def __init__(
@@ -142,9 +150,13 @@ class FlowNetCRigidPose(nn.Module):
         robust_px: float = 0.0,
         symmetric: bool = True,
         refine_iterations: int = 0,
+        input_norm: str = "none",
+        lcn_sigma_px: float = 4.0,
+        lcn_eps: float = 0.01,
     ) -> None:
         super().__init__()
         self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.input_norm = make_input_norm(str(input_norm), sigma_px=lcn_sigma_px, eps=lcn_eps)
         if not 1.0 < float(fovy_deg) < 179.0:
             raise ValueError(f"fovy_deg must be in (1, 179), got {fovy_deg}")
         if int(gn_iterations) < 0:
@@ -153,6 +165,12 @@ class FlowNetCRigidPose(nn.Module):
             raise ValueError(f"damping must be >= 0, got {damping}")
         self.flownet = FlowNetC(width=width, batch_norm=batch_norm, max_displacement=max_displacement,
                                 soft_argmax=soft_argmax, fine_displacement=fine_displacement)
+        self.input_kind = str(input_norm)
+        if input_channels(self.input_kind) != 3:
+            first = self.flownet.conv1[0]
+            self.flownet.conv1 = _conv(input_channels(self.input_kind), first.out_channels,
+                                       k=first.kernel_size[0], stride=first.stride[0], batch_norm=batch_norm)
+            _init_port_weights(self.flownet.conv1)
         self.gn_iterations = int(gn_iterations)
         if not float(robust_px) >= 0:
             raise ValueError(f"robust_px must be >= 0, got {robust_px}")
@@ -200,7 +218,7 @@ class FlowNetCRigidPose(nn.Module):
         if not torch.jit.is_tracing() and tuple(images.shape[-2:]) != self.image_size:
             raise ValueError(f"input is {tuple(images.shape[-2:])} (H, W) but the network was built for "
                              f"image_size={self.image_size}")
-        return self.flownet.encode(images)
+        return self.flownet.encode(self.input_norm(images))
 
     def _maps_from(self, a2, a3, b2, b3):
         """Flow pyramid, inverse depth and confidence of encoded images ``a`` (current) and ``b``."""
@@ -211,6 +229,18 @@ class FlowNetCRigidPose(nn.Module):
         inv_depth = nn.functional.softplus(out[:, :1])
         confidence = torch.sigmoid(out[:, 1:2])
         return flows, inv_depth, confidence
+
+    def adapt_source_state(self, state: dict) -> list[str]:
+        """Before loading ``state`` (this network's keys) trained with another ``input_norm``:
+        a 3-channel first convolution is widened with zeros to this network's input channels
+        (:func:`~vs_lightning.models.photometric.widen_first_conv`). Returns the keys changed."""
+        key = "flownet.conv1.0.weight"
+        own = self.flownet.conv1[0].weight
+        theirs = state.get(key)
+        if theirs is None or theirs.shape == own.shape or theirs.shape[1] != 3 or theirs.shape[0] != own.shape[0]:
+            return []
+        state[key] = widen_first_conv(theirs, own.shape[1])
+        return [key]
 
     def adapt_to_source_size(self, source_image_size: Sequence[int]) -> float | None:
         """After loading weights trained at input size ``(H, W)`` ``source_image_size``: keep their

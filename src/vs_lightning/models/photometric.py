@@ -1,0 +1,103 @@
+"""Photometric normalisation inside the network: what a change of light does to an image is
+(mostly) a per-channel gain and a slowly varying shading, neither of which is motion.
+
+:class:`LocalContrastNorm` divides each channel's local deviation from its Gaussian-weighted
+mean by its Gaussian-weighted standard deviation::
+
+    y = scale · (x − G_σ * x) / sqrt(G_σ * (x − G_σ * x)² + ε²)
+
+so a per-channel gain (brighter, dimmer, tinted light) cancels exactly where the local contrast is
+well above ``ε`` and a shading gradient over more than ~σ pixels cancels to first order; the
+constant offset of the input contract (:data:`vs_lightning.preprocess.FLOWNET_MEAN_RGB`) cancels
+too. ``ε`` (in the input's [0, 1] units) keeps blank regions from amplifying rendering noise;
+``scale`` brings the output to the spread the first convolution was trained on (the
+mean-subtracted input's), so weights trained without it are a usable start.
+
+Shapes: ``(N, C, H, W)`` in, the same out; plain convolutions with a fixed kernel and
+reflection padding, so it exports to ONNX. The kernel is a non-persistent buffer: checkpoints
+keep the same keys with and without it.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+__all__ = ["LocalContrastNorm", "RawAndContrastNorm", "INPUT_NORMS", "make_input_norm", "input_channels",
+           "widen_first_conv"]
+
+#: the values of ``model.input_norm``: the raw input, its local contrast normalisation, or both
+#: stacked (6 channels: the network chooses, per region, the shading a blank wall carries or the
+#: invariance a change of light needs)
+INPUT_NORMS = ("none", "lcn", "raw+lcn")
+
+
+class LocalContrastNorm(nn.Module):
+    """Per-channel local contrast normalisation with a separable Gaussian of ``sigma_px``."""
+
+    def __init__(self, sigma_px: float = 4.0, eps: float = 0.01, scale: float = 0.25, channels: int = 3) -> None:
+        super().__init__()
+        if not float(sigma_px) > 0:
+            raise ValueError(f"lcn_sigma_px must be > 0, got {sigma_px}")
+        if not float(eps) > 0:
+            raise ValueError(f"lcn_eps must be > 0, got {eps}")
+        self.sigma_px, self.eps, self.scale = float(sigma_px), float(eps), float(scale)
+        radius = max(1, int(math.ceil(3.0 * self.sigma_px)))
+        x = torch.arange(-radius, radius + 1, dtype=torch.float32)
+        g = torch.exp(-0.5 * (x / self.sigma_px) ** 2)
+        self.radius, self.channels = radius, int(channels)
+        g = (g / g.sum()).repeat(self.channels, 1)  # (C, K): one separable kernel per channel
+        # fixed shapes (not taken from the input), so the ONNX graph's convolutions are static
+        self.register_buffer("kernel_x", g[:, None, None, :].clone(), persistent=False)
+        self.register_buffer("kernel_y", g[:, None, :, None].clone(), persistent=False)
+
+    def _blur(self, x: torch.Tensor) -> torch.Tensor:
+        r = self.radius
+        x = nn.functional.pad(x, (r, r, r, r), mode="reflect")
+        x = nn.functional.conv2d(x, self.kernel_x, groups=self.channels)
+        return nn.functional.conv2d(x, self.kernel_y, groups=self.channels)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        d = x - self._blur(x)
+        return d * (self.scale * torch.rsqrt(self._blur(d * d) + self.eps ** 2))
+
+    def extra_repr(self) -> str:
+        return f"sigma_px={self.sigma_px}, eps={self.eps}, scale={self.scale}"
+
+
+class RawAndContrastNorm(nn.Module):
+    """``(N, 3, H, W) → (N, 6, H, W)``: the input and its :class:`LocalContrastNorm`, stacked."""
+
+    def __init__(self, sigma_px: float = 4.0, eps: float = 0.01) -> None:
+        super().__init__()
+        self.lcn = LocalContrastNorm(sigma_px=sigma_px, eps=eps)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([x, self.lcn(x)], dim=1)
+
+
+def make_input_norm(kind: str, sigma_px: float = 4.0, eps: float = 0.01) -> nn.Module:
+    """``model.input_norm`` → the module (``nn.Identity`` for ``"none"``); its output has
+    :func:`input_channels` ``(kind)`` channels."""
+    if kind == "none":
+        return nn.Identity()
+    if kind == "lcn":
+        return LocalContrastNorm(sigma_px=sigma_px, eps=eps)
+    if kind == "raw+lcn":
+        return RawAndContrastNorm(sigma_px=sigma_px, eps=eps)
+    raise ValueError(f"input_norm={kind!r}: expected one of {', '.join(INPUT_NORMS)}")
+
+
+def input_channels(kind: str) -> int:
+    """Channels the first convolution sees with ``model.input_norm=kind``."""
+    return 6 if kind == "raw+lcn" else 3
+
+
+def widen_first_conv(weight: torch.Tensor, channels: int) -> torch.Tensor:
+    """A first-convolution weight ``(out, 3, k, k)`` trained on the raw input, widened to
+    ``(out, channels, k, k)`` with zeros for the added (normalised) channels: the widened network
+    computes exactly what the source computed, and training decides how much of the new
+    channels to use."""
+    extra = weight.new_zeros(weight.shape[0], channels - weight.shape[1], *weight.shape[2:])
+    return torch.cat([weight, extra], dim=1)
