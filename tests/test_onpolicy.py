@@ -92,6 +92,10 @@ def test_stop_rule_study_cli_refuses_more_weak_scenes_than_scenes(tmp_path):
                        timeout=120)
     assert p.returncode == 2 and "--weak-scenes 3: expected 0 … --scenes (2)" in p.stderr
     assert "Traceback" not in p.stderr and not (tmp_path / "out").exists()
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "stop_rule_study.py"), "--blank-scenes", "-1",
+                        "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "--blank-scenes -1: expected >= 0" in p.stderr
+    assert "Traceback" not in p.stderr and not (tmp_path / "out").exists()
 
 
 def test_blank_rooms_are_textureless_training_family_scenes_the_rollouts_can_add():

@@ -94,7 +94,7 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
     indices above the others; :func:`~vs_lightning.sim.training_scenes.is_weakly_textured`), so a
     small sample cannot miss the textureless case by chance (0: the indices as they come).
     ``blank_scenes``: that many *blank rooms* on top
-    (:func:`~vs_lightning.sim.training_scenes.build_blank_room`: flat untextured walls and
+    (:func:`build_blank_room`: flat untextured walls and
     furniture, one or two small textured patches — the kitchen's kind of scene, drawn from the
     training family's textures and lights), at indices ``FIRST_INDEX + k``.
 
