@@ -186,8 +186,11 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=str(REPO / "outputs" / "bench" / "model.json"))
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
-    ap.add_argument("--ckpt", default=None, help="checkpoint for the servo-step rows (default: the shipped model)")
+    ap.add_argument("--ckpt", default=None,
+                    help="checkpoint for the servo-step rows: a path or 'shipped' (default: the shipped model)")
     args = ap.parse_args(argv)
+    if args.ckpt not in (None, "shipped") and not Path(args.ckpt).is_file():
+        ap.error(f"--ckpt {args.ckpt}: no such checkpoint file (a path, or 'shipped')")
 
     import torch
 
@@ -205,7 +208,7 @@ def main(argv=None) -> int:
         "startup_cpu_preset": bench_startup(model_cfg, loss_cfg, optim_cfg, args.threads, 1 if q else 3),
         "targets": {"inference_ms": 10, "training_pairs_per_s": 100, "startup_s": 2, "servo_step_ms": 8},
     }
-    ckpt = Path(args.ckpt) if args.ckpt else None
+    ckpt = Path(args.ckpt) if args.ckpt not in (None, "shipped") else None
     if ckpt is None:
         from vs_lightning.models.release import SHIPPED_WEIGHTS
 

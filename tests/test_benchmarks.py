@@ -81,3 +81,12 @@ def test_train_step_bench_settings_parse_and_bad_ones_are_refused():
         with pytest.raises(ValueError, match="THREADSxWORKERS"):
             bench_train_step.parse_setting(bad)
     assert bench_train_step.main(["--data", str(Path(__file__).parent), "--settings", "2x1+fast"]) == 2
+
+
+def test_bench_model_refuses_a_missing_checkpoint_instead_of_skipping_its_rows(tmp_path, capsys):
+    import bench_model
+
+    with pytest.raises(SystemExit) as exc:
+        bench_model.main(["--ckpt", str(tmp_path / "nope.ckpt"), "--out", str(tmp_path / "m.json")])
+    assert exc.value.code == 2 and "no such checkpoint file" in capsys.readouterr().err
+    assert not (tmp_path / "m.json").exists()
