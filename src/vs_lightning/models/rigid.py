@@ -165,10 +165,10 @@ class FlowNetCRigidPose(nn.Module):
             raise ValueError(f"damping must be >= 0, got {damping}")
         self.flownet = FlowNetC(width=width, batch_norm=batch_norm, max_displacement=max_displacement,
                                 soft_argmax=soft_argmax, fine_displacement=fine_displacement)
-        self.input_kind = str(input_norm)
-        if input_channels(self.input_kind) != 3:
+        channels = input_channels(str(input_norm))
+        if channels != 3:  # raw+lcn: the first convolution sees the stacked channels
             first = self.flownet.conv1[0]
-            self.flownet.conv1 = _conv(input_channels(self.input_kind), first.out_channels,
+            self.flownet.conv1 = _conv(channels, first.out_channels,
                                        k=first.kernel_size[0], stride=first.stride[0], batch_norm=batch_norm)
             _init_port_weights(self.flownet.conv1)
         self.gn_iterations = int(gn_iterations)
