@@ -6,7 +6,7 @@ stages:
       num_scenes=${render.num_scenes} frames_per_sequence=${render.frames_per_sequence}
       test_frames_per_sequence=${render.test_frames_per_sequence} train_sequences=1 test_sequences=1
       width=${render.width} height=${render.height} seed=${render.seed} trajectory=${render.trajectory}
-      relight_fraction=${render.relight_fraction} overwrite=true
+      relight_fraction=${render.relight_fraction} blank_room_fraction=${render.blank_room_fraction} overwrite=true
       stats_out=outputs/prepare/motion_stats.json
     # the renderer resumes a killed run scene by scene; it starts over itself when its settings or
     # code changed (overwrite=true, generator.json), so dvc keeps the folder between runs (persist)

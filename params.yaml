@@ -9,6 +9,7 @@ render:                    # python -m vs_lightning.data.render (see RenderConfi
   seed: 0
   trajectory: mixed        # half handheld walks, half servo-shaped convergence paths (docs/model.md)
   relight_fraction: 0.3    # frames under other lights than their scene's own: relit pairs (docs/model.md)
+  blank_room_fraction: 0.15  # scenes that are blank rooms: the textureless kitchen's kind (docs/model.md)
 train:                     # python train.py experiment=cpu + these overrides
   experiment: cpu
   max_steps: 1200          # = the preset's (conf/experiment/cpu.yaml)

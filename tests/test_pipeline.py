@@ -13,7 +13,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {
     "render": {"num_scenes": 2, "frames_per_sequence": 12, "test_frames_per_sequence": 6, "width": 64, "height": 48,
-               "seed": 0, "trajectory": "mixed", "relight_fraction": 0.3},
+               "seed": 0, "trajectory": "mixed", "relight_fraction": 0.3, "blank_room_fraction": 0.5},
     "train": {"experiment": "cpu", "max_steps": 4, "max_minutes": "null", "seed": 1,
               "extra": "data.batch_size=4 data.num_workers=0 data.val_pairs=8 'data.image_size=[48,64]' "
                        "trainer.val_check_interval=2 trainer.num_sanity_val_steps=0 "

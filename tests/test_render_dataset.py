@@ -203,6 +203,34 @@ def test_relit_frames_change_the_light_not_the_geometry(tiny_dataset, tmp_path):
                        progress=False)
 
 
+def test_blank_rooms_replace_scenes_and_leave_the_others_unchanged(tiny_dataset, tmp_path):
+    """blank_room_fraction: that share of the scenes are blank rooms (the textureless kind, far
+    fewer textured pixels); a scene not drawn as one is byte-identical to blank_room_fraction=0's
+    (the draw has its own stream); a fraction outside [0, 1] is one error naming the setting."""
+    out, cfg, _ = tiny_dataset
+    from vs_lightning.data.files import read_color
+
+    blank = RenderConfig(**{**cfg.__dict__, "out_dir": str(tmp_path / "blank"), "num_scenes": 1,
+                            "blank_room_fraction": 1.0})
+    render_dataset(blank, progress=False)
+    desc = json.loads((tmp_path / "blank" / "train_scene_000" / "scene.json").read_text())
+    assert desc["kind"] == "blank_room" and desc["weak_texture"]
+
+    def detail(root):  # mean absolute horizontal grey-level step: texture and edges
+        img = read_color(root / "train_scene_000" / "seq-01" / "frame-000000.color.png").astype(float).mean(-1)
+        return float(np.abs(np.diff(img, axis=1)).mean())
+
+    assert detail(tmp_path / "blank") < detail(out)
+    none = RenderConfig(**{**cfg.__dict__, "out_dir": str(tmp_path / "none"), "num_scenes": 1,
+                           "blank_room_fraction": 1e-9})  # asked for, never drawn
+    render_dataset(none, progress=False)
+    for f in sorted((out / "train_scene_000" / "seq-01").iterdir()):
+        assert f.read_bytes() == (tmp_path / "none" / "train_scene_000" / "seq-01" / f.name).read_bytes(), f.name
+    with pytest.raises(VSLightningError, match="blank_room_fraction"):
+        render_dataset(RenderConfig(**{**cfg.__dict__, "out_dir": str(tmp_path / "x"), "blank_room_fraction": -0.1}),
+                       progress=False)
+
+
 def test_onpolicy_sequences_are_the_controllers_visited_states(tmp_path, monkeypatch):
     """onpolicy_fraction=1: each training sequence is the path the servo controller took (here
     the ground-truth PBVS controller stands in for the network, so the path is known to shrink

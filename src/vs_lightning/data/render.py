@@ -38,7 +38,8 @@ from omegaconf import OmegaConf
 
 from vs_lightning.cli import register_structured_config, structured_app
 from vs_lightning.errors import VSLightningError
-from vs_lightning.sim.training_scenes import SCENE_PREFIX, build_training_scene  # noqa: F401 (public here too)
+from vs_lightning.sim.training_scenes import (SCENE_PREFIX, build_blank_room,  # noqa: F401 (public here too)
+                                              build_training_scene)
 
 #: RenderConfig fields that say how to run, not what to render (not in generator.json's settings)
 RUN_SETTINGS = ("out_dir", "workers", "overwrite", "stats_out", "debug")
@@ -82,6 +83,11 @@ class RenderConfig:
     #: centre (translation + the compensating rotation: the CNN's former failure state)
     orbit_fraction: float = 0.3
     outdoor_fraction: float = 0.3
+    #: fraction of scenes that are *blank rooms* (:func:`~vs_lightning.sim.training_scenes.build_blank_room`:
+    #: flat untextured walls and furniture, one or two small textured patches — the textureless
+    #: kitchen's kind of scene, where the network must match the little texture there is and the
+    #: edges of flat surfaces); the others are the family's rooms and yards
+    blank_room_fraction: float = 0.0
     #: fraction of frames rendered under other lights than their scene's own (relit pairs: the
     #: network learns that a change of light is not a motion); see :func:`random_relighting`
     relight_fraction: float = 0.0
@@ -350,8 +356,15 @@ def _render_scene(args) -> dict:
     outdoor = bool(rng.random() < cfg.outdoor_fraction)
     cam = PinholeCamera.from_fov(cfg.width, cfg.height, cfg.fovy_deg, near=0.05, far=60.0)
     sky = tuple(rng.uniform([0.4, 0.5, 0.6], [0.7, 0.8, 1.0])) if outdoor else None
-    renderer = Renderer(cam, background=sky)
-    info = build_training_scene(renderer, index, cfg.seed, outdoor)
+    # its own stream, drawn only when asked for: blank_room_fraction=0 leaves a dataset unchanged
+    blank = (cfg.blank_room_fraction > 0
+             and np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 17])).random() < cfg.blank_room_fraction)
+    if blank:
+        renderer = Renderer(cam)
+        info = build_blank_room(renderer, index, cfg.seed)
+    else:
+        renderer = Renderer(cam, background=sky)
+        info = build_training_scene(renderer, index, cfg.seed, outdoor)
     n_seq = cfg.train_sequences + cfg.test_sequences
     # its own stream: relight_fraction=0 draws nothing from it, so such a dataset is unchanged
     light_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 11]))
@@ -462,6 +475,8 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
                                f"{cfg.num_scenes}, {cfg.frames_per_sequence}, {cfg.train_sequences}")
     if cfg.trajectory not in ("handheld", "servo", "mixed"):
         raise VSLightningError(f"render: trajectory={cfg.trajectory!r}: expected handheld, servo or mixed")
+    if not 0.0 <= cfg.blank_room_fraction <= 1.0:
+        raise VSLightningError(f"render: blank_room_fraction={cfg.blank_room_fraction} must lie in [0, 1]")
     if not 0.0 <= cfg.relight_fraction <= 1.0:
         raise VSLightningError(f"render: relight_fraction={cfg.relight_fraction} must lie in [0, 1]")
     if not 0.0 <= cfg.onpolicy_fraction <= 1.0 or cfg.onpolicy_max_iterations < 1:

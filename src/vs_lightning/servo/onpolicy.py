@@ -19,13 +19,13 @@ from typing import Iterator
 
 import numpy as np
 
+from vs_lightning.sim.training_scenes import BLANK_PREFIX, build_blank_room  # noqa: F401 (public here too)
+
 __all__ = ["FIRST_INDEX", "BLANK_PREFIX", "TrainingSceneRun", "build_blank_room", "rollouts", "scene_indices",
            "MeasuringController"]
 
 #: training scenes rendered for datasets use indices 0 … num_scenes − 1; these start far above
 FIRST_INDEX = 100_000
-#: blank room ``index`` (:func:`build_blank_room`) is named ``train_blank_<index:03d>``
-BLANK_PREFIX = "train_blank_"
 
 
 class MeasuringController:
@@ -94,7 +94,7 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
     indices above the others; :func:`~vs_lightning.sim.training_scenes.is_weakly_textured`), so a
     small sample cannot miss the textureless case by chance (0: the indices as they come).
     ``blank_scenes``: that many *blank rooms* on top
-    (:func:`build_blank_room`: flat untextured walls and
+    (:func:`~vs_lightning.sim.training_scenes.build_blank_room`: flat untextured walls and
     furniture, one or two small textured patches — the kitchen's kind of scene, drawn from the
     training family's textures and lights), at indices ``FIRST_INDEX + k``.
 
@@ -135,59 +135,3 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
                 measured_rotation_deg=np.array([d.get("rotation_deg", np.nan) for d in m]),
                 scene_name=info.name, scene_kind=str(info.meta.get("kind", "")))
         del renderer, info
-
-
-def build_blank_room(renderer, index: int, seed: int):
-    """A training-family room that is *textureless* the way the benchmark's kitchen is: walls,
-    floor, ceiling and a few large pieces of furniture in flat near-white colours (no texture
-    at all), one or two small textured patches from the family's ``TRAIN_DOMAIN`` textures, and
-    the family's random lights. Its own random stream (``index`` and ``seed`` as the family's,
-    another draw), so it never coincides with a rendered training scene; for servo checks on
-    training-family scenes (``benchmarks/stop_rule_study.py --blank-scenes``), not for datasets.
-    """
-    from vs_lightning.sim.builders import (SceneInfo, TextureSource, add_random_lights, add_room,
-                                           box_top_and_faces, obstacle_box, yaw_matrix)
-    from vs_lightning.sim.render import Material
-    from vs_lightning.sim.textures import TRAIN_DOMAIN
-
-    rng = np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index, 0xB1A]))
-    tex = TextureSource(TRAIN_DOMAIN, seed * 100_000 + 50_000 + index)
-
-    def flat(lo: float = 0.8, hi: float = 0.97) -> Material:
-        return Material(color=tuple(float(v) for v in rng.uniform(lo, hi) * rng.uniform(0.96, 1.0, 3)),
-                        roughness=float(rng.uniform(0.5, 0.9)), specular=float(rng.uniform(0.1, 0.4)))
-
-    size = np.array([rng.uniform(4.0, 6.0), rng.uniform(3.5, 5.5), rng.uniform(2.5, 3.0)])
-    add_room(renderer, size, [flat() for _ in range(4)], flat(0.6, 0.85), flat(0.9, 0.98))
-    targets, obstacles = [], []
-    for _ in range(int(rng.integers(2, 5))):  # cabinets, counters: large, flat, against a wall
-        half = rng.uniform([0.3, 0.2, 0.3], [1.5, 0.4, 0.9])
-        wall = int(rng.integers(4))
-        yaw = 0.0 if wall >= 2 else np.pi / 2
-        along = rng.uniform(half[0] + 0.1, (size[0] if wall >= 2 else size[1]) - half[0] - 0.1)
-        off = half[1] + 0.01
-        c = (np.array([along, off if wall == 2 else size[1] - off, half[2]]) if wall >= 2 else
-             np.array([off if wall == 0 else size[0] - off, along, half[2]]))
-        renderer.add_box(c, half, yaw_matrix(yaw), flat(0.3, 0.95))
-        targets.append(box_top_and_faces(c, half, yaw))
-        obstacles.append(obstacle_box(c, half))
-    for _ in range(int(rng.integers(1, 3))):  # a splash-back or a picture: the only texture in view
-        wall = int(rng.integers(4))
-        p = np.array([rng.uniform(0.8, size[0] - 0.8), rng.uniform(0.8, size[1] - 0.8), rng.uniform(1.0, 1.8)])
-        p[wall // 2] = 0.02 if wall % 2 == 0 else size[wall // 2] - 0.02
-        half = np.array([0.01, rng.uniform(0.2, 0.6), rng.uniform(0.15, 0.35)])
-        yaw = 0.0 if wall < 2 else np.pi / 2
-        renderer.add_box(p, half, yaw_matrix(yaw), tex.material(rng, ("tiles", "bricks", "noise", "dots")))
-        targets.append(p[None])
-    for _ in range(6):  # plain wall points
-        wall = int(rng.integers(4))
-        p = np.array([rng.uniform(0.3, size[0] - 0.3), rng.uniform(0.3, size[1] - 0.3), rng.uniform(0.5, 2.0)])
-        p[wall // 2] = 0.0 if wall % 2 == 0 else size[wall // 2]
-        targets.append(p[None])
-    lights = add_random_lights(renderer, rng, np.array([0.3, 0.3, 1.5]), size - 0.3, indoor=True,
-                               uneven=float(rng.uniform(0, 1)))
-    lo, hi = np.array([0.6, 0.6, 0.9]), size - np.array([0.6, 0.6, 0.5])
-    return SceneInfo(name=f"{BLANK_PREFIX}{index:03d}", camera_min=lo, camera_max=hi,
-                     targets=np.concatenate(targets, axis=0), scene_min=np.zeros(3), scene_max=size,
-                     distance_range=(0.8, 3.0), obstacles=np.asarray(obstacles).reshape(-1, 2, 3),
-                     meta={"kind": "blank_room", "weak_texture": True, "lights": lights})

@@ -1,7 +1,8 @@
 """The training scene family: procedural rooms and yards of axis-aligned clutter.
 
 Drawn for the synthetic training data (:mod:`vs_lightning.data.render`) and for servo runs away
-from the benchmark (:mod:`vs_lightning.servo.onpolicy`). Held apart from the evaluation scenes
+from the benchmark (:mod:`vs_lightning.servo.onpolicy`); besides the rooms and yards, *blank
+rooms* (:func:`build_blank_room`): the textureless kind of scene. Held apart from the evaluation scenes
 (:mod:`vs_lightning.sim.vssd`, :mod:`vs_lightning.sim.cad_scene`): layouts of their own and
 textures from the ``TRAIN_DOMAIN`` seed space only (:mod:`vs_lightning.sim.textures`).
 """
@@ -13,10 +14,12 @@ from vs_lightning.sim.builders import (SceneInfo, TextureSource, add_random_ligh
                                        obstacle_box, yaw_matrix)
 from vs_lightning.sim.textures import FAMILIES, TRAIN_DOMAIN
 
-__all__ = ["SCENE_PREFIX", "build_training_scene"]
+__all__ = ["SCENE_PREFIX", "BLANK_PREFIX", "build_training_scene", "build_blank_room"]
 
 #: training scene ``index`` is named ``train_scene_<index:03d>`` (its folder in a rendered data set)
 SCENE_PREFIX = "train_scene_"
+#: blank room ``index`` (:func:`build_blank_room`) is named ``train_blank_<index:03d>``
+BLANK_PREFIX = "train_blank_"
 
 
 WEAK_TEXTURE_FRACTION = 0.25  # scenes whose surfaces are mostly "plain" (little for the flow to match)
@@ -95,3 +98,58 @@ def build_training_scene(renderer, index: int, seed: int, outdoor: bool):
                      distance_range=(0.8, 4.0), obstacles=np.asarray(obstacles).reshape(-1, 2, 3),
                      meta={"kind": "yard" if outdoor else "room", "weak_texture": bool(weak), "lights": lights})
     return info
+
+
+def build_blank_room(renderer, index: int, seed: int):
+    """A training-family room that is *textureless* the way the benchmark's kitchen is: walls,
+    floor, ceiling and a few large pieces of furniture in flat near-white colours (no texture
+    at all), one or two small textured patches from the family's ``TRAIN_DOMAIN`` textures, and
+    the family's random lights. Its own random stream (``index`` and ``seed`` as the family's,
+    another draw), so it never coincides with a training scene of the same index. Used by servo
+    checks on training-family scenes (``benchmarks/stop_rule_study.py --blank-scenes``, indices
+    from :data:`vs_lightning.servo.onpolicy.FIRST_INDEX`) and, with ``render
+    blank_room_fraction>0``, as training data (indices below ``num_scenes``: never the checks').
+    """
+    from vs_lightning.sim.render import Material
+
+    rng = np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index, 0xB1A]))
+    tex = TextureSource(TRAIN_DOMAIN, seed * 100_000 + 50_000 + index)
+
+    def flat(lo: float = 0.8, hi: float = 0.97) -> Material:
+        return Material(color=tuple(float(v) for v in rng.uniform(lo, hi) * rng.uniform(0.96, 1.0, 3)),
+                        roughness=float(rng.uniform(0.5, 0.9)), specular=float(rng.uniform(0.1, 0.4)))
+
+    size = np.array([rng.uniform(4.0, 6.0), rng.uniform(3.5, 5.5), rng.uniform(2.5, 3.0)])
+    add_room(renderer, size, [flat() for _ in range(4)], flat(0.6, 0.85), flat(0.9, 0.98))
+    targets, obstacles = [], []
+    for _ in range(int(rng.integers(2, 5))):  # cabinets, counters: large, flat, against a wall
+        half = rng.uniform([0.3, 0.2, 0.3], [1.5, 0.4, 0.9])
+        wall = int(rng.integers(4))
+        yaw = 0.0 if wall >= 2 else np.pi / 2
+        along = rng.uniform(half[0] + 0.1, (size[0] if wall >= 2 else size[1]) - half[0] - 0.1)
+        off = half[1] + 0.01
+        c = (np.array([along, off if wall == 2 else size[1] - off, half[2]]) if wall >= 2 else
+             np.array([off if wall == 0 else size[0] - off, along, half[2]]))
+        renderer.add_box(c, half, yaw_matrix(yaw), flat(0.3, 0.95))
+        targets.append(box_top_and_faces(c, half, yaw))
+        obstacles.append(obstacle_box(c, half))
+    for _ in range(int(rng.integers(1, 3))):  # a splash-back or a picture: the only texture in view
+        wall = int(rng.integers(4))
+        p = np.array([rng.uniform(0.8, size[0] - 0.8), rng.uniform(0.8, size[1] - 0.8), rng.uniform(1.0, 1.8)])
+        p[wall // 2] = 0.02 if wall % 2 == 0 else size[wall // 2] - 0.02
+        half = np.array([0.01, rng.uniform(0.2, 0.6), rng.uniform(0.15, 0.35)])
+        yaw = 0.0 if wall < 2 else np.pi / 2
+        renderer.add_box(p, half, yaw_matrix(yaw), tex.material(rng, ("tiles", "bricks", "noise", "dots")))
+        targets.append(p[None])
+    for _ in range(6):  # plain wall points
+        wall = int(rng.integers(4))
+        p = np.array([rng.uniform(0.3, size[0] - 0.3), rng.uniform(0.3, size[1] - 0.3), rng.uniform(0.5, 2.0)])
+        p[wall // 2] = 0.0 if wall % 2 == 0 else size[wall // 2]
+        targets.append(p[None])
+    lights = add_random_lights(renderer, rng, np.array([0.3, 0.3, 1.5]), size - 0.3, indoor=True,
+                               uneven=float(rng.uniform(0, 1)))
+    lo, hi = np.array([0.6, 0.6, 0.9]), size - np.array([0.6, 0.6, 0.5])
+    return SceneInfo(name=f"{BLANK_PREFIX}{index:03d}", camera_min=lo, camera_max=hi,
+                     targets=np.concatenate(targets, axis=0), scene_min=np.zeros(3), scene_max=size,
+                     distance_range=(0.8, 3.0), obstacles=np.asarray(obstacles).reshape(-1, 2, 3),
+                     meta={"kind": "blank_room", "weak_texture": True, "lights": lights})
