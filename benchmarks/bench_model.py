@@ -189,7 +189,11 @@ def main(argv=None) -> int:
     ap.add_argument("--ckpt", default=None,
                     help="checkpoint for the servo-step rows: a path or 'shipped' (default: the shipped model)")
     args = ap.parse_args(argv)
-    if args.ckpt not in (None, "shipped") and not Path(args.ckpt).is_file():
+    from vs_lightning.models.release import SHIPPED_WEIGHTS
+
+    shipped = args.ckpt in (None, "shipped")
+    ckpt = SHIPPED_WEIGHTS if shipped else Path(args.ckpt)
+    if not shipped and not ckpt.is_file():
         ap.error(f"--ckpt {args.ckpt}: no such checkpoint file (a path, or 'shipped')")
 
     import torch
@@ -208,12 +212,7 @@ def main(argv=None) -> int:
         "startup_cpu_preset": bench_startup(model_cfg, loss_cfg, optim_cfg, args.threads, 1 if q else 3),
         "targets": {"inference_ms": 10, "training_pairs_per_s": 100, "startup_s": 2, "servo_step_ms": 8},
     }
-    ckpt = Path(args.ckpt) if args.ckpt not in (None, "shipped") else None
-    if ckpt is None:
-        from vs_lightning.models.release import SHIPPED_WEIGHTS
-
-        ckpt = SHIPPED_WEIGHTS
-    if ckpt.is_file():
+    if ckpt.is_file():  # the shipped model may be absent from a stripped install: no servo-step rows
         torch.set_num_threads(1)  # the servo controller's setting
         res["servo_step_1_thread"] = bench_servo_step(str(ckpt), 1, 20 if q else 100)
         res["servo_step_1_thread"]["checkpoint"] = str(ckpt)
