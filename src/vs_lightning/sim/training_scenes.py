@@ -110,7 +110,7 @@ def build_blank_room(renderer, index: int, seed: int):
     from :data:`vs_lightning.servo.onpolicy.FIRST_INDEX`) and, with ``render
     blank_room_fraction>0``, as training data (indices below ``num_scenes``: never the checks').
     """
-    from vs_lightning.sim.render import Material  # lazily: sim.render loads SAPIEN, importers of this module need not
+    from vs_lightning.sim.render import Material
 
     rng = np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index, 0xB1A]))
     tex = TextureSource(TRAIN_DOMAIN, seed * 100_000 + 50_000 + index)
