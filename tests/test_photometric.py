@@ -96,3 +96,24 @@ def test_raw_plus_lcn_starts_as_the_raw_network_it_is_widened_from():
     with torch.no_grad():  # and the added channels do change it once they carry weight
         wide.flownet.conv1[0].weight[:, 3:] += 0.1
         assert not torch.allclose(wide(a, b), raw(a, b))
+
+
+@pytest.mark.parametrize("sigma, size", [(4.0, (96, 128)), (2.0, (32, 48)), (1.0, (7, 5))])
+def test_the_matrix_form_for_export_is_the_same_normalisation(sigma, size):
+    from vs_lightning.models.onnx_export import inference_form
+    from vs_lightning.models.photometric import MatrixContrastNorm, RawAndContrastNorm
+
+    x = _input(_textured(3, *size)) if min(size) >= 8 else torch.rand(2, 3, *size) - 0.4
+    lcn = LocalContrastNorm(sigma_px=sigma)
+    torch.testing.assert_close(lcn.matrix_form(*size)(x), lcn(x), atol=2e-6, rtol=0)  # reflection folded in
+    stacked = torch.nn.Sequential(RawAndContrastNorm(sigma_px=sigma))
+    exported = inference_form(stacked, size)
+    assert isinstance(exported[0].lcn, MatrixContrastNorm) and isinstance(stacked[0].lcn, LocalContrastNorm)
+    torch.testing.assert_close(exported(x), stacked(x), atol=2e-6, rtol=0)
+
+
+def test_the_matrix_form_refuses_a_blur_wider_than_the_image():
+    from vs_lightning.models.photometric import reflect_blur_matrix
+
+    with pytest.raises(ValueError, match="at least 13 samples"):
+        reflect_blur_matrix(12, torch.ones(25) / 25)

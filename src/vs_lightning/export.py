@@ -21,7 +21,7 @@ import torch
 
 from vs_lightning.cli import structured_app
 from vs_lightning.errors import VSLightningError
-from vs_lightning.models.onnx_export import PoseExportWrapper, check_outputs, export_graph
+from vs_lightning.models.onnx_export import PoseExportWrapper, check_outputs, export_graph, inference_form
 
 __all__ = ["PoseExportWrapper", "export_onnx", "export_from_config", "main"]
 
@@ -40,8 +40,9 @@ def export_onnx(
     est = PoseEstimator.from_checkpoint(ckpt, device="cpu")
     out = Path(out) if out else Path(ckpt).with_suffix(".onnx")
     out.parent.mkdir(parents=True, exist_ok=True)
-    model = PoseExportWrapper(est.net).eval()
     h, w = est.image_size
+    eager = PoseExportWrapper(est.net).eval()
+    model = PoseExportWrapper(inference_form(est.net, (h, w))).eval()  # the graph's form, checked against eager
     gen = torch.Generator().manual_seed(0)
     example = (torch.randn(2, 3, h, w, generator=gen), torch.randn(2, 3, h, w, generator=gen))
     tmp = export_graph(model, example, ["current", "desired"], ["pose"], out, opset=opset)
@@ -55,7 +56,7 @@ def export_onnx(
         sess = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"])
         x = (torch.randn(3, 3, h, w, generator=gen), torch.randn(3, 3, h, w, generator=gen))
         with torch.no_grad():
-            ref = model(*x).numpy()
+            ref = eager(*x).numpy()
         got = sess.run(["pose"], {"current": x[0].numpy(), "desired": x[1].numpy()})[0]
         ok, diff = check_outputs(got, ref, atol)
         info["max_abs_diff"] = diff

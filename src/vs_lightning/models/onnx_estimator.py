@@ -36,7 +36,6 @@ from typing import Any
 
 import numpy as np
 
-from vs_lightning.camera import point_interaction_matrix
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_quaternion, quaternion_to_matrix
 from vs_lightning.preprocess import FLOWNET_MEAN_RGB, preprocess_array
@@ -47,7 +46,7 @@ __all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for", "cache_d
 #: bump when the exported graphs change meaning (invalidates every cache entry)
 GRAPH_VERSION = 2
 #: the sources (relative to the package) the exported graphs come from
-NETWORK_SOURCES = ("models/flownet.py", "models/rigid.py", "models/resnet.py", "models/head.py",
+NETWORK_SOURCES = ("models/flownet.py", "models/rigid.py", "models/resnet.py", "models/head.py", "models/photometric.py",
                    "models/estimator.py", "preprocess.py", "models/onnx_estimator.py", "models/onnx_export.py",
                    "geometry.py", "geometry_torch.py", "camera.py")
 
@@ -74,11 +73,12 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
 
     from vs_lightning.models.estimator import PoseEstimator
     from vs_lightning.models.head import normalize_pose
-    from vs_lightning.models.onnx_export import PoseExportWrapper, check_outputs, export_graph
+    from vs_lightning.models.onnx_export import PoseExportWrapper, check_outputs, export_graph, inference_form
 
     est = PoseEstimator.from_checkpoint(ckpt, device="cpu")
-    net = est.net.eval()
     h, w = est.image_size
+    eager = est.net.eval()
+    net = inference_form(eager, (h, w))  # what the graphs are traced from; checked against eager below
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "servo.json").unlink(missing_ok=True)  # the entry is invalid until its new record is written
@@ -111,7 +111,7 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
 
     files = {}
     with torch.no_grad():
-        ref = normalize_pose(net(cur, des)).numpy()
+        ref = normalize_pose(eager(cur, des)).numpy()
         if split:
             d2, d3 = net.encode(des)
             files["encoder.onnx"] = export_graph(Encoder(), (des,), ["image"], ["conv2", "conv3"], out / "encoder.onnx",
@@ -310,13 +310,29 @@ def _first_line(exc: BaseException) -> str:
 
 
 # --------------------------------------------------------------------------- the pose solve
-def _point_flow(x, y, rho, xi):
-    """``rigid.rigid_point_flow``: exact displacement of the points seen from ``T_c_cs = (R(θu), t)``."""
-    R = quaternion_to_matrix(axis_angle_to_quaternion(xi[:, 3:]))
-    P = np.stack(np.broadcast_arrays(x, y, np.ones_like(x)), axis=-1) - rho[..., None] * xi[:, None, :3]
-    Ps = P @ R  # (Rᵀ p)ᵀ = pᵀ R
-    zs = np.maximum(Ps[..., 2], 1e-3)
-    return np.stack([Ps[..., 0] / zs - x, Ps[..., 1] / zs - y], axis=-1)
+# Written for B = 2 rows of 768 cells: a servo iteration calls it once, so the cost is numpy's
+# per-call overhead more than arithmetic (the generic batched geometry helpers cost ≈ 1 ms here).
+def _rotation_matrices(w: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula: axis-angle ``w (B, 3)`` (rad) → ``(B, 3, 3)``, series-exact near 0."""
+    th2 = np.einsum("bi,bi->b", w, w)
+    th = np.sqrt(th2)
+    small = th2 < 1e-8
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(safe) / safe)  # sin θ / θ
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))  # (1 − cos θ) / θ²
+    K = np.zeros((len(w), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+
+
+def _point_flow(xy1, rho, xi):
+    """``rigid.rigid_point_flow``: exact displacement ``(B, N, 2)`` of the points ``xy1 (N, 3)``
+    (normalised ``x, y, 1``) seen from ``T_c_cs = (R(θu), t)``, ``xi (B, 6)``, ``rho (B, N)``."""
+    P = xy1[None] - rho[..., None] * xi[:, None, :3]
+    Ps = P @ _rotation_matrices(xi[:, 3:])  # (Rᵀ p)ᵀ = pᵀ R
+    zs = np.maximum(Ps[..., 2:], 1e-3)
+    return Ps[..., :2] / zs - xy1[None, :, :2]
 
 
 def rigid_pose_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping, gn_iterations, robust_px,
@@ -326,33 +342,41 @@ def rigid_pose_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, dampi
     → pose ``(7,)`` ``[t, unit q wxyz, w >= 0]``. Checked against the network at export."""
     flow, rho, wgt = (np.asarray(a, np.float64) for a in (flow, inv_depth, confidence))
     B = flow.shape[0]
-    xy = (np.asarray(grid_uv, np.float64) / focal).reshape(2, -1)
-    x, y = xy[0][None], xy[1][None]
-    scale = np.array([cell[1], cell[0]], np.float64)  # (x, y) input pixels per cell
-    obs = (flow.reshape(B, 2, -1) * scale[None, :, None] / focal).transpose(0, 2, 1)
+    x, y = (np.asarray(grid_uv, np.float64) / focal).reshape(2, -1)
+    xy1 = np.stack([x, y, np.ones_like(x)], axis=-1)  # (N, 3)
+    scale = np.array([cell[1], cell[0]], np.float64) / focal  # (x, y) normalised units per cell of flow
+    obs = flow.reshape(B, 2, -1).transpose(0, 2, 1) * scale  # (B, N, 2)
     rho = rho.reshape(B, -1)
     wgt = wgt.reshape(B, -1)
     wgt = wgt / np.maximum(wgt.mean(axis=1, keepdims=True), 1e-6)
-    L = point_interaction_matrix(x, y, rho).reshape(B, -1, 6)  # (B, 2N, 6): rows u, v of every cell
+    # the interaction matrices of every cell (camera.point_interaction_matrix), rows u, v: (B, N, 2, 6)
+    L = np.zeros((B, x.size, 2, 6))
+    L[:, :, 0, 0] = L[:, :, 1, 1] = -rho
+    L[:, :, 0, 2], L[:, :, 1, 2] = rho * x, rho * y
+    L[:, :, 0, 3], L[:, :, 1, 4] = x * y, -x * y
+    L[:, :, 0, 4], L[:, :, 1, 3] = -(1 + x * x), 1 + y * y
+    L[:, :, 0, 5], L[:, :, 1, 5] = y, -x
+    L = L.reshape(B, -1, 6)
     obs = obs.reshape(B, -1)
+    eye = np.eye(6)
 
     def damped(w):  # Σ w LᵀL + μ·mean(diag)·I, as one matrix product
         Lw = L * np.repeat(w, 2, axis=1)[..., None]
         A = Lw.transpose(0, 2, 1) @ L
         mu = damping * np.trace(A, axis1=1, axis2=2) / 6.0 + 1e-9
-        return A + mu[:, None, None] * np.eye(6), Lw
+        return A + mu[:, None, None] * eye, Lw
 
     A, Lw = damped(wgt)
     xi = np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ obs[..., None]))[..., 0]
     for _ in range(int(gn_iterations)):
-        r = obs - _point_flow(x, y, rho, xi).reshape(B, -1)
+        r = obs - _point_flow(xy1, rho, xi).reshape(B, -1)
         if robust_px > 0:
             rr = r.reshape(B, -1, 2)
             A, Lw = damped(wgt / (1.0 + (rr * rr).sum(-1) / (robust_px / focal) ** 2))
         xi = xi + np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ r[..., None]))[..., 0]
     if symmetric:
         fwd, bwd = xi[0], xi[1]
-        R_b = quaternion_to_matrix(axis_angle_to_quaternion(bwd[None, 3:]))[0]
+        R_b = _rotation_matrices(bwd[None, 3:])[0]
         pose = np.concatenate([0.5 * (fwd[:3] - R_b.T @ bwd[:3]), axis_angle_to_quaternion(0.5 * (fwd[3:] - bwd[3:])[None])[0]])
     else:
         pose = np.concatenate([xi[0, :3], axis_angle_to_quaternion(xi[:1, 3:])[0]])

@@ -18,7 +18,25 @@ from torch import nn
 
 from vs_lightning.models.head import normalize_pose
 
-__all__ = ["PoseExportWrapper", "export_graph", "check_outputs"]
+__all__ = ["PoseExportWrapper", "export_graph", "check_outputs", "inference_form"]
+
+
+def inference_form(net: nn.Module, image_size: Sequence[int]) -> nn.Module:
+    """A copy of ``net`` for ``image_size (H, W)`` inputs that ONNX Runtime runs faster and that
+    computes the same up to float rounding (the export's check compares it with ``net``): every
+    :class:`~vs_lightning.models.photometric.LocalContrastNorm` becomes its
+    :meth:`~vs_lightning.models.photometric.LocalContrastNorm.matrix_form`."""
+    import copy
+
+    from vs_lightning.models.photometric import LocalContrastNorm
+
+    net = copy.deepcopy(net)
+    h, w = (int(v) for v in image_size)
+    for name, module in list(net.named_modules()):
+        for child_name, child in list(module.named_children()):
+            if isinstance(child, LocalContrastNorm):
+                setattr(module, child_name, child.matrix_form(h, w))
+    return net
 
 
 class PoseExportWrapper(nn.Module):

@@ -15,7 +15,9 @@ mean-subtracted input's), so weights trained without it are a usable start.
 
 Shapes: ``(N, C, H, W)`` in, the same out; plain convolutions with a fixed kernel and
 reflection padding, so it exports to ONNX. The kernel is a non-persistent buffer: checkpoints
-keep the same keys with and without it.
+keep the same keys with and without it. For export, :meth:`LocalContrastNorm.matrix_form` is the
+same function for one image size as two matrix products per blur (:class:`MatrixContrastNorm`):
+ONNX Runtime runs those ≈ 2× faster than its depthwise 1-D convolutions on one thread.
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ import math
 import torch
 from torch import nn
 
-__all__ = ["LocalContrastNorm", "RawAndContrastNorm", "INPUT_NORMS", "make_input_norm", "input_channels",
+__all__ = ["LocalContrastNorm", "MatrixContrastNorm", "reflect_blur_matrix", "RawAndContrastNorm", "INPUT_NORMS", "make_input_norm", "input_channels",
            "widen_first_conv"]
 
 #: the values of ``model.input_norm``: the raw input, its local contrast normalisation, or both
@@ -64,6 +66,42 @@ class LocalContrastNorm(nn.Module):
 
     def extra_repr(self) -> str:
         return f"sigma_px={self.sigma_px}, eps={self.eps}, scale={self.scale}"
+
+    def matrix_form(self, height: int, width: int) -> "MatrixContrastNorm":
+        """This normalisation for ``(N, C, height, width)`` inputs only, blurring by matrix products."""
+        return MatrixContrastNorm(self.kernel_x[0, 0, 0], height, width, self.eps, self.scale)
+
+
+def reflect_blur_matrix(n: int, kernel: torch.Tensor) -> torch.Tensor:
+    """``(n, n)`` float32 matrix ``M``: ``M @ v`` is ``v (n,)`` reflection-padded (torch's
+    ``"reflect"``: the edge sample is not repeated) and correlated with the odd-length ``kernel``;
+    needs ``len(kernel) // 2 < n``, as the padding does."""
+    r = (len(kernel) - 1) // 2
+    if r >= n:
+        raise ValueError(f"a {len(kernel)}-tap blur needs at least {r + 1} samples, got {n}")
+    idx = (torch.arange(n)[:, None] + torch.arange(-r, r + 1)[None]).abs()  # reflect at 0
+    idx = torch.where(idx > n - 1, 2 * (n - 1) - idx, idx)  # and at n − 1
+    M = torch.zeros(n, n, dtype=torch.float64)
+    M.scatter_add_(1, idx, kernel.detach().to(torch.float64).expand(n, -1).contiguous())
+    return M.float()
+
+
+class MatrixContrastNorm(nn.Module):
+    """:class:`LocalContrastNorm` for one input size, each blur ``G_y · X · G_xᵀ`` (two matrix
+    products with the reflection folded into ``G``); equal to it up to float rounding."""
+
+    def __init__(self, kernel: torch.Tensor, height: int, width: int, eps: float, scale: float) -> None:
+        super().__init__()
+        self.eps, self.scale = float(eps), float(scale)
+        self.register_buffer("blur_y", reflect_blur_matrix(int(height), kernel), persistent=False)
+        self.register_buffer("blur_xt", reflect_blur_matrix(int(width), kernel).T.contiguous(), persistent=False)
+
+    def _blur(self, x: torch.Tensor) -> torch.Tensor:
+        return self.blur_y @ x @ self.blur_xt
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        d = x - self._blur(x)
+        return d * (self.scale * torch.rsqrt(self._blur(d * d) + self.eps ** 2))
 
 
 class RawAndContrastNorm(nn.Module):
