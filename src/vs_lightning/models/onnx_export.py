@@ -32,7 +32,7 @@ def inference_form(net: nn.Module, image_size: Sequence[int]) -> nn.Module:
 
     net = copy.deepcopy(net)
     h, w = (int(v) for v in image_size)
-    for name, module in list(net.named_modules()):
+    for module in list(net.modules()):
         for child_name, child in list(module.named_children()):
             if isinstance(child, LocalContrastNorm):
                 setattr(module, child_name, child.matrix_form(h, w))

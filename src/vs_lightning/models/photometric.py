@@ -35,6 +35,12 @@ __all__ = ["LocalContrastNorm", "MatrixContrastNorm", "reflect_blur_matrix", "Ra
 INPUT_NORMS = ("none", "lcn", "raw+lcn")
 
 
+def _contrast_norm(x: torch.Tensor, blur, eps: float, scale: float) -> torch.Tensor:
+    """The module docstring's formula with the Gaussian blur ``blur`` (both forms share it)."""
+    d = x - blur(x)
+    return d * (scale * torch.rsqrt(blur(d * d) + eps ** 2))
+
+
 class LocalContrastNorm(nn.Module):
     """Per-channel local contrast normalisation with a separable Gaussian of ``sigma_px``."""
 
@@ -61,8 +67,7 @@ class LocalContrastNorm(nn.Module):
         return nn.functional.conv2d(x, self.kernel_y, groups=self.channels)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        d = x - self._blur(x)
-        return d * (self.scale * torch.rsqrt(self._blur(d * d) + self.eps ** 2))
+        return _contrast_norm(x, self._blur, self.eps, self.scale)
 
     def extra_repr(self) -> str:
         return f"sigma_px={self.sigma_px}, eps={self.eps}, scale={self.scale}"
@@ -100,8 +105,7 @@ class MatrixContrastNorm(nn.Module):
         return self.blur_y @ x @ self.blur_xt
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        d = x - self._blur(x)
-        return d * (self.scale * torch.rsqrt(self._blur(d * d) + self.eps ** 2))
+        return _contrast_norm(x, self._blur, self.eps, self.scale)
 
 
 class RawAndContrastNorm(nn.Module):
