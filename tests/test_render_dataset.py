@@ -203,6 +203,47 @@ def test_relit_frames_change_the_light_not_the_geometry(tiny_dataset, tmp_path):
                        progress=False)
 
 
+def test_relit_twins_are_the_same_pose_under_other_light_after_each_frame(tiny_dataset, tmp_path):
+    """relit_twin_fraction=1: every training frame is followed by its twin — the same pose and
+    depth, other colours —, the originals and the test sequence byte-identical to the data set
+    without twins (the draws have their own stream), and the pairs loader sees the twin pairs as
+    zero-motion pairs; a fraction outside [0, 1] is one error naming the setting."""
+    out, cfg, _ = tiny_dataset
+    from vs_lightning.data.files import read_color, read_depth_raw
+    from vs_lightning.data.pairs import SevenScenesPairs
+
+    twin_cfg = RenderConfig(**{**cfg.__dict__, "out_dir": str(tmp_path / "twins"), "num_scenes": 1,
+                               "relit_twin_fraction": 1.0})
+    summary = render_dataset(twin_cfg, progress=False)
+    base, twins = out / "train_scene_000", tmp_path / "twins" / "train_scene_000"
+    n = cfg.frames_per_sequence
+    assert len(list((twins / "seq-01").glob("frame-*.color.png"))) == 2 * n
+    assert summary["frames"] == 2 * n + cfg.test_frames_per_sequence
+    assert json.loads((twins / "scene.json").read_text())["relit_twin_frames"] == n
+    changed = 0
+    for k in range(n):
+        orig, twin = f"frame-{2 * k:06d}", f"frame-{2 * k + 1:06d}"
+        for suffix in (".color.png", ".depth.png", ".pose.txt"):
+            assert ((twins / "seq-01" / f"{orig}{suffix}").read_bytes()
+                    == (base / "seq-01" / f"frame-{k:06d}{suffix}").read_bytes()), (k, suffix)
+        assert (twins / "seq-01" / f"{twin}.pose.txt").read_text() == (twins / "seq-01" / f"{orig}.pose.txt").read_text()
+        assert np.array_equal(read_depth_raw(twins / "seq-01" / f"{twin}.depth.png"),
+                              read_depth_raw(twins / "seq-01" / f"{orig}.depth.png"))
+        diff = np.abs(read_color(twins / "seq-01" / f"{twin}.color.png").astype(int)
+                      - read_color(twins / "seq-01" / f"{orig}.color.png")).mean()
+        changed += diff > 2.0
+    assert changed >= 0.6 * n  # a draw may only scale the light a little
+    for f in sorted((base / "seq-02").iterdir()):
+        assert f.read_bytes() == (twins / "seq-02" / f.name).read_bytes(), f.name
+    pairs = SevenScenesPairs(tmp_path / "twins", "all", split="train", max_gap=1, image_size=(48, 64))
+    labels = np.stack([pairs[i]["pose"].numpy() for i in range(len(pairs))])
+    zero = np.linalg.norm(labels[:, :3], axis=1) < 1e-9
+    assert zero.sum() == 2 * n  # each twin with its original, in both orders
+    with pytest.raises(VSLightningError, match="relit_twin_fraction"):
+        render_dataset(RenderConfig(**{**cfg.__dict__, "out_dir": str(tmp_path / "x"), "relit_twin_fraction": 2.0}),
+                       progress=False)
+
+
 def test_blank_rooms_replace_scenes_and_leave_the_others_unchanged(tiny_dataset, tmp_path):
     """blank_room_fraction: that share of the scenes are blank rooms (the textureless kind, far
     fewer textured pixels); a scene not drawn as one is byte-identical to blank_room_fraction=0's

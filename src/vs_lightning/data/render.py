@@ -91,6 +91,14 @@ class RenderConfig:
     #: fraction of frames rendered under other lights than their scene's own (relit pairs: the
     #: network learns that a change of light is not a motion); see :func:`random_relighting`
     relight_fraction: float = 0.0
+    #: fraction of the *training* sequences' frames followed by a **relit twin**: the same pose
+    #: rendered again under other lights (:func:`random_relighting`), written as the next frame.
+    #: The twin and its original make a zero-motion pair under a change of light, their
+    #: neighbours near-zero ones: the end of a servo run under moved or tinted light, where the
+    #: estimate must say "here" although shadows and shading moved. The loader's zero-motion pairs
+    #: (a frame with itself) never have that. Test sequences are left as they are, so a data set
+    #: with twins validates on the same pairs as one without.
+    relit_twin_fraction: float = 0.0
     #: on-policy data (DAgger): this fraction of the *training* sequences is the path the CNN
     #: controller (conf/controller/cnn.yaml's law and stop rule) takes with network
     #: ``onpolicy_ckpt`` ("shipped", "auto" or a path) from a servo-sized start, in this training
@@ -335,11 +343,21 @@ def random_relighting(rng: np.random.Generator) -> dict:
     return kwargs
 
 
+def _write_frame(seq: Path, i: int, rgb: np.ndarray, depth: np.ndarray, T_w_c: np.ndarray) -> None:
+    """Frame ``i`` of sequence folder ``seq`` in the 7-Scenes layout (colour, depth, pose)."""
+    from vs_lightning.data.files import write_color, write_depth, write_pose
+
+    stem = seq / f"frame-{i:06d}"
+    write_color(f"{stem}.color.png", rgb)
+    write_depth(f"{stem}.depth.png", depth)
+    write_pose(f"{stem}.pose.txt", T_w_c)
+
+
 def _render_scene(args) -> dict:
     cfg_dict, index = args
     cfg = RenderConfig(**cfg_dict)
     from vs_lightning.camera import PinholeCamera
-    from vs_lightning.data.files import write_color, write_depth, write_intrinsics, write_pose, write_split
+    from vs_lightning.data.files import write_intrinsics, write_split
     from vs_lightning.data.layout import sequence_dir_name
     from vs_lightning.sim.render import Renderer
 
@@ -369,7 +387,8 @@ def _render_scene(args) -> dict:
     # its own stream: relight_fraction=0 draws nothing from it, so such a dataset is unchanged
     light_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 11]))
     policy_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 13]))  # likewise
-    relit_frames = onpolicy_sequences = 0
+    twin_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 19]))  # likewise
+    relit_frames = onpolicy_sequences = twin_frames = 0
     for s in range(1, n_seq + 1):
         n = cfg.frames_per_sequence if s <= cfg.train_sequences else cfg.test_frames_per_sequence
         onpolicy = (cfg.onpolicy_fraction > 0 and s <= cfg.train_sequences
@@ -387,7 +406,9 @@ def _render_scene(args) -> dict:
             poses = handheld_trajectory(info, rng, n, cfg.speed_m_per_frame, cfg.jitter_deg)
         seq = tmp / sequence_dir_name(s)
         seq.mkdir()
-        for i, T in enumerate(poses):
+        twins = cfg.relit_twin_fraction > 0 and s <= cfg.train_sequences
+        written = 0
+        for T in poses:
             relit = cfg.relight_fraction > 0 and light_rng.random() < cfg.relight_fraction
             if relit:
                 renderer.set_lighting(**random_relighting(light_rng))
@@ -395,15 +416,20 @@ def _render_scene(args) -> dict:
             rgb, depth = renderer.render(T)
             if relit:
                 renderer.set_lighting()  # the scene's own lights again
-            stem = seq / f"frame-{i:06d}"
-            write_color(f"{stem}.color.png", rgb)
-            write_depth(f"{stem}.depth.png", depth)
-            write_pose(f"{stem}.pose.txt", T)
+            _write_frame(seq, written, rgb, depth, T)
+            written += 1
+            if twins and twin_rng.random() < cfg.relit_twin_fraction:
+                renderer.set_lighting(**random_relighting(twin_rng))
+                rgb, _ = renderer.render(T)  # the same pose: the depth is the original's
+                renderer.set_lighting()
+                _write_frame(seq, written, rgb, depth, T)
+                written += 1
+                twin_frames += 1
     write_split(tmp / "TrainSplit.txt", range(1, cfg.train_sequences + 1))
     write_split(tmp / "TestSplit.txt", range(cfg.train_sequences + 1, n_seq + 1))
     write_intrinsics(tmp, cam)
     desc = {"name": name, **info.meta, "objects": renderer.n_objects, "relit_frames": relit_frames,
-            "onpolicy_sequences": onpolicy_sequences,
+            "relit_twin_frames": twin_frames, "onpolicy_sequences": onpolicy_sequences,
             "seconds": round(time.time() - t0, 2)}
     (tmp / "scene.json").write_text(json.dumps(desc, indent=2))
     os.replace(tmp, final)
@@ -479,6 +505,8 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
         raise VSLightningError(f"render: blank_room_fraction={cfg.blank_room_fraction} must lie in [0, 1]")
     if not 0.0 <= cfg.relight_fraction <= 1.0:
         raise VSLightningError(f"render: relight_fraction={cfg.relight_fraction} must lie in [0, 1]")
+    if not 0.0 <= cfg.relit_twin_fraction <= 1.0:
+        raise VSLightningError(f"render: relit_twin_fraction={cfg.relit_twin_fraction} must lie in [0, 1]")
     if not 0.0 <= cfg.onpolicy_fraction <= 1.0 or cfg.onpolicy_max_iterations < 1:
         raise VSLightningError(f"render: onpolicy_fraction={cfg.onpolicy_fraction} must lie in [0, 1] and "
                                f"onpolicy_max_iterations={cfg.onpolicy_max_iterations} be >= 1")
@@ -541,6 +569,7 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
         Path(cfg.stats_out).write_text(json.dumps(stats, indent=2))
     n_frames = cfg.num_scenes * (cfg.train_sequences * cfg.frames_per_sequence
                                  + cfg.test_sequences * cfg.test_frames_per_sequence)
+    n_frames += sum(d.get("relit_twin_frames", 0) for d in descs)
     summary = {"settings": settings, "scenes": descs, "frames": n_frames,
                "seconds": round(time.time() - t0, 1),
                "bytes": sum(f.stat().st_size for f in out.rglob("*") if f.is_file())}
