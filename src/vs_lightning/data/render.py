@@ -343,6 +343,18 @@ def random_relighting(rng: np.random.Generator) -> dict:
     return kwargs
 
 
+def _render_lit(renderer, T_w_c: np.ndarray, lighting: dict | None) -> tuple[np.ndarray, np.ndarray]:
+    """``renderer.render(T_w_c)`` under ``lighting`` (:meth:`~vs_lightning.sim.render.Renderer.set_lighting`
+    keyword arguments; None: the scene's own lights), the scene's own lights restored after it."""
+    if lighting is None:
+        return renderer.render(T_w_c)
+    renderer.set_lighting(**lighting)
+    try:
+        return renderer.render(T_w_c)
+    finally:
+        renderer.set_lighting()
+
+
 def _write_frame(seq: Path, i: int, rgb: np.ndarray, depth: np.ndarray, T_w_c: np.ndarray) -> None:
     """Frame ``i`` of sequence folder ``seq`` in the 7-Scenes layout (colour, depth, pose)."""
     from vs_lightning.data.files import write_color, write_depth, write_pose
@@ -410,18 +422,12 @@ def _render_scene(args) -> dict:
         written = 0
         for T in poses:
             relit = cfg.relight_fraction > 0 and light_rng.random() < cfg.relight_fraction
-            if relit:
-                renderer.set_lighting(**random_relighting(light_rng))
-                relit_frames += 1
-            rgb, depth = renderer.render(T)
-            if relit:
-                renderer.set_lighting()  # the scene's own lights again
+            rgb, depth = _render_lit(renderer, T, random_relighting(light_rng) if relit else None)
+            relit_frames += relit
             _write_frame(seq, written, rgb, depth, T)
             written += 1
             if twins and twin_rng.random() < cfg.relit_twin_fraction:
-                renderer.set_lighting(**random_relighting(twin_rng))
-                rgb, _ = renderer.render(T)  # the same pose: the depth is the original's
-                renderer.set_lighting()
+                rgb, _ = _render_lit(renderer, T, random_relighting(twin_rng))  # same pose: the original's depth
                 _write_frame(seq, written, rgb, depth, T)
                 written += 1
                 twin_frames += 1
