@@ -244,6 +244,28 @@ def test_relit_twins_are_the_same_pose_under_other_light_after_each_frame(tiny_d
                        progress=False)
 
 
+def test_twin_lighting_moves_the_lamps_with_the_chosen_probability(tmp_path):
+    """random_relighting's moved_probability (render.relit_twin_moved_fraction for twins): 1 moves
+    the lamps (up to 2 m per horizontal axis) and turns the lights (up to 90°) in every draw and
+    still draws scale and tint; 0 never moves them; the default 1/2 is the draw relit frames and
+    earlier data sets use (the same stream, the same results); a fraction outside [0, 1] is one
+    error naming the setting."""
+    from vs_lightning.data.render import random_relighting
+
+    always = [random_relighting(np.random.default_rng(i), 1.0) for i in range(200)]
+    assert all("offset" in d and "yaw_deg" in d for d in always)
+    assert all(max(map(abs, d["offset"][:2])) <= 2.0 and d["offset"][2] == 0.0 and abs(d["yaw_deg"]) <= 90.0
+               for d in always)
+    assert 60 < sum("tint" in d for d in always) < 140 and len({d["scale"] for d in always}) == 200
+    assert not any("offset" in random_relighting(np.random.default_rng(i), 0.0) for i in range(200))
+    half = [random_relighting(np.random.default_rng(i)) for i in range(200)]
+    assert half == [random_relighting(np.random.default_rng(i), 0.5) for i in range(200)]
+    assert 60 < sum("offset" in d for d in half) < 140
+    with pytest.raises(VSLightningError, match="relit_twin_moved_fraction"):
+        render_dataset(RenderConfig(out_dir=str(tmp_path / "x"), num_scenes=1, relit_twin_fraction=0.5,
+                                    relit_twin_moved_fraction=-0.1), progress=False)
+
+
 def test_blank_rooms_replace_scenes_and_leave_the_others_unchanged(tiny_dataset, tmp_path):
     """blank_room_fraction: that share of the scenes are blank rooms (the textureless kind, far
     fewer textured pixels); a scene not drawn as one is byte-identical to blank_room_fraction=0's

@@ -99,6 +99,10 @@ class RenderConfig:
     #: (a frame with itself) never have that. Test sequences are left as they are, so a data set
     #: with twins validates on the same pairs as one without.
     relit_twin_fraction: float = 0.0
+    #: probability that a twin's point and spot lights are moved and every light turned (the
+    #: :func:`random_relighting` draw; 1/2 there): 1 makes every twin a moved-lamp twin (its scale and
+    #: tint still drawn), the change of light under which the network's servo runs stop short
+    relit_twin_moved_fraction: float = 0.5
     #: on-policy data (DAgger): this fraction of the *training* sequences is the path the CNN
     #: controller (conf/controller/cnn.yaml's law and stop rule) takes with network
     #: ``onpolicy_ckpt`` ("shipped", "auto" or a path) from a servo-sized start, in this training
@@ -327,17 +331,17 @@ def _roll_angle(R: np.ndarray) -> float:
 # ----------------------------------------------------------------------------- writing
 
 
-def random_relighting(rng: np.random.Generator) -> dict:
+def random_relighting(rng: np.random.Generator, moved_probability: float = 0.5) -> dict:
     """Keyword arguments of :meth:`~vs_lightning.sim.render.Renderer.set_lighting` for one relit
     frame: every light's intensity ×[0.5, 1.7] (log-uniform); with probability 1/2 a recolouring
-    (each RGB factor uniform in [0.6, 1]); with probability 1/2 the point and spot lights moved
-    up to 2 m horizontally and every light turned up to ±90° about the vertical. The benchmark's
+    (each RGB factor uniform in [0.6, 1]); with probability ``moved_probability`` the point and
+    spot lights moved up to 2 m horizontally and every light turned up to ±90° about the vertical. The benchmark's
     four conditions (:data:`vs_lightning.servo.episodes.LIGHTING`) lie inside these ranges; the
     scenes they are applied to are the training generators' only."""
     kwargs: dict = {"scale": float(np.exp(rng.uniform(np.log(0.5), np.log(1.7))))}
     if rng.random() < 0.5:
         kwargs["tint"] = tuple(float(x) for x in rng.uniform(0.6, 1.0, 3))
-    if rng.random() < 0.5:
+    if rng.random() < moved_probability:
         kwargs["offset"] = (float(rng.uniform(-2.0, 2.0)), float(rng.uniform(-2.0, 2.0)), 0.0)
         kwargs["yaw_deg"] = float(rng.uniform(-90.0, 90.0))
     return kwargs
@@ -427,7 +431,8 @@ def _render_scene(args) -> dict:
             _write_frame(seq, written, rgb, depth, T)
             written += 1
             if twins and twin_rng.random() < cfg.relit_twin_fraction:
-                rgb, _ = _render_lit(renderer, T, random_relighting(twin_rng))  # same pose: the original's depth
+                lighting = random_relighting(twin_rng, cfg.relit_twin_moved_fraction)
+                rgb, _ = _render_lit(renderer, T, lighting)  # same pose: the original's depth
                 _write_frame(seq, written, rgb, depth, T)
                 written += 1
                 twin_frames += 1
@@ -513,6 +518,9 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
         raise VSLightningError(f"render: relight_fraction={cfg.relight_fraction} must lie in [0, 1]")
     if not 0.0 <= cfg.relit_twin_fraction <= 1.0:
         raise VSLightningError(f"render: relit_twin_fraction={cfg.relit_twin_fraction} must lie in [0, 1]")
+    if not 0.0 <= cfg.relit_twin_moved_fraction <= 1.0:
+        raise VSLightningError(
+            f"render: relit_twin_moved_fraction={cfg.relit_twin_moved_fraction} must lie in [0, 1]")
     if not 0.0 <= cfg.onpolicy_fraction <= 1.0 or cfg.onpolicy_max_iterations < 1:
         raise VSLightningError(f"render: onpolicy_fraction={cfg.onpolicy_fraction} must lie in [0, 1] and "
                                f"onpolicy_max_iterations={cfg.onpolicy_max_iterations} be >= 1")
