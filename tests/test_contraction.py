@@ -33,7 +33,7 @@ def _all_stats(result, key):
 
 def test_oracle_ratio_zero_at_every_size(oracle_result):
     r = oracle_result
-    assert len(r["samples"]) == 2 * (len(TRANSLATION_SIZES_MM) + len(ROTATION_SIZES_DEG) + 1)
+    assert len(r["samples"]) == 2 * (len(TRANSLATION_SIZES_MM) + len(ROTATION_SIZES_DEG) + 2)  # + mixed, goal
     assert [v["size_mm"] for v in r["translation"].values()] == list(TRANSLATION_SIZES_MM)
     assert [v["size_deg"] for v in r["rotation"].values()] == list(ROTATION_SIZES_DEG)
     for part in (r, *r["per_scene"].values()):
@@ -54,6 +54,8 @@ def test_truth_has_the_requested_sizes(oracle_result):
             assert s["true_translation_mm"] == pytest.approx(s["size"], rel=1e-9) and s["true_rotation_deg"] < 1e-9
         elif s["kind"] == "rotation":
             assert s["true_rotation_deg"] == pytest.approx(s["size"], rel=1e-9) and s["true_translation_mm"] < 1e-9
+        elif s["kind"] == "goal":  # no displacement
+            assert s["size"] == 0.0 and s["true_translation_mm"] == 0.0 and s["true_rotation_deg"] == 0.0
         else:  # the benchmark's medium tier
             assert 100 - 1e-6 <= s["true_translation_mm"] <= 200 + 1e-6 and 5 - 1e-6 <= s["true_rotation_deg"] <= 15 + 1e-6
 
@@ -87,7 +89,7 @@ def test_image_only_estimator_gets_images_not_truth():
 
     r = contraction_diagnostic(ImagesOnly(), scenes=["objects"], views_per_scene=1, camera_width=64, camera_height=48,
                                progress=False)
-    assert seen == [(13, {(48, 64, 3)}, {np.dtype(np.uint8)})]
+    assert seen == [(14, {(48, 64, 3)}, {np.dtype(np.uint8)})]
     assert r["estimator"] == "ImagesOnly"
 
     class Wrong:
@@ -185,3 +187,38 @@ def test_lighting_relights_the_current_views_only():
     assert mixed["meta"]["lighting"] == "mixed" and "current views lit mixed" in format_tables(mixed)
     with pytest.raises(VSLightningError, match="lighting"):
         contraction_diagnostic(NoMotionEstimator(), scenes=["objects"], lighting="disco", progress=False)
+
+
+def test_goal_pair_measures_the_estimate_where_the_servo_should_stop():
+    """The goal pair (no displacement): under the desired view's own light its current image is
+    the same render as the desired one; an estimator that always answers 3 mm along x and 0.5°
+    reads 3 mm / 0.5° there, the oracle and "no motion" 0; with lighting=mixed the goal is
+    reported per lighting condition, and the tables show it."""
+    class Biased:
+        pairs: list = []
+
+        def predict_batch(self, currents, desireds):
+            Biased.pairs.append((currents[-1], desireds[-1]))
+            T = np.eye(4)
+            a = np.radians(0.5)
+            T[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
+            T[0, 3] = 0.003
+            return np.tile(T, (len(currents), 1, 1))
+
+    small = dict(scenes=["objects"], views_per_scene=2, camera_width=64, camera_height=48, progress=False)
+    r = contraction_diagnostic(Biased(), **small)
+    assert all(np.array_equal(c, d) for c, d in Biased.pairs)  # the same render: a true zero-motion pair
+    assert r["goal"]["n"] == 2 and "per_lighting" not in r["goal"]
+    assert r["goal"]["translation_mm_median"] == pytest.approx(3.0) and r["goal"]["rotation_deg_p90"] == pytest.approx(0.5)
+    assert r["per_scene"]["objects"]["goal"]["translation_mm_p90"] == pytest.approx(3.0)
+    text = format_tables(r)
+    assert "at the goal" in text and "| same light (the same render) | 2 | 3.0 | 3.0 | 0.50 | 0.50 |" in text
+    for ref in (OracleEstimator(), NoMotionEstimator()):
+        g = contraction_diagnostic(ref, **small)["goal"]
+        assert g["translation_mm_p90"] < 1e-9 and g["rotation_deg_p90"] < 1e-9
+    Biased.pairs = []
+    mixed = contraction_diagnostic(Biased(), **{**small, "views_per_scene": 3}, lighting="mixed")
+    assert not np.array_equal(*Biased.pairs[0])  # view 0's goal image is lit dim
+    per = mixed["goal"]["per_lighting"]
+    assert sorted(per) == ["bright", "dim", "moved"] and all(v["n"] == 1 for v in per.values())
+    assert "| moved | 1 | 3.0 |" in format_tables(mixed)

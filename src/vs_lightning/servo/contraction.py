@@ -16,7 +16,11 @@ of controlled size:
 * pure rotations of 0.25, 0.5, 1, 2, 5, 10° (uniform axis, no translation): the rotation ratio
   ``|θu(R̂) − θu(R)| / |θu(R)|`` on axis-angle vectors and the spurious translation ``|t̂|`` (mm);
 * one mixed displacement per view drawn like the benchmark's medium tier
-  (:data:`~vs_lightning.servo.episodes.TIERS`, 10–20 cm and 5–15°): both ratios.
+  (:data:`~vs_lightning.servo.episodes.TIERS`, 10–20 cm and 5–15°): both ratios;
+* the goal itself (no displacement): the estimate's size ``|t̂|`` (mm) and ``|θu(R̂)|`` (°) where
+  the servo should stop. Under the desired view's own light the two images are the same render;
+  under another (``lighting``) it is the offset a servo run settles at instead of the goal — the
+  *false fixed point* (reported per lighting condition).
 
 Frames (:mod:`vs_lightning.geometry`): the desired camera ``c*`` is at ``T_w_cs``; a displacement
 is ``T_cs_c`` (the current camera in the desired frame, as an episode's initial offset), so the
@@ -177,7 +181,8 @@ def _valid_position(info, p: np.ndarray) -> bool:
 
 def _displacements(info, rng: np.random.Generator, T_w_cs: np.ndarray) -> list[tuple[str, float, np.ndarray]]:
     """The view's displacements ``(kind, size, T_cs_c)``: pure translations (size in mm), pure
-    rotations (size in degrees), then one mixed medium-tier one (size = its translation in mm).
+    rotations (size in degrees), one mixed medium-tier one (size = its translation in mm), then
+    the goal (size 0: no displacement).
 
     A translated camera that would leave the scene or enter an obstacle draws a new direction
     (up to 100 tries, as the benchmark does for its initial cameras)."""
@@ -199,6 +204,7 @@ def _displacements(info, rng: np.random.Generator, T_w_cs: np.ndarray) -> list[t
         if _valid_position(info, (T_w_cs @ D)[:3, 3]):
             break
     out.append(("mixed", 1000.0 * float(np.linalg.norm(D[:3, 3])), D))
+    out.append(("goal", 0.0, np.eye(4)))  # draws nothing: the other displacements are as before
     return out
 
 
@@ -268,7 +274,21 @@ def _aggregate(samples: list[dict]) -> dict[str, Any]:
         "translation_gain_median": _stat(x["translation_gain"] for x in m),
         "rotation_gain_median": _stat(x["rotation_gain"] for x in m),
     }
+    out["goal"] = _goal_stats([x for x in samples if x["kind"] == "goal"])
+    lights = sorted({x["lighting"] for x in samples if x["kind"] == "goal"})
+    if len(lights) > 1:
+        out["goal"]["per_lighting"] = {k: _goal_stats([x for x in samples if x["kind"] == "goal"
+                                                       and x["lighting"] == k]) for k in lights}
     return out
+
+
+def _goal_stats(m: list[dict]) -> dict[str, Any]:
+    """The estimate's size at the goal (no displacement): median and p90 of ``|t̂|`` and ``|θu(R̂)|``."""
+    return {"n": len(m),
+            "translation_mm_median": _stat(x["estimated_translation_mm"] for x in m),
+            "translation_mm_p90": _stat((x["estimated_translation_mm"] for x in m), 90),
+            "rotation_deg_median": _stat(x["estimated_rotation_deg"] for x in m),
+            "rotation_deg_p90": _stat((x["estimated_rotation_deg"] for x in m), 90)}
 
 
 def _summary(agg: dict) -> dict[str, Any]:
@@ -291,7 +311,7 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
         estimator: a :class:`~vs_lightning.models.estimator.RelativePoseEstimator` or a reference
             estimator; its ``predict_batch(currents, desireds) -> (N, 4, 4)`` float ``T_c_cs``, where
             ``currents``/``desireds`` are lists of uint8 (H, W, 3) RGB images (``camera_height`` ×
-            ``camera_width``); it is called once per view with that view's 13 pairs. If it sets
+            ``camera_width``); it is called once per view with that view's 14 pairs. If it sets
             ``needs_truth = True`` it is called with ``truth=`` (N, 4, 4) true ``T_c_cs`` as well.
         scenes: VSSD scene names (:data:`vs_lightning.sim.vssd.SCENES`); each is built once, with
             one renderer for all its views (the same camera and scene builder as ``evaluate.py``).
@@ -313,7 +333,9 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
         ``ratio_p90``, ``gain_median``, ``spurious_rotation_deg_median``, ``n``), ``rotation``
         keyed ``"0.25deg"`` … ``"10deg"`` (``ratio_median``, ``ratio_p90``, ``gain_median``,
         ``spurious_translation_mm_median``, ``n``), ``mixed`` (both ratios' median/p90 and gains,
-        the median true sizes), ``per_scene`` (the same three per scene), ``summary`` (worst p90
+        the median true sizes), ``goal`` (``translation_mm_median``/``_p90``,
+        ``rotation_deg_median``/``_p90`` of the estimate at no displacement, ``n``; with more than
+        one lighting condition also ``per_lighting``: the same per condition), ``per_scene`` (the same three per scene), ``summary`` (worst p90
         ratios, ``contracts_p90``), ``meta`` (settings, timings in seconds) and ``samples`` (one
         dict per image pair: scene, view, kind, size, true/estimated sizes, ratios, gains).
         Statistics are None where a value is not finite.
@@ -415,7 +437,8 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]
 
 def format_tables(result: dict) -> str:
     """Markdown: a legend line, the pure-translation table, the pure-rotation table, the mixed
-    table and the per-scene table of median error ratios."""
+    table, the goal table (the estimate at no displacement) and the per-scene table of median
+    error ratios."""
     tr, ro, mx, meta = result["translation"], result["rotation"], result["mixed"], result["meta"]
     cam = meta["camera"]
     lines = [f"Estimator **{result['estimator']}**: {len(meta['scenes'])} scenes × {meta['views_per_scene']} views, "
@@ -446,14 +469,30 @@ def format_tables(result: dict) -> str:
          _fmt(mx["rotation_ratio_p90"], ".3f"), _fmt(mx["rotation_gain_median"], ".3f")],
     ])
     lines.append("")
+    goal = result.get("goal")
+    if goal and goal["n"]:
+        lit = meta.get("lighting", "same")
+        rows = [["all" if lit != "same" else "same light (the same render)", str(goal["n"]),
+                 _fmt(goal["translation_mm_median"], ".1f"), _fmt(goal["translation_mm_p90"], ".1f"),
+                 _fmt(goal["rotation_deg_median"], ".2f"), _fmt(goal["rotation_deg_p90"], ".2f")]]
+        for k, g in goal.get("per_lighting", {}).items():
+            rows.append([k, str(g["n"]), _fmt(g["translation_mm_median"], ".1f"), _fmt(g["translation_mm_p90"], ".1f"),
+                         _fmt(g["rotation_deg_median"], ".2f"), _fmt(g["rotation_deg_p90"], ".2f")])
+        if lit != "same" and "per_lighting" not in goal:
+            rows[0][0] = lit
+        lines += _md_table(["at the goal (no displacement): the estimate", "n", "‖t̂‖ mm (median)", "p90",
+                            "‖θ̂‖ ° (median)", "p90"], rows)
+        lines.append("")
     ps = result.get("per_scene", {})
     header = ["median error ratio per scene", *(f"{s:g} mm" for s in meta["translation_sizes_mm"]),
-              *(f"{s:g}°" for s in meta["rotation_sizes_deg"]), "mixed t", "mixed r"]
+              *(f"{s:g}°" for s in meta["rotation_sizes_deg"]), "mixed t", "mixed r",
+              "goal ‖t̂‖ mm"]
     rows = []
     for scene, a in ps.items():
         rows.append([scene, *(_fmt(v["ratio_median"], ".2f") for v in a["translation"].values()),
                      *(_fmt(v["ratio_median"], ".2f") for v in a["rotation"].values()),
-                     _fmt(a["mixed"]["translation_ratio_median"], ".2f"), _fmt(a["mixed"]["rotation_ratio_median"], ".2f")])
+                     _fmt(a["mixed"]["translation_ratio_median"], ".2f"), _fmt(a["mixed"]["rotation_ratio_median"], ".2f"),
+                     _fmt(a.get("goal", {}).get("translation_mm_median"), ".1f")])
     lines += _md_table(header, rows)
     return "\n".join(lines)
 
