@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import zlib
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -28,15 +27,12 @@ sys.path.insert(0, str(REPO / "src"))
 
 def goal_pairs(ckpt: str, scenes: list[str], views: int, lighting: str, seed: int, width: int, height: int):
     """One dict per (scene, view): images, flow (2, h, w), confidence (h, w), pose (7,)."""
-    import numpy as np
-
     from vs_lightning.errors import VSLightningError
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
     from vs_lightning.models.release import resolve_checkpoint
-    from vs_lightning.servo.contraction import SEED_SPACE
+    from vs_lightning.servo.contraction import view_rng
     from vs_lightning.servo.episodes import LIGHTING, sample_desired
     from vs_lightning.sim.scenes import build_scene, builtin_kind
-    from vs_lightning.sim.vssd import SCENES
 
     if lighting not in LIGHTING or lighting == "same":
         raise VSLightningError(f"--lighting {lighting!r}: expected one of {', '.join(k for k in LIGHTING if k != 'same')}")
@@ -47,10 +43,8 @@ def goal_pairs(ckpt: str, scenes: list[str], views: int, lighting: str, seed: in
     out = []
     for scene in scenes:
         renderer, info = build_scene(builtin_kind(scene), scene, cam)
-        scene_id = SCENES.index(scene) if scene in SCENES else zlib.crc32(scene.encode())  # as the diagnostic
         for view in range(views):
-            rng = np.random.default_rng(np.random.SeedSequence([SEED_SPACE, seed, scene_id, view]))
-            T_w_cs, _ = sample_desired(info, renderer, rng)
+            T_w_cs, _ = sample_desired(info, renderer, view_rng(seed, scene, view))  # the diagnostic's views
             desired, _ = renderer.render(T_w_cs)
             renderer.set_lighting(**LIGHTING[lighting])
             try:

@@ -512,15 +512,9 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
                                f"{cfg.num_scenes}, {cfg.frames_per_sequence}, {cfg.train_sequences}")
     if cfg.trajectory not in ("handheld", "servo", "mixed"):
         raise VSLightningError(f"render: trajectory={cfg.trajectory!r}: expected handheld, servo or mixed")
-    if not 0.0 <= cfg.blank_room_fraction <= 1.0:
-        raise VSLightningError(f"render: blank_room_fraction={cfg.blank_room_fraction} must lie in [0, 1]")
-    if not 0.0 <= cfg.relight_fraction <= 1.0:
-        raise VSLightningError(f"render: relight_fraction={cfg.relight_fraction} must lie in [0, 1]")
-    if not 0.0 <= cfg.relit_twin_fraction <= 1.0:
-        raise VSLightningError(f"render: relit_twin_fraction={cfg.relit_twin_fraction} must lie in [0, 1]")
-    if not 0.0 <= cfg.relit_twin_moved_fraction <= 1.0:
-        raise VSLightningError(
-            f"render: relit_twin_moved_fraction={cfg.relit_twin_moved_fraction} must lie in [0, 1]")
+    for name in ("blank_room_fraction", "relight_fraction", "relit_twin_fraction", "relit_twin_moved_fraction"):
+        if not 0.0 <= getattr(cfg, name) <= 1.0:
+            raise VSLightningError(f"render: {name}={getattr(cfg, name)} must lie in [0, 1]")
     if not 0.0 <= cfg.onpolicy_fraction <= 1.0 or cfg.onpolicy_max_iterations < 1:
         raise VSLightningError(f"render: onpolicy_fraction={cfg.onpolicy_fraction} must lie in [0, 1] and "
                                f"onpolicy_max_iterations={cfg.onpolicy_max_iterations} be >= 1")

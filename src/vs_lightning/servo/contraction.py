@@ -55,7 +55,8 @@ from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_matrix, make_transform, matrix_to_axis_angle, relative_pose
 
 __all__ = ["contraction_diagnostic", "format_tables", "write_outputs", "diagnose", "make_estimator",
-           "NoMotionEstimator", "OracleEstimator", "TRANSLATION_SIZES_MM", "ROTATION_SIZES_DEG", "SEED_SPACE"]
+           "NoMotionEstimator", "OracleEstimator", "TRANSLATION_SIZES_MM", "ROTATION_SIZES_DEG", "SEED_SPACE",
+           "view_rng"]
 
 TRANSLATION_SIZES_MM = (5.0, 10.0, 20.0, 50.0, 100.0, 200.0)
 ROTATION_SIZES_DEG = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0)
@@ -174,6 +175,16 @@ def _unit(rng: np.random.Generator) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def view_rng(seed: int, scene: str, view: int) -> np.random.Generator:
+    """The random stream of the diagnostic's ``view`` of ``scene`` (its desired pose, then its
+    displacements): ``SeedSequence([SEED_SPACE, seed, scene id, view])``, the scene id its index
+    in :data:`vs_lightning.sim.vssd.SCENES` (a stable hash of the name for other scenes)."""
+    from vs_lightning.sim.vssd import SCENES
+
+    scene_id = SCENES.index(scene) if scene in SCENES else zlib.crc32(scene.encode())
+    return np.random.default_rng(np.random.SeedSequence([SEED_SPACE, int(seed), scene_id, int(view)]))
+
+
 def _valid_position(info, p: np.ndarray) -> bool:
     """The same test :func:`~vs_lightning.servo.episodes.make_episodes` applies to initial cameras."""
     return bool(np.all(p > info.scene_min) and np.all(p < info.scene_max) and not info.inside_obstacle(p[None])[0])
@@ -274,11 +285,11 @@ def _aggregate(samples: list[dict]) -> dict[str, Any]:
         "translation_gain_median": _stat(x["translation_gain"] for x in m),
         "rotation_gain_median": _stat(x["rotation_gain"] for x in m),
     }
-    out["goal"] = _goal_stats([x for x in samples if x["kind"] == "goal"])
-    lights = sorted({x["lighting"] for x in samples if x["kind"] == "goal"})
+    goal = [x for x in samples if x["kind"] == "goal"]
+    out["goal"] = _goal_stats(goal)
+    lights = sorted({x["lighting"] for x in goal})
     if len(lights) > 1:
-        out["goal"]["per_lighting"] = {k: _goal_stats([x for x in samples if x["kind"] == "goal"
-                                                       and x["lighting"] == k]) for k in lights}
+        out["goal"]["per_lighting"] = {k: _goal_stats([x for x in goal if x["lighting"] == k]) for k in lights}
     return out
 
 
@@ -317,8 +328,8 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
             one renderer for all its views (the same camera and scene builder as ``evaluate.py``).
         views_per_scene: desired views per scene, drawn with
             :func:`~vs_lightning.servo.episodes.sample_desired` from
-            ``SeedSequence([SEED_SPACE, seed, SCENES.index(scene), view])`` (so a subset of the
-            scenes gets the same views as the full run).
+            :func:`view_rng` (``SeedSequence([SEED_SPACE, seed, SCENES.index(scene), view])``;
+            so a subset of the scenes gets the same views as the full run).
         seed: non-negative integer.
         camera_width, camera_height, camera_fovy_deg: the rendered pinhole camera (pixels, degrees).
         progress: a tqdm bar over the views.
@@ -335,7 +346,8 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
         ``spurious_translation_mm_median``, ``n``), ``mixed`` (both ratios' median/p90 and gains,
         the median true sizes), ``goal`` (``translation_mm_median``/``_p90``,
         ``rotation_deg_median``/``_p90`` of the estimate at no displacement, ``n``; with more than
-        one lighting condition also ``per_lighting``: the same per condition), ``per_scene`` (the same three per scene), ``summary`` (worst p90
+        one lighting condition also ``per_lighting``: the same per condition), ``per_scene`` (the
+        same per scene), ``summary`` (worst p90
         ratios, ``contracts_p90``), ``meta`` (settings, timings in seconds) and ``samples`` (one
         dict per image pair: scene, view, kind, size, true/estimated sizes, ratios, gains).
         Statistics are None where a value is not finite.
@@ -344,7 +356,6 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
 
     from vs_lightning.servo.episodes import LIGHTING, TIERS, episode_lighting, sample_desired
     from vs_lightning.sim.scenes import build_scene, builtin_kind
-    from vs_lightning.sim.vssd import SCENES
 
     scenes = [str(s) for s in scenes]
     check_settings(scenes, views_per_scene, seed, camera_width, camera_height)
@@ -365,9 +376,7 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
         renderer, info = build_scene(builtin_kind(scene), scene, cam)  # one renderer per scene
         secs["build"] += time.perf_counter() - t0
         for view in range(views_per_scene):
-            # VSSD scenes keep their position as before; others a stable hash of the name
-            scene_id = SCENES.index(scene) if scene in SCENES else zlib.crc32(scene.encode())
-            rng = np.random.default_rng(np.random.SeedSequence([SEED_SPACE, seed, scene_id, view]))
+            rng = view_rng(seed, scene, view)
             t0 = time.perf_counter()
             T_w_cs, _ = sample_desired(info, renderer, rng)
             secs["sample_views"] += time.perf_counter() - t0
@@ -472,14 +481,11 @@ def format_tables(result: dict) -> str:
     goal = result.get("goal")
     if goal and goal["n"]:
         lit = meta.get("lighting", "same")
-        rows = [["all" if lit != "same" else "same light (the same render)", str(goal["n"]),
-                 _fmt(goal["translation_mm_median"], ".1f"), _fmt(goal["translation_mm_p90"], ".1f"),
-                 _fmt(goal["rotation_deg_median"], ".2f"), _fmt(goal["rotation_deg_p90"], ".2f")]]
-        for k, g in goal.get("per_lighting", {}).items():
-            rows.append([k, str(g["n"]), _fmt(g["translation_mm_median"], ".1f"), _fmt(g["translation_mm_p90"], ".1f"),
-                         _fmt(g["rotation_deg_median"], ".2f"), _fmt(g["rotation_deg_p90"], ".2f")])
-        if lit != "same" and "per_lighting" not in goal:
-            rows[0][0] = lit
+        per = goal.get("per_lighting", {})
+        label = "same light (the same render)" if lit == "same" else ("all" if per else lit)
+        rows = [[k, str(g["n"]), _fmt(g["translation_mm_median"], ".1f"), _fmt(g["translation_mm_p90"], ".1f"),
+                 _fmt(g["rotation_deg_median"], ".2f"), _fmt(g["rotation_deg_p90"], ".2f")]
+                for k, g in [(label, goal), *per.items()]]
         lines += _md_table(["at the goal (no displacement): the estimate", "n", "‖t̂‖ mm (median)", "p90",
                             "‖θ̂‖ ° (median)", "p90"], rows)
         lines.append("")
