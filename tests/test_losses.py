@@ -165,3 +165,28 @@ def test_rigid_flow_matches_hand_computation():
     depth[1] = 0.0  # no depth: nothing valid, EPE 0 rather than NaN
     flow, valid = rigid_flow(depth, K, T, (24, 32))
     assert not bool(valid[1].any()) and torch.isfinite(flow_epe(flow, torch.zeros_like(flow), valid))
+
+
+def test_confidence_weighted_epe_moves_weight_off_cells_whose_flow_is_wrong():
+    """Σ c·e / Σ c over valid cells: uniform confidence reads the mean error; its gradient lowers
+    the confidence where the flow is wrong and raises it where it is right; the flow gets no
+    gradient from it (the error is detached); invalid cells do not count."""
+    from vs_lightning.models.losses import confidence_weighted_epe
+
+    gt = torch.zeros(2, 2, 4, 6)
+    flow = torch.zeros(2, 2, 4, 6, requires_grad=True)
+    wrong = torch.zeros(2, 4, 6, dtype=torch.bool)
+    wrong[:, :, :2] = True  # a third of the cells: a moved pool of light, say
+    with torch.no_grad():
+        flow[:, 0][wrong] = 0.6  # 0.6 cells off
+    valid = torch.ones(2, 4, 6, dtype=torch.bool)
+    conf = torch.full((2, 1, 4, 6), 0.5, requires_grad=True)
+    loss = confidence_weighted_epe(conf, flow, gt, valid)
+    assert float(loss.detach()) == pytest.approx(0.6 / 3, rel=1e-6)
+    loss.backward()
+    assert flow.grad is None or torch.count_nonzero(flow.grad) == 0
+    assert (conf.grad[:, 0][wrong] > 0).all() and (conf.grad[:, 0][~wrong] < 0).all()
+    # trusting only the right cells scores 0; the wrong cells invalid: 0 whatever the confidence
+    right_only = (~wrong).float()[:, None] * 0.9 + 1e-9
+    assert float(confidence_weighted_epe(right_only, flow, gt, valid)) == pytest.approx(0.0, abs=1e-6)
+    assert float(confidence_weighted_epe(conf, flow, gt, ~wrong)) == pytest.approx(0.0, abs=1e-7)

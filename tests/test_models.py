@@ -266,8 +266,17 @@ def test_rigid_net_outputs_aux_loss_and_onnx_solver():
              "K": torch.tensor([[20.0, 0, 15.5], [0, 20.0, 11.5], [0, 0, 1]]).expand(2, 3, 3)}
     _, out = reg._forward_loss(batch)
     assert float(out["depth_err"]) > 0 and float(out["flow_epe"]) > 0
+    assert "conf_epe" not in out  # model.confidence_weight's default 0: no confidence term
     out["loss"].backward()
     assert reg.net.log_focal.grad is not None and torch.isfinite(reg.net.log_focal.grad)
+    # model.confidence_weight > 0: the solve-weighted flow error joins the loss, and only the
+    # confidence learns from it (the flow's own loss is unchanged)
+    torch.manual_seed(0)
+    weighted = PoseRegressor(net={**net, "confidence_weight": 3.0}, image_size=[24, 32])
+    weighted.net.load_state_dict(reg.net.state_dict())
+    _, out_w = weighted._forward_loss(batch)
+    assert 0 < float(out_w["conf_epe"]) < 2 * float(out_w["flow_epe"])
+    assert float(out_w["loss"]) == pytest.approx(float(out["loss"]) + 3.0 * float(out_w["conf_epe"]), rel=1e-5)
 
 
 def test_rigid_symmetric_inference_is_inverse_consistent():

@@ -11,6 +11,7 @@ num_workers: 2
 seed: ${oc.select:seed,0}
 pairs_per_epoch: null
 zero_motion_fraction: 0.0
+zero_motion_relit: false         # true: a frame with a relit twin (render relit_twin_fraction) pairs with its twin, not itself
 jitter:                         # mild photometric jitter, train only (helps across rendered lighting)
   brightness: 0.2
   contrast: 0.2

@@ -133,7 +133,11 @@ class SevenScenesPairs(Dataset):
 
     ``zero_motion_fraction = f`` appends ``round(f / (1 − f) · n_motion)`` pairs (i, i) with
     identity label, so that they make up a fraction ``f`` of the data set (indices
-    ``n_motion .. len − 1``, spread evenly over all frames).
+    ``n_motion .. len − 1``, spread evenly over all frames). With ``zero_motion_relit``, such a
+    pair of a frame that has a **relit twin** (the renderer's ``relit_twin_fraction``: the next
+    frame of its sequence, same pose, other light) is (frame, twin) — or (twin, frame) for the
+    twin — instead of the frame with itself: a zero-motion pair under a change of light, the end
+    of a servo run under moved or tinted light. Frames without a twin keep (i, i).
 
     Keys: ``ds[index]`` uses the global torch RNG for colour jitter (seed it, or use worker
     seeding); ``ds[(index, epoch)]`` (what :class:`~vs_lightning.data.datamodule.PairSampler`
@@ -150,6 +154,7 @@ class SevenScenesPairs(Dataset):
         image_size: Sequence[int] | None = (384, 512),
         *,
         zero_motion_fraction: float = 0.0,
+        zero_motion_relit: bool = False,
         color_jitter: Any = None,
         seed: int = 0,
         intrinsics: PinholeCamera | Mapping[str, Any] | None = None,
@@ -212,10 +217,29 @@ class SevenScenesPairs(Dataset):
         self.num_frames = int(self._seq_offsets[-1])
         self.num_motion_pairs = int(self._pair_offsets[-1])
         self.num_zero_motion_pairs = int(round(zf / (1.0 - zf) * self.num_motion_pairs)) if zf else 0
+        #: global frame → the frame its zero-motion pair uses (its relit twin, or itself)
+        self._zero_partner: np.ndarray | None = self._twin_partners() if zero_motion_relit else None
         if len(self) == 0:
             raise VSLightningError(
                 f"{self.root}: scenes {self.scenes} split {self.split!r} give no pairs with "
                 f"max_gap={self.max_gap}; expected sequences with at least 2 frames")
+
+    def _twin_partners(self) -> np.ndarray:
+        """Global frame → its relit twin's global frame (frames of one sequence, next to each
+        other, with the same pose: how the renderer writes a twin), or the frame itself."""
+        partner = np.arange(len(self._poses), dtype=np.int64)
+        same = np.all(self._poses[1:] == self._poses[:-1], axis=(1, 2))  # frame f+1 has f's pose
+        same &= np.isin(np.arange(1, len(self._poses)), self._seq_offsets[1:-1], invert=True)  # one sequence
+        first = np.flatnonzero(same)
+        partner[first], partner[first + 1] = first + 1, first
+        return partner
+
+    @property
+    def num_relit_twins(self) -> int:
+        """Frames whose zero-motion pair is their relit twin (0 without ``zero_motion_relit``)."""
+        if self._zero_partner is None:
+            return 0
+        return int(np.count_nonzero(self._zero_partner != np.arange(len(self._zero_partner))))
 
     def _probe_depth(self) -> None:
         """Decode each sequence's first depth frame and check its type and scale
@@ -270,7 +294,7 @@ class SevenScenesPairs(Dataset):
             z = np.where(motion, 0, idx - self.num_motion_pairs)
             zg = (z * self.num_frames) // self.num_zero_motion_pairs
             g = np.where(motion, g, zg)
-            j = np.where(motion, j, zg)
+            j = np.where(motion, j, zg if self._zero_partner is None else self._zero_partner[zg])
         return g, j
 
     def frame_info(self, global_frame: int) -> tuple[SequenceInfo, int]:

@@ -43,7 +43,8 @@ from torch import nn
 from vs_lightning.camera import backproject_pixels, project_points
 from vs_lightning.geometry_torch import quaternion_angle
 
-__all__ = ["PoseNetLoss", "LearnedPoseLoss", "ContractionLoss", "pose_loss_terms", "rigid_flow", "flow_epe", "coarse_inverse_depth"]
+__all__ = ["PoseNetLoss", "LearnedPoseLoss", "ContractionLoss", "pose_loss_terms", "rigid_flow", "flow_epe",
+           "confidence_weighted_epe", "coarse_inverse_depth"]
 
 _UNITS = {"m": 1.0, "mm": 1000.0}
 _NORMS = ("l2", "squared")
@@ -220,6 +221,31 @@ def flow_epe(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch
     err = torch.linalg.vector_norm(pred - gt, dim=1)
     n = valid.sum().clamp(min=1)
     return (err * valid).sum() / n
+
+
+def confidence_weighted_epe(confidence: torch.Tensor, flow: torch.Tensor, gt: torch.Tensor,
+                            valid: torch.Tensor) -> torch.Tensor:
+    """The flow end-point error as the pose solve weighs it: ``Σ c·e / Σ c`` over valid cells,
+    with ``e = ‖flow − gt‖`` *detached* (cells of the map), so that only the confidence learns
+    from it.
+
+    Why: the least-squares head reads the flow where its confidence is high; trained through the
+    pose alone, the confidence learned to trust the moved pools of light and shadow edges of a
+    relit pair (docs/model.md, round 9). This term moves weight from cells whose flow is wrong to
+    cells whose flow is right, whatever made it wrong (a change of light, an occlusion, a blank
+    wall). It is scale-free like the solve's weights (the solve divides them by their mean).
+
+    Args:
+        confidence: (B, 1, h, w) the head's confidence in (0, 1).
+        flow: (B, 2, h, w) the flow the solve reads; gt: (B, 2, h, w); valid: (B, h, w) bool.
+
+    Returns:
+        a scalar, the batch mean of each pair's weighted error (pairs with no valid cell count 0).
+    """
+    err = torch.linalg.vector_norm((flow - gt).detach(), dim=1)  # (B, h, w)
+    c = confidence[:, 0] * valid
+    per_pair = (c * err).flatten(1).sum(1) / c.flatten(1).sum(1).clamp_min(1e-6)
+    return per_pair.mean()
 
 
 class ContractionLoss(nn.Module):

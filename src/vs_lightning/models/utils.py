@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from typing import Any
 
 #: model-config keys that configure training, not the network constructor (module and estimator share it)
-NON_NET_KEYS = ("pretrained", "name", "flow_weight", "flow_scale_weights", "depth_weight")
+NON_NET_KEYS = ("pretrained", "name", "flow_weight", "flow_scale_weights", "depth_weight", "confidence_weight")
 
 __all__ = ["NON_NET_KEYS", "build_net", "instantiate_plain", "to_plain"]
 
