@@ -11,6 +11,7 @@ num_workers: 2
 seed: ${oc.select:seed,0}
 pairs_per_epoch: null
 zero_motion_fraction: 0.0
+shading_fraction: 0.0           # fraction of training images given random light pools and shadows (vs_lightning.data.shading)
 zero_motion_relit: false         # true: a frame with a relit twin (render relit_twin_fraction) pairs with its twin, not itself
 jitter:                         # mild photometric jitter, train only (helps across rendered lighting)
   brightness: 0.2

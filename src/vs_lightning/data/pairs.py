@@ -139,6 +139,10 @@ class SevenScenesPairs(Dataset):
     twin — instead of the frame with itself: a zero-motion pair under a change of light, the end
     of a servo run under moved or tinted light. Frames without a twin keep (i, i).
 
+    ``shading_fraction``: that fraction of the images (each image of a pair drawn on its own) gets
+    random light pools and shadows (:class:`~vs_lightning.data.shading.RandomShading`, after the
+    colour jitter, in the loader), the labels unchanged.
+
     Keys: ``ds[index]`` uses the global torch RNG for colour jitter (seed it, or use worker
     seeding); ``ds[(index, epoch)]`` (what :class:`~vs_lightning.data.datamodule.PairSampler`
     yields) draws the jitter from a generator seeded by ``(seed, epoch, index)``, so the
@@ -155,6 +159,7 @@ class SevenScenesPairs(Dataset):
         *,
         zero_motion_fraction: float = 0.0,
         zero_motion_relit: bool = False,
+        shading_fraction: float = 0.0,
         color_jitter: Any = None,
         seed: int = 0,
         intrinsics: PinholeCamera | Mapping[str, Any] | None = None,
@@ -188,6 +193,10 @@ class SevenScenesPairs(Dataset):
         # jitter drawn here but applied to the batch after transfer (PairDataModule's jitter_on=batch)
         self.jitter_params = _make_jitter(jitter_params) if color_jitter is None else None
         self.frame_cache = None if frame_cache in (None, "") else Path(frame_cache).expanduser()
+        from vs_lightning.data.shading import RandomShading
+
+        shading = RandomShading(shading_fraction)  # checks the fraction
+        self.shading = shading if shading.enabled else None
 
         base_intr = intrinsics if isinstance(intrinsics, PinholeCamera) else \
             PinholeCamera.from_mapping(intrinsics, source="data.intrinsics")
@@ -428,12 +437,17 @@ class SevenScenesPairs(Dataset):
     def _image(self, seq: SequenceInfo, frame: int, gen: torch.Generator | None, cache: dict | None = None
                ) -> torch.Tensor:
         rgb = self._decoded(seq, frame, "color", cache)
-        if self.color_jitter is None:  # preprocess_image(rgb, None, self.mean), by table
+        if self.color_jitter is None and self.shading is None:  # preprocess_image(rgb, None, self.mean), by table
             out = np.empty((3, *rgb.shape[:2]), np.float32)
             for c, plane in enumerate(cv2.split(rgb)):
                 cv2.LUT(plane, self._lut[c], dst=out[c])
             return torch.from_numpy(out)
-        return normalize_image(self.color_jitter(image_to_float(rgb), generator=gen), self.mean)
+        image = image_to_float(rgb)
+        if self.color_jitter is not None:
+            image = self.color_jitter(image, generator=gen)
+        if self.shading is not None:  # after the jitter: a lamp's pool on the jittered scene
+            image = self.shading(image, gen)
+        return normalize_image(image, self.mean)
 
     def _depth(self, seq: SequenceInfo, frame: int, cache: dict | None = None) -> torch.Tensor:
         return torch.from_numpy(self._decoded(seq, frame, "depth", cache))
@@ -457,7 +471,7 @@ class SevenScenesPairs(Dataset):
         g, j = (int(v) for v in self.pair_frames(index))
         seq_c, frame_c = self.frame_info(g)
         seq_d, frame_d = self.frame_info(j)
-        jittered = self.color_jitter is not None or self.jitter_params is not None
+        jittered = self.color_jitter is not None or self.jitter_params is not None or self.shading is not None
         gen = self._generator(index, epoch) if jittered else None
         T = self.label(index)
         from vs_lightning.geometry import matrix_to_pose
