@@ -59,8 +59,8 @@ def _pose(root: Path) -> Path:
     return root / "chess" / "seq-01" / "frame-000001.pose.txt"
 
 
-BAD_TRAIN_INPUTS = ("beta", "lr", "image_size", "missing_root", "unknown_scene", "nan_pose", "non_rigid_pose",
-                    "depth_8bit", "empty_split")
+BAD_TRAIN_INPUTS = ("beta", "lr", "image_size", "shading", "missing_root", "unknown_scene", "nan_pose",
+                    "non_rigid_pose", "depth_8bit", "empty_split")
 
 
 def _bad_train_case(tmp_path: Path, case: str) -> tuple[list[str], tuple[str, ...]]:
@@ -74,6 +74,8 @@ def _bad_train_case(tmp_path: Path, case: str) -> tuple[list[str], tuple[str, ..
         args, expected = args + ["optim.lr=0"], ("optim.lr=0",)
     elif case == "image_size":
         args, expected = args + ["data.image_size=[8,8]"], ("data.image_size",)
+    elif case == "shading":
+        args, expected = args + ["data.shading_fraction=2"], ("data.shading_fraction=2", "[0, 1]")
     elif case == "missing_root":
         args, expected = [f"data.root={tmp_path}/nowhere"], ("nowhere", "directory not found")
     elif case == "unknown_scene":
@@ -95,7 +97,7 @@ def _bad_train_case(tmp_path: Path, case: str) -> tuple[list[str], tuple[str, ..
 
 
 def test_train_bad_input_is_one_line_and_touches_nothing(tmp_path):
-    """Nine bad inputs through the CLI (run side by side: each is a separate train.py process)."""
+    """Ten bad inputs through the CLI (run side by side: each is a separate train.py process)."""
     procs = {}
     for case in BAD_TRAIN_INPUTS:
         work = tmp_path / case

@@ -62,6 +62,9 @@ def check_train_config(cfg: DictConfig) -> None:
         _number(cfg, "data.zero_motion_fraction", low=0, what="a fraction 0 ≤ f < 1")
         if (_get(cfg, "data.zero_motion_fraction") or 0) >= 1:
             raise VSLightningError(f"data.zero_motion_fraction={cfg.data.zero_motion_fraction}: expected 0 ≤ f < 1")
+        _number(cfg, "data.shading_fraction", low=0, what="a fraction in [0, 1]")
+        if (_get(cfg, "data.shading_fraction") or 0) > 1:
+            raise VSLightningError(f"data.shading_fraction={cfg.data.shading_fraction}: expected a fraction in [0, 1]")
         size = _get(cfg, "data.image_size")
         if size is not None:
             size = list(size) if OmegaConf.is_list(size) or isinstance(size, (list, tuple)) else [size]
