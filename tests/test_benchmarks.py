@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -90,3 +91,38 @@ def test_bench_model_refuses_a_missing_checkpoint_instead_of_skipping_its_rows(t
         bench_model.main(["--ckpt", str(tmp_path / "nope.ckpt"), "--out", str(tmp_path / "m.json")])
     assert exc.value.code == 2 and "no such checkpoint file" in capsys.readouterr().err
     assert not (tmp_path / "m.json").exists()
+
+
+def test_selection_probes_commands_resume_and_summary_of_real_outputs(tmp_path, capsys):
+    # the probes' result files as diagnose.py and stop_rule_study.py really write them: a
+    # no-motion estimator's contraction tables and a 3-iteration servo study on the shipped model
+    import selection_probes
+    import stop_rule_study
+
+    from vs_lightning.servo.contraction import NoMotionEstimator, contraction_diagnostic, write_outputs
+
+    base = tmp_path / "probe" / "run"
+    result = contraction_diagnostic(NoMotionEstimator(), scenes=["objects"], views_per_scene=1, camera_width=64,
+                                    camera_height=48, progress=False)
+    write_outputs(result, base / "diag")
+    assert stop_rule_study.main(["--scenes", "1", "--episodes", "1", "--max-iterations", "3",
+                                 "--out", str(base / "moved"), "--lighting", "moved"]) == 0
+    capsys.readouterr()
+    row = selection_probes.summary_row(base)
+    assert row["t ratio median / p90, 5–200 mm"].startswith("1.00–1.00 / 1.00 ")  # "no motion" is ratio 1
+    assert row["mixed"] == "1.00 / 1.00" and row["spurious at 1°"] == "0.0 mm"
+    assert re.fullmatch(r"\d+ / 0 %, \d+\.\d mm", row["moved lamps"])  # 3 iterations: nothing precise
+    table = selection_probes.summary_table([base])
+    assert table.splitlines()[2].startswith("| run | 1.00–1.00") and "| – |" in table  # probes not run: "–"
+
+    # every stage's command names the checkpoint and its own folder; a finished stage is not rerun
+    selection_probes.main(["--ckpt", "shipped", "--name", "run", "--out", str(tmp_path / "probe"), "--dry-run"])
+    out = capsys.readouterr().out
+    assert "diag: done before" in out and "moved: done before" in out
+    commands = [line for line in out.splitlines() if "ckpt" in line and "done before" not in line]
+    assert len(commands) == len(selection_probes.STAGES) - 2
+    assert all("shipped" in c and str(base) in c for c in commands)
+    with pytest.raises(SystemExit, match="no such file"):
+        selection_probes.main(["--ckpt", str(tmp_path / "nope.ckpt")])
+    with pytest.raises(SystemExit, match="no probe folder"):
+        selection_probes.main(["--summary", "nope", "--out", str(tmp_path / "probe")])
