@@ -331,3 +331,29 @@ def test_onpolicy_sequences_are_the_controllers_visited_states(tmp_path, monkeyp
     assert dist[-2] < 0.05 * dist[0]  # the states near the end of the run are kept
     generator = json.loads((tmp_path / "onpolicy" / "generator.json").read_text())
     assert "onpolicy_ckpt_digest" in generator["settings"]  # the policy's network is provenance
+
+
+def test_a_layout_without_a_start_view_is_drawn_again_and_others_are_untouched():
+    """Yard 517 of seed 6: its large boxes, inflated into obstacles, cover the whole camera box,
+    so no trajectory can start (the render of a 1,200-scene set stopped there). The scene is
+    drawn again; a scene whose layout has a start view is exactly the generator's."""
+    from vs_lightning.camera import PinholeCamera
+    from vs_lightning.data.render import _start_view
+    from vs_lightning.sim.render import Renderer
+    from vs_lightning.sim.training_scenes import build_reachable_training_scene, build_training_scene, has_start_view
+
+    cam = PinholeCamera.from_fov(64, 48, 60.0, near=0.05, far=60.0)
+    blocked = build_training_scene(Renderer(cam), 517, 6, outdoor=True)
+    assert not has_start_view(blocked)
+    with pytest.raises(VSLightningError, match="no target within"):
+        _start_view(blocked, np.random.default_rng(0))
+    renderer, info = build_reachable_training_scene(lambda: Renderer(cam), 517, 6, outdoor=True)
+    assert info.meta["layout_attempt"] >= 1 and has_start_view(info) and renderer.n_objects > 0
+    p, target = _start_view(info, np.random.default_rng(0))
+    assert not info.inside_obstacle(p[None])[0]
+
+    own = build_training_scene(Renderer(cam), 3, 0, outdoor=True)
+    _, same = build_reachable_training_scene(lambda: Renderer(cam), 3, 0, outdoor=True)
+    assert "layout_attempt" not in same.meta and same.meta == own.meta
+    np.testing.assert_array_equal(same.targets, own.targets)
+    np.testing.assert_array_equal(same.obstacles, own.obstacles)

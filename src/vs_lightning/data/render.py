@@ -39,7 +39,7 @@ from omegaconf import OmegaConf
 from vs_lightning.cli import register_structured_config, structured_app
 from vs_lightning.errors import VSLightningError
 from vs_lightning.sim.training_scenes import (SCENE_PREFIX, build_blank_room,  # noqa: F401 (public here too)
-                                              build_training_scene)
+                                              build_reachable_training_scene, build_training_scene)
 
 #: RenderConfig fields that say how to run, not what to render (not in generator.json's settings)
 RUN_SETTINGS = ("out_dir", "workers", "overwrite", "stats_out", "debug")
@@ -397,8 +397,7 @@ def _render_scene(args) -> dict:
         renderer = Renderer(cam)
         info = build_blank_room(renderer, index, cfg.seed)
     else:
-        renderer = Renderer(cam, background=sky)
-        info = build_training_scene(renderer, index, cfg.seed, outdoor)
+        renderer, info = build_reachable_training_scene(lambda: Renderer(cam, background=sky), index, cfg.seed, outdoor)
     n_seq = cfg.train_sequences + cfg.test_sequences
     # its own stream: relight_fraction=0 draws nothing from it, so such a dataset is unchanged
     light_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 11]))

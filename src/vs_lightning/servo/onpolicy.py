@@ -102,7 +102,7 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
     Episodes are drawn by :func:`vs_lightning.servo.episodes.make_episodes`, so they are a pure
     function of (scene, tier, seed, index). Images are not kept (``record_images=False``)."""
     from vs_lightning.camera import PinholeCamera
-    from vs_lightning.sim.training_scenes import build_training_scene
+    from vs_lightning.sim.training_scenes import build_reachable_training_scene
     from vs_lightning.servo.episodes import make_episodes
     from vs_lightning.servo.robots import make_robot
     from vs_lightning.servo.runner import run_episode
@@ -123,8 +123,8 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
             rng = np.random.default_rng(np.random.SeedSequence([int(seed), index, 7]))
             outdoor = bool(rng.random() < outdoor_fraction)
             sky = tuple(rng.uniform([0.4, 0.5, 0.6], [0.7, 0.8, 1.0])) if outdoor else None
-            renderer = Renderer(cam, background=sky)
-            info = build_training_scene(renderer, index, int(seed), outdoor)
+            renderer, info = build_reachable_training_scene(lambda: Renderer(cam, background=sky), index, int(seed),
+                                                            outdoor)
         for ep in make_episodes(info, renderer, tier, int(episodes_per_scene), int(seed), bot, lighting):
             res = run_episode(renderer, info, ep, measuring, bot, max_iterations=int(max_iterations),
                               record_images=False)

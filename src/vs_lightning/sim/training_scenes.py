@@ -14,7 +14,8 @@ from vs_lightning.sim.builders import (SceneInfo, TextureSource, add_random_ligh
                                        obstacle_box, yaw_matrix)
 from vs_lightning.sim.textures import FAMILIES, TRAIN_DOMAIN
 
-__all__ = ["SCENE_PREFIX", "BLANK_PREFIX", "build_training_scene", "build_blank_room"]
+__all__ = ["SCENE_PREFIX", "BLANK_PREFIX", "build_training_scene", "build_reachable_training_scene", "build_blank_room",
+           "has_start_view"]
 
 #: training scene ``index`` is named ``train_scene_<index:03d>`` (its folder in a rendered data set)
 SCENE_PREFIX = "train_scene_"
@@ -25,19 +26,59 @@ BLANK_PREFIX = "train_blank_"
 WEAK_TEXTURE_FRACTION = 0.25  # scenes whose surfaces are mostly "plain" (little for the flow to match)
 
 
-def _scene_rng(index: int, seed: int) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence([TRAIN_DOMAIN, seed, index]))
+#: layouts drawn for one training scene before :func:`build_reachable_training_scene` gives up
+MAX_LAYOUT_ATTEMPTS = 8
+
+
+def _scene_rng(index: int, seed: int, attempt: int = 0) -> np.random.Generator:
+    # attempt 0 is the stream every data set so far was drawn from; later attempts get their own
+    key = [TRAIN_DOMAIN, seed, index] + ([int(attempt)] if attempt else [])
+    return np.random.default_rng(np.random.SeedSequence(key))
 
 
 def is_weakly_textured(index: int, seed: int) -> bool:
     """Whether training scene ``index`` (of ``seed``) is one of the weakly textured ones, without
-    building it (the scene generator's first draw)."""
+    building it (the scene generator's first draw; of the first layout, which is the scene's
+    unless :func:`build_reachable_training_scene` had to draw another)."""
     return bool(_scene_rng(index, seed).random() < WEAK_TEXTURE_FRACTION)
 
 
-def build_training_scene(renderer, index: int, seed: int, outdoor: bool):
-    """Populate ``renderer`` with training scene ``index`` (a room or a yard); returns SceneInfo."""
-    rng = _scene_rng(index, seed)
+def has_start_view(info: SceneInfo, samples: int = 16384) -> bool:
+    """Whether the camera box of ``info`` holds a camera position outside every obstacle that
+    sees a target within ``info.distance_range`` — where every rendered trajectory and servo
+    episode starts. Checked on a fixed sample of ``samples`` positions of the box (its own
+    generator: none of the scene's random streams is drawn from)."""
+    p = np.random.default_rng(0).uniform(info.camera_min, info.camera_max, (int(samples), 3))
+    p = p[~info.inside_obstacle(p)]
+    if not len(p) or not len(info.targets):
+        return False
+    dmin, dmax = info.distance_range
+    d = np.linalg.norm(info.targets[None, :, :] - p[:, None, :], axis=2)
+    return bool(((d > dmin) & (d < dmax)).any())
+
+
+def build_reachable_training_scene(new_renderer, index: int, seed: int, outdoor: bool):
+    """:func:`build_training_scene` into ``new_renderer()``, drawn again (the next layout, into a
+    fresh renderer) while the layout leaves no start view (:func:`has_start_view`): a yard whose
+    large boxes, inflated into obstacles, cover the whole camera box (seed 6, index 517 is one).
+    A scene whose first layout has a start view is exactly :func:`build_training_scene`'s, so the
+    data sets rendered before stay what they were. Returns ``(renderer, info)``; a redrawn scene's
+    ``info.meta["layout_attempt"]`` says which draw it is."""
+    from vs_lightning.errors import VSLightningError
+
+    for attempt in range(MAX_LAYOUT_ATTEMPTS):
+        renderer = new_renderer()
+        info = build_training_scene(renderer, index, seed, outdoor, attempt=attempt)
+        if has_start_view(info):
+            return renderer, info
+    raise VSLightningError(f"{SCENE_PREFIX}{index:03d} (seed {seed}): none of {MAX_LAYOUT_ATTEMPTS} layouts leaves "
+                           f"a camera position that sees the scene within {info.distance_range} m")
+
+
+def build_training_scene(renderer, index: int, seed: int, outdoor: bool, attempt: int = 0):
+    """Populate ``renderer`` with training scene ``index`` (a room or a yard); returns SceneInfo.
+    ``attempt``: which layout draw (0: the scene's own; see :func:`build_reachable_training_scene`)."""
+    rng = _scene_rng(index, seed, attempt)
     tex = TextureSource(TRAIN_DOMAIN, seed * 100_000 + index)
     targets, obstacles = [], []
     weak = rng.random() < WEAK_TEXTURE_FRACTION  # some weakly textured scenes: mostly "plain" surfaces
@@ -97,6 +138,8 @@ def build_training_scene(renderer, index: int, seed: int, outdoor: bool):
                      targets=np.concatenate(targets, axis=0), scene_min=scene_min, scene_max=scene_max,
                      distance_range=(0.8, 4.0), obstacles=np.asarray(obstacles).reshape(-1, 2, 3),
                      meta={"kind": "yard" if outdoor else "room", "weak_texture": bool(weak), "lights": lights})
+    if attempt:
+        info.meta["layout_attempt"] = int(attempt)
     return info
 
 
