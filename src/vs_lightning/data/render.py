@@ -138,11 +138,9 @@ def _start_view(info, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]
     """A camera position in the camera box, outside obstacles, and a scene target it sees at a
     distance within ``info.distance_range``."""
     lo, hi = info.camera_min, info.camera_max
-    dmin, dmax = info.distance_range
     for _ in range(200):
         p = rng.uniform(lo, hi)
-        d = np.linalg.norm(info.targets - p, axis=1)
-        ok = np.nonzero((d > dmin) & (d < dmax))[0]
+        ok = np.nonzero(info.targets_in_range(p[None])[0])[0]
         if len(ok) and not info.inside_obstacle(p[None])[0]:
             return p, info.targets[rng.choice(ok)]
     # pragma: no cover - generators guarantee reachable targets
@@ -165,15 +163,13 @@ def _trajectory_once(info, rng: np.random.Generator, n_frames: int, speed: float
 
     lo, hi = info.camera_min, info.camera_max
     k = max(2, n_frames // knot_every + 2)
-    dmin, dmax = info.distance_range
     # start: a camera position that sees a target at a good distance
     p, t = _start_view(info, rng)
     P, Tg = [p], [t]
     step = speed * knot_every
     for _ in range(k - 1):
         p = np.clip(p + rng.normal(size=3) * step / np.sqrt(3) * rng.uniform(0.5, 1.5), lo, hi)
-        d = np.linalg.norm(info.targets - p, axis=1)
-        good = (d > dmin) & (d < dmax)
+        good = info.targets_in_range(p[None])[0]
         if rng.random() < 0.3 and good.any():  # switch attention to another nearby target
             near = np.nonzero(good)[0]
             cand = info.targets[near]

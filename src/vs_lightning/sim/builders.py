@@ -49,6 +49,12 @@ class SceneInfo:
             return np.zeros(len(p), bool)
         return np.any(np.all((p >= self.obstacles[None, :, 0]) & (p <= self.obstacles[None, :, 1]), axis=2), axis=1)
 
+    def targets_in_range(self, points: np.ndarray) -> np.ndarray:
+        """(N, T) bool: which targets each of the (N, 3) points sees within ``distance_range``
+        (strictly between near and far)."""
+        d = np.linalg.norm(self.targets[None, :, :] - np.asarray(points, float)[:, None, :], axis=2)
+        return (d > self.distance_range[0]) & (d < self.distance_range[1])
+
 
 def obstacle_box(center, half, margin: float = 0.25) -> np.ndarray:
     """Inflated world AABB (2, 3) of a box rotated about z (uses the bounding circle in xy)."""

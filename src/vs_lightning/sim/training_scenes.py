@@ -47,14 +47,11 @@ def has_start_view(info: SceneInfo, samples: int = 16384) -> bool:
     """Whether the camera box of ``info`` holds a camera position outside every obstacle that
     sees a target within ``info.distance_range`` — where every rendered trajectory and servo
     episode starts. Checked on a fixed sample of ``samples`` positions of the box (its own
-    generator: none of the scene's random streams is drawn from)."""
+    generator: none of the scene's random streams is drawn from), in chunks: an open scene
+    answers on the first."""
     p = np.random.default_rng(0).uniform(info.camera_min, info.camera_max, (int(samples), 3))
     p = p[~info.inside_obstacle(p)]
-    if not len(p) or not len(info.targets):
-        return False
-    dmin, dmax = info.distance_range
-    d = np.linalg.norm(info.targets[None, :, :] - p[:, None, :], axis=2)
-    return bool(((d > dmin) & (d < dmax)).any())
+    return any(info.targets_in_range(p[i:i + 1024]).any() for i in range(0, len(p), 1024))
 
 
 def build_reachable_training_scene(new_renderer, index: int, seed: int, outdoor: bool):
