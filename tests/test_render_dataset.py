@@ -357,3 +357,33 @@ def test_a_layout_without_a_start_view_is_drawn_again_and_others_are_untouched()
     assert "layout_attempt" not in same.meta and same.meta == own.meta
     np.testing.assert_array_equal(same.targets, own.targets)
     np.testing.assert_array_equal(same.obstacles, own.obstacles)
+
+
+def test_a_small_open_pocket_gets_a_start_view_where_random_draws_miss():
+    """Yard 756 of seed 7: only 0.2 % of its camera box lies outside the inflated obstacles (32
+    of the fixed 16,384-point sample), so 200 uniform draws usually miss it and the render of a
+    1,200-scene set stopped there. The start view is then picked from that sample's open points;
+    draws that hit are used as before (the fallback draws nothing otherwise)."""
+    from vs_lightning.camera import PinholeCamera
+    from vs_lightning.data.render import _start_view
+    from vs_lightning.sim.render import Renderer
+    from vs_lightning.sim.training_scenes import build_training_scene, has_start_view, start_view_positions
+
+    cam = PinholeCamera.from_fov(64, 48, 60.0, near=0.05, far=60.0)
+    info = build_training_scene(Renderer(cam), 756, 7, outdoor=True)
+    pocket = start_view_positions(info)
+    assert has_start_view(info) and 0 < len(pocket) < 100
+
+    def misses(seed):  # what the 200 uniform draws of _start_view find with this generator
+        rng = np.random.default_rng(seed)
+        return not any(info.targets_in_range(p[None])[0].any() and not info.inside_obstacle(p[None])[0]
+                       for p in (rng.uniform(info.camera_min, info.camera_max) for _ in range(200)))
+
+    seed = next(s for s in range(50) if misses(s))
+    p, target = _start_view(info, np.random.default_rng(seed))
+    assert any(np.array_equal(p, q) for q in pocket) and not info.inside_obstacle(p[None])[0]
+    dist = np.linalg.norm(target - p)
+    assert info.distance_range[0] <= dist <= info.distance_range[1]
+    hit = next(s for s in range(50) if not misses(s))
+    p_hit, _ = _start_view(info, np.random.default_rng(hit))
+    assert not any(np.array_equal(p_hit, q) for q in pocket)  # a draw that hits is the draw itself

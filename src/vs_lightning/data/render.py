@@ -143,8 +143,17 @@ def _start_view(info, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]
         ok = np.nonzero(info.targets_in_range(p[None])[0])[0]
         if len(ok) and not info.inside_obstacle(p[None])[0]:
             return p, info.targets[rng.choice(ok)]
-    # pragma: no cover - generators guarantee reachable targets
-    raise VSLightningError(f"{info.name}: no target within {info.distance_range} m of the camera box")
+    # Draws over the whole box missed: the open part is a small pocket (yard 756 of seed 7:
+    # has_start_view holds, 200 uniform draws do not land in it). Pick among the positions of a
+    # fixed dense sample that see a target; only scenes that used to stop here take this path.
+    from vs_lightning.sim.training_scenes import start_view_positions
+
+    pocket = start_view_positions(info)
+    if not len(pocket):
+        raise VSLightningError(f"{info.name}: no target within {info.distance_range} m of the camera box")
+    p = pocket[rng.integers(len(pocket))]
+    ok = np.nonzero(info.targets_in_range(p[None])[0])[0]
+    return p, info.targets[rng.choice(ok)]
 
 
 def _trajectory_once(info, rng: np.random.Generator, n_frames: int, speed: float, jitter_deg: float,

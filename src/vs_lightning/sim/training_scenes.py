@@ -14,7 +14,7 @@ from vs_lightning.sim.builders import (SceneInfo, TextureSource, add_random_ligh
                                        obstacle_box, yaw_matrix)
 from vs_lightning.sim.textures import FAMILIES, TRAIN_DOMAIN
 
-__all__ = ["SCENE_PREFIX", "BLANK_PREFIX", "build_training_scene", "build_reachable_training_scene", "build_blank_room",
+__all__ = ["SCENE_PREFIX", "BLANK_PREFIX", "build_training_scene", "build_reachable_training_scene", "start_view_positions", "build_blank_room",
            "has_start_view"]
 
 #: training scene ``index`` is named ``train_scene_<index:03d>`` (its folder in a rendered data set)
@@ -43,15 +43,30 @@ def is_weakly_textured(index: int, seed: int) -> bool:
     return bool(_scene_rng(index, seed).random() < WEAK_TEXTURE_FRACTION)
 
 
+def _box_sample(info: SceneInfo, samples: int) -> np.ndarray:
+    """A fixed sample of ``samples`` camera positions of the box outside every obstacle (its own
+    generator: none of the scene's random streams is drawn from)."""
+    p = np.random.default_rng(0).uniform(info.camera_min, info.camera_max, (int(samples), 3))
+    return p[~info.inside_obstacle(p)]
+
+
 def has_start_view(info: SceneInfo, samples: int = 16384) -> bool:
     """Whether the camera box of ``info`` holds a camera position outside every obstacle that
     sees a target within ``info.distance_range`` — where every rendered trajectory and servo
-    episode starts. Checked on a fixed sample of ``samples`` positions of the box (its own
-    generator: none of the scene's random streams is drawn from), in chunks: an open scene
-    answers on the first."""
-    p = np.random.default_rng(0).uniform(info.camera_min, info.camera_max, (int(samples), 3))
-    p = p[~info.inside_obstacle(p)]
+    episode starts. Checked on :func:`_box_sample`, in chunks: an open scene answers on the
+    first."""
+    p = _box_sample(info, samples)
     return any(info.targets_in_range(p[i:i + 1024]).any() for i in range(0, len(p), 1024))
+
+
+def start_view_positions(info: SceneInfo, samples: int = 16384) -> np.ndarray:
+    """``(M, 3)`` world positions of :func:`_box_sample` that see a target within
+    ``info.distance_range`` (empty where :func:`has_start_view` is false): where a start view
+    is drawn from when random draws over the whole box keep missing a small open pocket."""
+    p = _box_sample(info, samples)
+    keep = np.concatenate([info.targets_in_range(p[i:i + 1024]).any(axis=1) for i in range(0, len(p), 1024)]
+                          ) if len(p) else np.zeros(0, bool)
+    return p[keep]
 
 
 def build_reachable_training_scene(new_renderer, index: int, seed: int, outdoor: bool):
