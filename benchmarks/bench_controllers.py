@@ -3,7 +3,8 @@
 Runs a few episodes of one VSSD scene and tier (default: vssd/house, easy, 3 episodes, seed 0,
 160×120 camera) with every controller through the benchmark's own episode runner, on a fixed
 number of CPU threads (default 2: OpenCV, BLAS and torch are all limited to it). The oracle is
-included for reference (its estimate is a pose lookup); ``cnn`` only when ``--ckpt`` is given.
+included for reference (its estimate is a pose lookup); ``cnn`` and ``cnn_int8`` (the same
+network with int8 convolutions, ``controller.backend=onnx_int8``) only when ``--ckpt`` is given.
 ``reset`` (per-episode setup: keypoints of the desired view, interaction matrices, ...) is timed
 on its own, outside the loop.
 
@@ -58,9 +59,11 @@ def make_controller(name: str, ckpt: str | None = None):
         return OracleController()
     if name == "cnn":
         return CNNController(ckpt=ckpt)
+    if name == "cnn_int8":  # the same network, int8 convolutions (controller.backend=onnx_int8)
+        return CNNController(ckpt=ckpt, backend="onnx_int8")
     if name in CLASSICAL_CONTROLLERS:
         return CLASSICAL_CONTROLLERS[name]()
-    raise SystemExit(f"unknown controller {name!r}: expected oracle, cnn or one of {sorted(CLASSICAL_CONTROLLERS)}")
+    raise SystemExit(f"unknown controller {name!r}: expected oracle, cnn, cnn_int8 or one of {sorted(CLASSICAL_CONTROLLERS)}")
 
 
 def measure(name: str, renderer, info, episodes, ckpt: str | None, max_iterations: int) -> dict:
@@ -129,7 +132,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     from vs_lightning.sim.render import Renderer
     from vs_lightning.sim.vssd import BACKGROUND, build_vssd_scene
 
-    names = list(dict.fromkeys(args.controllers + (["cnn"] if args.ckpt and "cnn" not in args.controllers else [])))
+    # a checkpoint adds the CNN, float and int8 (the int8 graphs' first use calibrates them: construct_s)
+    names = list(dict.fromkeys(args.controllers + (["cnn", "cnn_int8"] if args.ckpt and not {"cnn", "cnn_int8"}
+                                                   & set(args.controllers) else [])))
     t0 = time.perf_counter()
     renderer = Renderer(PinholeCamera.from_fov(args.size[0], args.size[1], args.fovy, 0.05, 60.0),
                         background=BACKGROUND.get(args.scene))

@@ -23,6 +23,7 @@ run resumes where it stopped (``--force`` reruns); each stage's log is ``OUT/NAM
 
     python benchmarks/selection_probes.py --ckpt outputs/r9shade/checkpoints/last.ckpt --name r9shade
     python benchmarks/selection_probes.py --ckpt shipped --name shipped --stages goal diag mixed
+    python benchmarks/selection_probes.py --ckpt shipped --name shipped_int8 --backend onnx_int8   # int8 convolutions
     python benchmarks/selection_probes.py --summary shipped r9shade        # the table only
 
 The table (``OUT/NAME/summary.md``, and printed): translation error ratio median range / p90 at
@@ -58,22 +59,25 @@ STAGES: dict[str, tuple[str, tuple[str, ...], str]] = {
 LOOPS = ("loop", "lmixed", "blank", "moved", "hard")
 
 
-def stage_command(stage: str, ckpt: str, folder: Path) -> list[str]:
-    """The command line of ``stage`` on ``ckpt``, writing into ``folder``."""
+def stage_command(stage: str, ckpt: str, folder: Path, backend: str | None = None) -> list[str]:
+    """The command line of ``stage`` on ``ckpt``, writing into ``folder``; ``backend``: the
+    network's inference path (``onnx_int8``: int8 convolutions; default each program's own)."""
     program, args, _ = STAGES[stage]
     if program == "diagnose.py":
-        return [sys.executable, str(ROOT / program), f"ckpt={ckpt}", *args, f"out_dir={folder}"]
-    return [sys.executable, str(ROOT / program), "--ckpt", ckpt, *args, "--out", str(folder)]
+        extra = [f"backend={backend}"] if backend else []
+        return [sys.executable, str(ROOT / program), f"ckpt={ckpt}", *args, *extra, f"out_dir={folder}"]
+    extra = ["--backend", backend] if backend else []
+    return [sys.executable, str(ROOT / program), "--ckpt", ckpt, *args, *extra, "--out", str(folder)]
 
 
 def run_probes(ckpt: str, name: str, out: Path, stages: list[str], force: bool = False,
-               dry_run: bool = False) -> None:
+               dry_run: bool = False, backend: str | None = None) -> None:
     """Run ``stages`` on ``ckpt`` into ``out/name/STAGE/`` (skipping those already done)."""
     base = out / name
     for stage in stages:
         folder = base / stage
         result = folder / STAGES[stage][2]
-        cmd = stage_command(stage, ckpt, folder)
+        cmd = stage_command(stage, ckpt, folder, backend)
         if result.is_file() and not force:
             print(f"[{name}] {stage}: done before ({result}); --force reruns it")
             continue
@@ -148,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stages", nargs="+", default=list(STAGES), choices=list(STAGES), metavar="STAGE",
                     help=f"probes to run, in order (default: all: {' '.join(STAGES)})")
     ap.add_argument("--force", action="store_true", help="rerun stages whose results exist")
+    ap.add_argument("--backend", choices=("torch", "onnx", "onnx_int8"), default=None,
+                    help="the network's inference path in every probe (default: diagnose.py's torch, the loop's onnx)")
     ap.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     ap.add_argument("--summary", nargs="+", metavar="NAME", help="only print the table of these runs under --out")
     args = ap.parse_args(argv)
@@ -164,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     if ckpt != "shipped" and not Path(ckpt).is_file():
         sys.exit(f"error: --ckpt {ckpt}: no such file (a .ckpt of train.py, a released .pt, or 'shipped')")
     name = args.name or (Path(ckpt).resolve().parents[1].name if ckpt.endswith(".ckpt") else Path(ckpt).stem)
-    run_probes(ckpt, name, out, args.stages, force=args.force, dry_run=args.dry_run)
+    run_probes(ckpt, name, out, args.stages, force=args.force, dry_run=args.dry_run, backend=args.backend)
     if not args.dry_run:
         table = summary_table([out / name])
         (out / name / "summary.md").write_text(table + "\n")

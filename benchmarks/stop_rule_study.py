@@ -82,6 +82,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-iterations", type=int, default=150)
     ap.add_argument("--gain", type=float, default=None, help="PBVS gain (default: conf/controller/cnn.yaml's)")
+    ap.add_argument("--backend", default="onnx", help="the CNN controller's controller.backend: onnx (default), "
+                    "onnx_int8 or torch")
     ap.add_argument("--out", default=str(ROOT / "outputs" / "stop_rule_study"))
     args = ap.parse_args(argv)
     if not 0 <= args.weak_scenes <= args.scenes:
@@ -103,7 +105,7 @@ def main(argv=None) -> int:
 
     try:
         episode_lighting(args.lighting, 0)  # checked before the network loads
-        ctrl = CNNController(ckpt=args.ckpt, gain=gain, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
+        ctrl = CNNController(ckpt=args.ckpt, gain=gain, backend=args.backend, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
                              max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]))
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)

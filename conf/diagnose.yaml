@@ -28,6 +28,9 @@ camera:                 # the benchmark's rendered camera (conf/evaluate.yaml)
   height: 120
   fovy_deg: 60.0
 device: cpu
+# torch: the eager network (device above); onnx: the servo loop's ONNX graphs; onnx_int8: those with
+# int8 convolutions (controller.backend=onnx_int8; calibrated once per checkpoint, docs/model.md)
+backend: torch
 threads: 1              # torch.set_num_threads
 out_dir: ${paths.log_dir}/runs/diagnose/${now:%Y-%m-%d_%H-%M-%S}
 progress: true
@@ -59,6 +62,7 @@ hydra:
         seed=1                    its own seed space, never the benchmark's episodes
         lighting=same             same | dim | bright | moved | tinted | mixed (current views relit)
         camera.width=160 camera.height=120   device=cpu  threads=1
+        backend=torch             torch | onnx | onnx_int8 (the servo loop's graphs, float or int8)
         out_dir=DIR               default outputs/runs/diagnose/TIME
         progress=true  debug=false
 

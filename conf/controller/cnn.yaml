@@ -6,7 +6,8 @@ name: cnn
 ckpt: auto
 pipeline_ckpt: ${paths.root_dir}/outputs/train/checkpoints/best.ckpt
 gain: 0.25
-# onnx: ONNX Runtime, desired image encoded once per episode (fast); torch: the eager network (any device)
+# onnx: ONNX Runtime, desired image encoded once per episode (fast); torch: the eager network (any device);
+# onnx_int8: the ONNX graphs with int8 convolutions (calibrated once per checkpoint; docs/model.md)
 backend: onnx
 device: cpu
 # stop when the estimate says < 1 mm and < 0.3° for 8 iterations in a row. Chosen on CNN runs in

@@ -152,8 +152,8 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
             f"ckpt={ckpt!r}: checkpoint not found. Train one with `python train.py` (or `dvc repro train`; "
             "the pipeline writes outputs/train/checkpoints/best.ckpt), or pass ckpt=PATH or ckpt=shipped "
             "(estimator=oracle or estimator=zero need none)")
-    if backend not in ("torch", "onnx"):
-        raise VSLightningError(f"backend={backend!r}: expected torch or onnx")
+    if backend not in ("torch", "onnx", "onnx_int8"):
+        raise VSLightningError(f"backend={backend!r}: expected torch, onnx or onnx_int8")
     from vs_lightning.models.release import resolve_checkpoint
 
     path, _ = resolve_checkpoint(str(ckpt), announce=False)
@@ -161,6 +161,10 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
         from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
 
         return OnnxPoseEstimator.from_checkpoint(path)
+    if backend == "onnx_int8":
+        from vs_lightning.servo.onnx_int8 import load_int8_estimator
+
+        return load_int8_estimator(path)
     from vs_lightning.models.estimator import PoseEstimator
 
     return PoseEstimator.from_checkpoint(str(path), device=device)
@@ -631,7 +635,8 @@ def diagnose(cfg) -> dict[str, Any]:
 
         torch.set_num_threads(int(cfg.threads))
     t0 = time.perf_counter()
-    estimator = make_estimator(estimator_kind, cfg.get("ckpt"), str(cfg.get("device", "cpu")))
+    estimator = make_estimator(estimator_kind, cfg.get("ckpt"), str(cfg.get("device", "cpu")),
+                               str(cfg.get("backend", "torch")))
     load_s = time.perf_counter() - t0
     result = contraction_diagnostic(estimator, scenes=list(scenes), views_per_scene=int(cfg.views_per_scene),
                                     seed=int(cfg.seed), camera_width=int(cfg.camera.width),

@@ -125,6 +125,10 @@ class OracleController(FeatureController):
                                                       stop_patience, max_step_m, max_step_deg))
 
 
+#: the CNN controller's inference paths (``controller.backend``)
+BACKENDS = ("onnx", "onnx_int8", "torch")
+
+
 class CNNController(FeatureController):
     """The paper's controller: the network's ``T_c_cs`` from the two images only.
 
@@ -135,7 +139,11 @@ class CNNController(FeatureController):
     ``backend``: ``"onnx"`` (default) runs the network on ONNX Runtime with the desired image
     encoded once per episode (:class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator`;
     same poses as the eager network to ~1e-7, 2–3x faster on one thread); ``"torch"`` runs the
-    eager PyTorch network (:class:`~vs_lightning.models.estimator.PoseEstimator`, any ``device``)."""
+    eager PyTorch network (:class:`~vs_lightning.models.estimator.PoseEstimator`, any ``device``);
+    ``"onnx_int8"`` the ONNX graphs with int8 convolutions
+    (:mod:`vs_lightning.servo.onnx_int8`: calibrated once per checkpoint on rendered
+    training-family scenes, cached; faster on one CPU thread, poses within rounding of the
+    network's own error — docs/model.md measures both)."""
 
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
@@ -145,9 +153,9 @@ class CNNController(FeatureController):
                  stop_rotation_deg: float = 0.2, stop_patience: int = 3, max_step_m: float = 0.05,
                  max_step_deg: float = 5.0):
         task = pbvs_task("cnn", gain, stop_translation_m, stop_rotation_deg, stop_patience, max_step_m, max_step_deg)
-        if backend not in ("onnx", "torch"):
-            raise VSLightningError(f"controller.backend={backend!r}: expected onnx or torch")
-        if backend == "onnx" and device != "cpu":
+        if backend not in BACKENDS:
+            raise VSLightningError(f"controller.backend={backend!r}: expected one of {', '.join(BACKENDS)}")
+        if backend != "torch" and device != "cpu":
             raise VSLightningError(f"controller.device={device!r}: the onnx backend runs on the CPU; "
                                    "use controller.backend=torch for another device")
         from vs_lightning.models.release import resolve_checkpoint
@@ -161,6 +169,10 @@ class CNNController(FeatureController):
             from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
 
             self.estimator = OnnxPoseEstimator.from_checkpoint(path, threads=int(threads or 1))
+        elif backend == "onnx_int8":
+            from vs_lightning.servo.onnx_int8 import load_int8_estimator
+
+            self.estimator = load_int8_estimator(path, threads=int(threads or 1))
         else:
             import torch
 
