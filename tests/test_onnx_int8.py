@@ -57,7 +57,7 @@ def test_int8_graphs_quantize_the_convolutions_and_stay_close_to_the_float_graph
     import onnx
 
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, cache_damage
-    from vs_lightning.servo.onnx_int8 import GOAL_TOLERANCE_M
+    from vs_lightning.servo.onnx_int8 import GOAL_TOLERANCE_M, quantized_convolutions
 
     out, meta, cache = int8_entry
     monkeypatch.setenv("VS_LIGHTNING_CACHE", str(cache))
@@ -65,6 +65,14 @@ def test_int8_graphs_quantize_the_convolutions_and_stay_close_to_the_float_graph
     for name in ("encoder.onnx", "matcher.onnx"):
         ops = [n.op_type for n in onnx.load(str(out / name)).graph.node]
         assert "QuantizeLinear" in ops and "DequantizeLinear" in ops, name
+    # the map outputs (flow of every level, the refinement's last layer, the head's ρ and w) stay float
+    float_cache = cache / "onnx"
+    (entry,) = [d for d in float_cache.iterdir() if "int8" not in d.name]
+    nodes = {n.name: n for n in onnx.load(str(entry / "matcher.onnx")).graph.node if n.op_type == "Conv"}
+    quantized = set(quantized_convolutions(entry / "matcher.onnx"))
+    kept = sorted(set(nodes) - quantized)
+    assert {"/predict_flow2/Conv", "/refine2/refine2.2/Conv", "/head/head.4/Conv"} <= set(kept)
+    assert len(quantized) > 2 * len(kept) and "/head/head.0/Conv" in quantized
     check = meta["int8_check"]
     assert check["pairs"] == len(small_pairs[-1]) and check["goal_translation_m"] < GOAL_TOLERANCE_M
     q = OnnxPoseEstimator({n: out / n for n in meta["sha256"]}, json.loads((out / "servo.json").read_text()))

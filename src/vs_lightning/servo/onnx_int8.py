@@ -1,12 +1,14 @@
 """The CNN's servo graphs with int8 convolutions (``controller.backend=onnx_int8``).
 
 The servo step of :mod:`vs_lightning.models.onnx_estimator` spends most of its time in
-convolutions; this CPU path quantizes every ``Conv`` of the two graphs (``encoder.onnx``,
+convolutions; this CPU path quantizes the ``Conv`` nodes of the two graphs (``encoder.onnx``,
 ``matcher.onnx``) to int8 with ONNX Runtime's static QDQ quantization: weights per output
-channel (symmetric int8), activations per tensor (asymmetric uint8), ranges calibrated by
-min/max on real image pairs. The correlations, the transposed convolutions of the FlowNet decoder,
-the normalisation and the pose solve stay float (quantizing the transposed convolutions too was
-slower and no more exact; the float64 pose solve is outside the graphs anyway).
+channel (symmetric int8), activations per tensor (asymmetric uint8), ranges at the
+:data:`CALIBRATION_PERCENTILE` percentile of real image pairs. The convolutions that output the
+maps the pose is solved from (flow, inverse depth, confidence: :func:`quantized_convolutions`),
+the correlations, the transposed convolutions of the FlowNet decoder, the normalisation and the
+pose solve stay float (quantizing the transposed convolutions too was slower; the float64 pose
+solve is outside the graphs anyway).
 
 **Calibration data** are rendered, never read from the benchmark: ``CALIBRATION_SCENES`` scenes of
 the renderer's *training* family (indices from :data:`CALIBRATION_INDEX`, disjoint from every data
@@ -28,6 +30,8 @@ records the calibration and the check against the float graphs on held-out pairs
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import sys
@@ -40,7 +44,7 @@ import numpy as np
 from vs_lightning.errors import VSLightningError
 
 __all__ = ["CALIBRATION_INDEX", "CALIBRATION_FRACTIONS", "calibration_pairs", "int8_cache_dir",
-           "export_int8_graphs", "load_int8_estimator"]
+           "export_int8_graphs", "load_int8_estimator", "quantized_convolutions"]
 
 #: first training-family scene index the calibration renders (data sets use 0…num_scenes − 1,
 #: the on-policy and stop-rule runs 100,000 + k)
@@ -51,6 +55,13 @@ CALIBRATION_EPISODES = 4
 CALIBRATION_FRACTIONS = (1.0, 0.5, 0.2, 0.05, 0.0)
 #: pairs of the last scene are held out of calibration and compared with the float graphs
 HELD_OUT_SCENES = 1
+#: activation ranges: this percentile of each tensor's calibration values (min/max lets rare
+#: outliers set the step: 0.75 mm median difference to the float graphs 1–2 mm from the goal,
+#: against 0.35 mm with 99.99 and the map outputs in float; 99.9 clips the large flows, 18 mm at
+#: the episodes' start; docs/performance.md)
+CALIBRATION_PERCENTILE = 99.99
+#: convolutions with at most this many output channels (the maps the pose is solved from) stay float
+FLOAT_OUTPUT_CHANNELS = 2
 #: the sources (relative to the package) the calibration pairs and the quantization come from
 CALIBRATION_SOURCES = ("servo/onnx_int8.py", "sim", "servo/episodes.py")
 #: the most translation an image paired with itself may give (m): 1/20 of the 1 mm stop threshold
@@ -116,6 +127,19 @@ def calibration_pairs(n_scenes: int = CALIBRATION_SCENES, episodes: int = CALIBR
     return scenes
 
 
+def quantized_convolutions(model_path: str | os.PathLike) -> list[str]:
+    """The ``Conv`` nodes of the graph at ``model_path`` that are quantized: all but the
+    map-output ones (≤ :data:`FLOAT_OUTPUT_CHANNELS` output channels — the flow predictions of
+    every decoder level, the refinement's last convolution, the head's inverse depth and
+    confidence). Those carry the metric result in their values and cost little."""
+    import onnx
+
+    model = onnx.load(str(model_path))
+    weights = {t.name: tuple(t.dims) for t in model.graph.initializer}
+    return [n.name for n in model.graph.node
+            if n.op_type == "Conv" and weights.get(n.input[1], (FLOAT_OUTPUT_CHANNELS + 1,))[0] > FLOAT_OUTPUT_CHANNELS]
+
+
 def _pose_differences(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Translation (mm) and rotation (°) differences of ``(N, 7)`` poses ``[t, q wxyz]``."""
     dt = 1000.0 * np.linalg.norm(a[:, :3] - b[:, :3], axis=1)
@@ -169,9 +193,12 @@ def export_int8_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike | Non
         pre = out / f"{name}.{os.getpid()}.pre.onnx"
         dst = out / f"{name}.{os.getpid()}.tmp"
         quant_pre_process(str(src / name), str(pre))
-        quantize_static(str(pre), str(dst), Feeds(feeds), quant_format=QuantFormat.QDQ, op_types_to_quantize=["Conv"],
-                        per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                        calibrate_method=CalibrationMethod.MinMax)
+        with contextlib.redirect_stdout(io.StringIO()):  # the histogram calibrator prints its progress
+            quantize_static(str(pre), str(dst), Feeds(feeds), quant_format=QuantFormat.QDQ, op_types_to_quantize=["Conv"],
+                            nodes_to_quantize=quantized_convolutions(pre), per_channel=True,
+                            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+                            calibrate_method=CalibrationMethod.Percentile,
+                            extra_options={"CalibPercentile": CALIBRATION_PERCENTILE})
         pre.unlink(missing_ok=True)
         tmp[name] = dst
     for leftover in out.glob("*.onnx.data"):  # the calibrator's augmented model, if it left one
@@ -193,7 +220,9 @@ def export_int8_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike | Non
     for name, f in tmp.items():
         os.replace(f, out / name)
     meta["calibration"] = {"scenes": len(scenes) - HELD_OUT_SCENES, "pairs": len(calib), "first_index": CALIBRATION_INDEX,
-                           "fractions": list(CALIBRATION_FRACTIONS), "method": "minmax, weights per channel"}
+                           "fractions": list(CALIBRATION_FRACTIONS),
+                           "method": f"activations: percentile {CALIBRATION_PERCENTILE}; weights per channel; "
+                                     f"convolutions with <= {FLOAT_OUTPUT_CHANNELS} outputs in float"}
     meta["int8_check"] = {"pairs": len(held), "translation_mm_median": float(np.median(dt)),
                           "translation_mm_p90": float(np.percentile(dt, 90)),
                           "rotation_deg_median": float(np.median(dr)), "rotation_deg_p90": float(np.percentile(dr, 90)),
