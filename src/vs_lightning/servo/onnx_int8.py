@@ -33,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import logging
 import os
 import sys
 import time
@@ -189,6 +190,8 @@ def export_int8_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike | Non
                       if k in ref._matcher_inputs} for x, d in zip(cur, des_feats)]
     graphs = {"encoder.onnx": [{"image": x} for x in cur], "matcher.onnx": matcher_feeds}
     tmp = {}
+    # quiet ONNX Runtime's quantization tools (Hydra programs log INFO): one summary line is printed below
+    logging.getLogger("onnxruntime.quantization").setLevel(logging.WARNING)
     for name, feeds in graphs.items():
         pre = out / f"{name}.{os.getpid()}.pre.onnx"
         dst = out / f"{name}.{os.getpid()}.tmp"
