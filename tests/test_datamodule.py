@@ -397,3 +397,58 @@ def test_lightning_applies_the_batch_jitter_during_fit(root, tmp_path):
     assert "jitter" not in model.keys
     clean = SevenScenesPairs(root, "all", split="train", max_gap=3, image_size=(6, 8))
     assert not torch.allclose(model.images[0], clean[model.indices[0]]["current"], atol=1e-3)
+
+
+def test_rotation_pairs_are_the_desired_frame_turned_with_exact_labels(root):
+    """``rotation_pair_fraction``: items that become pure rotations of their desired frame — a
+    pose label ``[R | 0]``, a current depth whose points are the desired frame's points seen
+    from the turned camera (so the rigid-flow label is the homography's displacement), a batch
+    that mixes both kinds, none of it in validation, and fraction 0 leaves every item as it was."""
+    from vs_lightning.models.losses import rigid_flow
+
+    plain = SevenScenesPairs(root, "all", "train", max_gap=3, image_size=(12, 16), return_depth=True)
+    turned = SevenScenesPairs(root, "all", "train", max_gap=3, image_size=(12, 16), return_depth=True,
+                              rotation_pair_fraction=0.5, rotation_pair_max_deg=5.0)
+    rotated = [i for i in range(len(turned)) if turned.rotation_of(i, 0) is not None]
+    assert 0.25 * len(turned) < len(rotated) < 0.75 * len(turned)
+    i = rotated[0]
+    item, base = turned[(i, 0)], plain[(i, 0)]
+    R = turned.rotation_of(i, 0)
+    T = item["T_c_cs"].double().numpy()
+    np.testing.assert_allclose(T[:3, :3], R, atol=1e-6)
+    assert np.allclose(T[:3, 3], 0) and 0 < np.degrees(np.arccos((np.trace(R) - 1) / 2)) <= 5.0
+    torch.testing.assert_close(item["desired"], base["desired"])
+    torch.testing.assert_close(item["desired_depth"], base["desired_depth"])
+    # every current pixel with a depth sees a desired-frame point: back-project, turn back, project
+    K = turned.camera_matrix(item["scene"])
+    z_c = item["current_depth"].double().numpy()
+    v, u = np.nonzero(z_c > 0)
+    assert len(u) > 0.5 * z_c.size
+    X_c = z_c[v, u, None] * (np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(K).T)
+    X_d = X_c @ R  # Rᵀ X_c
+    x_d = X_d @ K.T
+    x_d = x_d[:, :2] / x_d[:, 2:]
+    inside = (x_d[:, 0] > 0.5) & (x_d[:, 0] < 14.5) & (x_d[:, 1] > 0.5) & (x_d[:, 1] < 10.5)
+    z_d = base["desired_depth"].double().numpy()
+    near = np.rint(x_d[inside]).astype(int)
+    np.testing.assert_allclose(X_d[inside, 2], z_d[near[:, 1], near[:, 0]], rtol=1e-4)
+    # the rigid-flow label of the pair is the homography's displacement
+    flow, valid = rigid_flow(item["current_depth"][None].float(), torch.from_numpy(K).float()[None],
+                             item["T_c_cs"][None], (3, 4))
+    H_inv = np.linalg.inv(K @ R @ np.linalg.inv(K))
+    vv, uu = np.meshgrid(np.arange(3) * 4 + 1.5, np.arange(4) * 4 + 1.5, indexing="ij")
+    p = np.stack([uu, vv, np.ones_like(uu)], -1) @ H_inv.T
+    want = np.stack([(p[..., 0] / p[..., 2] - uu) / 4, (p[..., 1] / p[..., 2] - vv) / 4])
+    ok = valid[0].numpy()
+    assert ok.any()
+    np.testing.assert_allclose(flow[0].numpy()[:, ok], want[:, ok], atol=2e-3)
+    # a batch mixes both kinds; validation has none; fraction 0 is the plain data set
+    dm = make_dm(root, rotation_pair_fraction=0.5, return_depth=True, image_size=(12, 16))
+    dm.setup("fit")
+    b = next(iter(dm.train_dataloader()))
+    assert b["current"].shape[0] == 4
+    assert dm.val_set.rotation_pair_fraction == 0.0 and dm.train_set.rotation_pair_fraction == 0.5
+    for j in range(len(plain)):
+        assert plain.rotation_of(j, 0) is None
+    with pytest.raises(VSLightningError, match="rotation_pair_fraction"):
+        SevenScenesPairs(root, "all", "train", max_gap=3, image_size=(12, 16), rotation_pair_fraction=1.0)
