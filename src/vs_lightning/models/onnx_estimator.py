@@ -220,10 +220,18 @@ class OnnxPoseEstimator:
                         ) -> "OnnxPoseEstimator":
         """Load the cached servo graphs of ``ckpt``, exporting them first if needed (needs torch once)."""
         ckpt = Path(ckpt)
+        folder = Path(cache) if cache is not None else cache_dir_for(ckpt) if ckpt.is_file() else None
+        return cls.cached(ckpt, folder, lambda: export_servo_graphs(ckpt, folder), threads)
+
+    @classmethod
+    def cached(cls, ckpt: Path, folder: Path | None, build, threads: int = 1, first_use: str | None = None
+               ) -> "OnnxPoseEstimator":
+        """The estimator of the cache entry ``folder`` of ``ckpt``; ``build()`` (writing the entry,
+        returning its ``servo.json`` record) when it is missing — saying ``first_use`` if given —
+        or damaged — saying which folder and why."""
         if not ckpt.is_file():
             raise VSLightningError(f"checkpoint {str(ckpt)!r} not found")
-        folder = Path(cache) if cache is not None else cache_dir_for(ckpt)
-        exported = (folder / "servo.json").is_file()  # else the first use: export without a word
+        exported = (folder / "servo.json").is_file()  # else the first use
         damage = cache_damage(folder) if exported else None
         if exported and damage is None:
             meta = json.loads((folder / "servo.json").read_text())
@@ -233,7 +241,9 @@ class OnnxPoseEstimator:
                 damage = f"ONNX Runtime cannot load it ({type(exc).__name__}: {_first_line(exc)})"
         if damage:
             print(f"onnx cache {folder}: {damage}; rebuilding it from {ckpt}", file=sys.stderr)
-        meta = export_servo_graphs(ckpt, folder)
+        elif first_use:
+            print(first_use, file=sys.stderr)
+        meta = build()
         return cls({n: folder / n for n in meta["sha256"]}, meta, threads)
 
     # ------------------------------------------------------------------ inputs

@@ -246,24 +246,11 @@ def export_int8_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike | Non
 def load_int8_estimator(ckpt: str | os.PathLike, threads: int = 1, cache: str | os.PathLike | None = None):
     """The int8 :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator` of ``ckpt``:
     from the cache, built first when missing or damaged (rendering its calibration pairs)."""
-    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, _first_line, cache_damage
+    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
 
     ckpt = Path(ckpt)
-    if not ckpt.is_file():
-        raise VSLightningError(f"checkpoint {str(ckpt)!r} not found")
-    folder = Path(cache) if cache is not None else int8_cache_dir(ckpt)
-    exported = (folder / "servo.json").is_file()
-    damage = cache_damage(folder) if exported else None
-    if exported and damage is None:
-        meta = json.loads((folder / "servo.json").read_text())
-        try:
-            return OnnxPoseEstimator({n: folder / n for n in meta["sha256"]}, meta, threads)
-        except Exception as exc:  # noqa: BLE001 - rebuilt below, saying why
-            damage = f"ONNX Runtime cannot load it ({type(exc).__name__}: {_first_line(exc)})"
-    if damage:
-        print(f"onnx cache {folder}: {damage}; rebuilding it from {ckpt}", file=sys.stderr)
-    else:
-        print(f"int8 servo graphs of {ckpt}: first use, calibrating on rendered training-family scenes "
-              "(once per checkpoint)", file=sys.stderr)
-    meta = export_int8_graphs(ckpt, folder)
-    return OnnxPoseEstimator({n: folder / n for n in meta["sha256"]}, meta, threads)
+    folder = Path(cache) if cache is not None else int8_cache_dir(ckpt) if ckpt.is_file() else None
+    return OnnxPoseEstimator.cached(
+        ckpt, folder, lambda: export_int8_graphs(ckpt, folder), threads,
+        first_use=f"int8 servo graphs of {ckpt}: first use, calibrating on rendered training-family scenes "
+                  "(once per checkpoint)")
