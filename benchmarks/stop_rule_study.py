@@ -84,6 +84,9 @@ def main(argv=None) -> int:
     ap.add_argument("--gain", type=float, default=None, help="PBVS gain (default: conf/controller/cnn.yaml's)")
     ap.add_argument("--backend", default="onnx", help="the CNN controller's controller.backend: onnx (default), "
                     "onnx_int8 or torch")
+    ap.add_argument("--photometric-iterations", type=int, default=None,
+                    help="the CNN controller's controller.photometric.iterations (direct refinement; "
+                    "default: conf/controller/cnn.yaml's)")
     ap.add_argument("--out", default=str(ROOT / "outputs" / "stop_rule_study"))
     args = ap.parse_args(argv)
     if not 0 <= args.weak_scenes <= args.scenes:
@@ -99,6 +102,9 @@ def main(argv=None) -> int:
 
     ccfg = yaml.safe_load((ROOT / "conf" / "controller" / "cnn.yaml").read_text())
     gain = float(args.gain if args.gain is not None else ccfg["gain"])
+    photometric = dict(ccfg.get("photometric") or {})
+    if args.photometric_iterations is not None:
+        photometric["iterations"] = args.photometric_iterations
     # stop test off: no size is strictly below 0
     from vs_lightning.errors import VSLightningError
     from vs_lightning.servo.episodes import episode_lighting
@@ -106,7 +112,8 @@ def main(argv=None) -> int:
     try:
         episode_lighting(args.lighting, 0)  # checked before the network loads
         ctrl = CNNController(ckpt=args.ckpt, gain=gain, backend=args.backend, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
-                             max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]))
+                             max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]),
+                             photometric=photometric)
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -31,6 +31,14 @@ device: cpu
 # torch: the eager network (device above); onnx: the servo loop's ONNX graphs; onnx_int8: those with
 # int8 convolutions (controller.backend=onnx_int8; calibrated once per checkpoint, docs/model.md)
 backend: torch
+# the ONNX backends' direct (photometric) refinement of each estimate, as controller.photometric
+# (conf/controller/cnn.yaml; vs_lightning.models.direct): iterations 0 = off
+photometric:
+  iterations: 0
+  sigma_px: 3.0
+  huber: 0.5
+  min_gradient: 0.5
+  border_px: 2
 threads: 1              # torch.set_num_threads
 out_dir: ${paths.log_dir}/runs/diagnose/${now:%Y-%m-%d_%H-%M-%S}
 progress: true

@@ -20,3 +20,11 @@ stop_patience: 8
 max_step_m: 0.05
 max_step_deg: 5.0
 threads: 1
+# direct (photometric) refinement of each estimate on the two images, with the network's own focal,
+# inverse depth and confidence (vs_lightning.models.direct; docs/model.md round 12); onnx backends
+photometric:
+  iterations: 0
+  sigma_px: 3.0
+  huber: 0.5
+  min_gradient: 0.5
+  border_px: 2

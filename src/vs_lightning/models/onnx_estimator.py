@@ -38,6 +38,7 @@ import numpy as np
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_quaternion, quaternion_to_matrix
+from vs_lightning.models.direct import DirectRefiner
 from vs_lightning.preprocess import FLOWNET_MEAN_RGB, preprocess_array
 from vs_lightning.provenance import file_digest
 
@@ -214,6 +215,10 @@ class OnnxPoseEstimator:
             self._pair = ort.InferenceSession(str(graphs["pair.onnx"]), so, providers=providers)
         self._desired_rgb = None
         self._desired = None  # preprocessed (1, 3, H, W) or its encoder outputs
+        self._desired_input = None  # preprocessed (1, 3, H, W)
+        self._desired_prepared = None  # for the direct refinement, made on first use
+        #: photometric refinement of the solve (:mod:`vs_lightning.models.direct`); off by default
+        self.direct = DirectRefiner()
 
     @classmethod
     def from_checkpoint(cls, ckpt: str | os.PathLike, threads: int = 1, cache: str | os.PathLike | None = None
@@ -258,6 +263,7 @@ class OnnxPoseEstimator:
         x = self._input(desired_rgb, "desired")
         self._desired = self._encoder.run(None, {"image": x}) if self.split else x
         self._desired_rgb = desired_rgb
+        self._desired_input, self._desired_prepared = x, None
 
     # ------------------------------------------------------------------ prediction
     def predict_pose_tensors(self, current: np.ndarray, desired: np.ndarray) -> np.ndarray:
@@ -266,15 +272,37 @@ class OnnxPoseEstimator:
         desired = np.ascontiguousarray(desired, np.float32)
         if self.split:
             d2, d3 = self._encoder.run(None, {"image": desired})
-            return self._solve(self._match(current, d2, d3))
+            return self._solve(self._match(current, d2, d3), current, desired)
         return self._pair.run(None, {"current": current, "desired": desired})[0]
 
     def _match(self, current, d2, d3):
         feeds = {"current": current, "desired2": d2, "desired3": d3}
         return self._matcher.run(None, {k: v for k, v in feeds.items() if k in self._matcher_inputs})
 
-    def _solve(self, maps) -> np.ndarray:
-        return rigid_pose_numpy(*maps, **self.meta["solver"])[None]
+    def _solve(self, maps, current: np.ndarray, desired: np.ndarray, desired_prepared=None) -> np.ndarray:
+        """``(1, 7)`` pose from the matcher's maps of one pair (rows as the graph's), refined on the
+        preprocessed images ``(1, 3, H, W)`` when :attr:`direct` is on."""
+        solver = dict(self.meta["solver"])
+        symmetric = solver.pop("symmetric")
+        if self.direct.iterations and self.direct.mode == "flow":
+            flow, rho, conf = maps
+            cur = self.direct.prepare(current[0])
+            des = desired_prepared or self.direct.prepare(desired[0])
+            flow = flow.copy()
+            flow[0] = self.direct.refine_flow(cur, des, flow[0])
+            if symmetric:
+                flow[1] = self.direct.refine_flow(des, cur, flow[1])
+            return pose_from_rows(rigid_xi_numpy(flow, rho, conf, **solver), symmetric)[None]
+        xi = rigid_xi_numpy(*maps, **solver)
+        if self.direct.iterations:
+            _, rho, conf = maps
+            cur = self.direct.prepare(current[0])
+            des = desired_prepared or self.direct.prepare(desired[0])
+            f = float(solver["focal"])
+            xi[0] = self.direct.refine(cur, des, rho[0, 0], conf[0, 0], xi[0], f)
+            if symmetric:
+                xi[1] = self.direct.refine(des, cur, rho[1, 0], conf[1, 0], xi[1], f)
+        return pose_from_rows(xi, symmetric)[None]
 
     def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
         """``(7,)`` float64 ``[t (m), q wxyz]`` of the desired camera in the current camera."""
@@ -285,7 +313,9 @@ class OnnxPoseEstimator:
         x = self._input(current_rgb, "current")
         if self.split:
             d2, d3 = self._desired
-            pose = self._solve(self._match(x, d2, d3))
+            if self.direct.iterations and self._desired_prepared is None:
+                self._desired_prepared = self.direct.prepare(self._desired_input[0])
+            pose = self._solve(self._match(x, d2, d3), x, self._desired_input, self._desired_prepared)
         else:
             pose = self._pair.run(None, {"current": x, "desired": self._desired})[0]
         return pose[0].astype(np.float64)
@@ -345,11 +375,17 @@ def _point_flow(xy1, rho, xi):
     return Ps[..., :2] / zs - xy1[None, :, :2]
 
 
-def rigid_pose_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping, gn_iterations, robust_px,
-                     symmetric) -> np.ndarray:
+def rigid_pose_numpy(flow, inv_depth, confidence, *, symmetric, **solver) -> np.ndarray:
     """``FlowNetCRigidPose.solve`` + ``pose_from_features``'s symmetric average in float64 numpy:
     maps ``(B, ·, h, w)`` (B = 2 rows (current, desired), (desired, current) when ``symmetric``)
     → pose ``(7,)`` ``[t, unit q wxyz, w >= 0]``. Checked against the network at export."""
+    return pose_from_rows(rigid_xi_numpy(flow, inv_depth, confidence, **solver), symmetric)
+
+
+def rigid_xi_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping, gn_iterations, robust_px
+                   ) -> np.ndarray:
+    """``FlowNetCRigidPose.solve`` in float64 numpy: maps ``(B, ·, h, w)`` → ``ξ = (t, θu) (B, 6)``
+    of each row's ``T_ab`` (image A's camera to image B's)."""
     flow, rho, wgt = (np.asarray(a, np.float64) for a in (flow, inv_depth, confidence))
     B = flow.shape[0]
     x, y = (np.asarray(grid_uv, np.float64) / focal).reshape(2, -1)
@@ -384,6 +420,13 @@ def rigid_pose_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, dampi
             rr = r.reshape(B, -1, 2)
             A, Lw = damped(wgt / (1.0 + (rr * rr).sum(-1) / (robust_px / focal) ** 2))
         xi = xi + np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ r[..., None]))[..., 0]
+    return xi
+
+
+def pose_from_rows(xi: np.ndarray, symmetric: bool) -> np.ndarray:
+    """Pose ``(7,)`` ``[t, unit q wxyz, w >= 0]`` of ``T_c_cs`` from the rows ``ξ (B, 6)``: row 0
+    alone, or (``symmetric``) the mean of row 0, (current, desired), and the inverse of row 1,
+    (desired, current) — ``pose_from_features``'s average."""
     if symmetric:
         fwd, bwd = xi[0], xi[1]
         R_b = _rotation_matrices(bwd[None, 3:])[0]

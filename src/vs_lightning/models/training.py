@@ -213,21 +213,21 @@ def train(cfg: DictConfig, callbacks: list[Any] | None = None,
     resolved config), the logger's files and ``metrics.json`` (final validation
     metrics, best score/checkpoint, steps, wall time, status).
     """
-    import lightning as L
-    from hydra.utils import instantiate
-
-    from vs_lightning.models.callbacks import NonFiniteLossError
-
     from vs_lightning.models.config_check import check_train_config
 
     t0 = time.time()
     # bad settings and bad data fail here, before the run dir (a resumed run's config.yaml,
-    # checkpoints, metrics) is touched
+    # checkpoints, metrics) is touched — and before Lightning is imported (≈ 8 s cold), so a
+    # mistyped setting is reported at once
     check_train_config(cfg)
     run_dir = output_dir(cfg)
     if prepare_data is not None:
         prepare_data(cfg)
     check_training_data(cfg)
+    import lightning as L
+    from hydra.utils import instantiate
+
+    from vs_lightning.models.callbacks import NonFiniteLossError
     if cfg.get("threads"):
         import torch
 

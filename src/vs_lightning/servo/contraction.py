@@ -135,12 +135,14 @@ def check_settings(scenes, views_per_scene, seed, camera_width, camera_height) -
         raise VSLightningError(f"camera {camera_width}x{camera_height}: expected at least 8x8 pixels")
 
 
-def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", backend: str = "torch"):
+def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", backend: str = "torch",
+                   photometric: dict | None = None):
     """``"cnn"`` (the network of ``ckpt`` as a
     :class:`~vs_lightning.models.estimator.RelativePoseEstimator`: ``backend="torch"``, the eager
     :class:`~vs_lightning.models.estimator.PoseEstimator` on ``device``, one batch per view; or
     ``"onnx"``, the servo loop's :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator`),
-    ``"oracle"`` (:class:`OracleEstimator`) or ``"zero"`` (:class:`NoMotionEstimator`)."""
+    ``"oracle"`` (:class:`OracleEstimator`) or ``"zero"`` (:class:`NoMotionEstimator`).
+    ``photometric``: the ONNX backends' direct refinement (``controller.photometric``'s fields)."""
     if kind == "zero":
         return NoMotionEstimator()
     if kind == "oracle":
@@ -155,16 +157,24 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
     if backend not in ("torch", "onnx", "onnx_int8"):
         raise VSLightningError(f"backend={backend!r}: expected torch, onnx or onnx_int8")
     from vs_lightning.models.release import resolve_checkpoint
+    from vs_lightning.models.direct import DirectRefiner
 
+    refiner = DirectRefiner.from_settings(photometric, "photometric")
+    if refiner.iterations and backend == "torch":
+        raise VSLightningError("photometric.iterations > 0 needs backend=onnx or backend=onnx_int8 "
+                               "(the refinement runs on the servo graphs' maps)")
     path, _ = resolve_checkpoint(str(ckpt), announce=False)
-    if backend == "onnx":
-        from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
+    if backend in ("onnx", "onnx_int8"):
+        if backend == "onnx":
+            from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
 
-        return OnnxPoseEstimator.from_checkpoint(path)
-    if backend == "onnx_int8":
-        from vs_lightning.servo.onnx_int8 import load_int8_estimator
+            est = OnnxPoseEstimator.from_checkpoint(path)
+        else:
+            from vs_lightning.servo.onnx_int8 import load_int8_estimator
 
-        return load_int8_estimator(path)
+            est = load_int8_estimator(path)
+        est.direct = refiner
+        return est
     from vs_lightning.models.estimator import PoseEstimator
 
     return PoseEstimator.from_checkpoint(str(path), device=device)
@@ -615,6 +625,15 @@ def contraction_figure(result: dict, path: str | Path, dpi: int = 110) -> Path:
 # CLI body
 
 
+def _plain(node):
+    """A config node (or None) as plain Python."""
+    if node is None:
+        return None
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+
+
 def diagnose(cfg) -> dict[str, Any]:
     """What ``python diagnose.py`` runs (conf/diagnose.yaml): build the estimator, run the
     diagnostic, write the outputs into ``cfg.out_dir`` and print the tables."""
@@ -630,20 +649,24 @@ def diagnose(cfg) -> dict[str, Any]:
         scenes = [s.strip() for s in scenes.strip("[]").split(",") if s.strip()]
     scenes = [str(s) for s in scenes]
     check_settings(scenes, cfg.views_per_scene, cfg.seed, cfg.camera.width, cfg.camera.height)
-    if cfg.get("threads") and estimator_kind == "cnn":  # one thread: renders and the network alternate
-        import torch
-
-        torch.set_num_threads(int(cfg.threads))
     t0 = time.perf_counter()
-    estimator = make_estimator(estimator_kind, cfg.get("ckpt"), str(cfg.get("device", "cpu")),
-                               str(cfg.get("backend", "torch")))
+    backend = str(cfg.get("backend", "torch"))
+    estimator = make_estimator(estimator_kind, cfg.get("ckpt"), str(cfg.get("device", "cpu")), backend,
+                               photometric=_plain(cfg.get("photometric")))
     load_s = time.perf_counter() - t0
+    if cfg.get("threads") and estimator_kind == "cnn" and backend == "torch":
+        import torch  # after the checkpoint's checks: a missing file is reported without importing torch
+
+        torch.set_num_threads(int(cfg.threads))  # one thread: renders and the network alternate
     result = contraction_diagnostic(estimator, scenes=list(scenes), views_per_scene=int(cfg.views_per_scene),
                                     seed=int(cfg.seed), camera_width=int(cfg.camera.width),
                                     camera_height=int(cfg.camera.height), progress=bool(cfg.get("progress", True)),
                                     camera_fovy_deg=float(cfg.camera.get("fovy_deg", 60.0)), name=estimator_kind,
                                     lighting=str(cfg.get("lighting", "same")))
     result["meta"]["ckpt"] = str(cfg.ckpt) if estimator_kind == "cnn" else None
+    if estimator_kind == "cnn":
+        result["meta"]["backend"] = str(cfg.get("backend", "torch"))
+        result["meta"]["photometric"] = _plain(cfg.get("photometric"))
     result["meta"]["seconds"]["load_estimator"] = load_s
     paths = write_outputs(result, cfg.out_dir)
     print(format_tables(result))

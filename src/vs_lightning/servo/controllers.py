@@ -151,7 +151,13 @@ class CNNController(FeatureController):
     def __init__(self, ckpt: str | None = "auto", gain: float = 0.2, device: str = "cpu", threads: int | None = 1,
                  pipeline_ckpt: str | None = None, backend: str = "onnx", stop_translation_m: float = 0.002,
                  stop_rotation_deg: float = 0.2, stop_patience: int = 3, max_step_m: float = 0.05,
-                 max_step_deg: float = 5.0):
+                 max_step_deg: float = 5.0, photometric: dict | None = None):
+        from vs_lightning.models.direct import DirectRefiner
+
+        refiner = DirectRefiner.from_settings(photometric, "controller.photometric")
+        if refiner.iterations and backend == "torch":
+            raise VSLightningError("controller.photometric.iterations > 0 needs controller.backend=onnx or "
+                                   "onnx_int8 (the refinement runs on the servo graphs' maps)")
         task = pbvs_task("cnn", gain, stop_translation_m, stop_rotation_deg, stop_patience, max_step_m, max_step_deg)
         if backend not in BACKENDS:
             raise VSLightningError(f"controller.backend={backend!r}: expected one of {', '.join(BACKENDS)}")
@@ -173,6 +179,8 @@ class CNNController(FeatureController):
             from vs_lightning.servo.onnx_int8 import load_int8_estimator
 
             self.estimator = load_int8_estimator(path, threads=int(threads or 1))
+        if backend != "torch":
+            self.estimator.direct = refiner
         else:
             import torch
 

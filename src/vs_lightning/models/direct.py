@@ -1,0 +1,228 @@
+"""Direct (photometric) refinement of a rigid-pose estimate: Gauss–Newton on image intensities.
+
+The rigid head (:mod:`vs_lightning.models.rigid`) solves the relative motion from its flow on the
+1/4 grid; near the goal the flow is a fraction of a cell and its error sets the last millimetres.
+This step refines that motion on the images themselves, at the network's input resolution,
+with what the network predicted: its learned focal ``f``, its per-cell inverse depth ρ (upsampled)
+and its confidence. Nothing else — no intrinsics, no depth, no features.
+
+Convention (as the head's): for a pixel ``x`` of image A (normalised ``(u − c)/f``) with inverse
+depth ρ, the motion ``ξ = (t, θu)`` of ``T_ab = (R(θu), t)`` (camera B in camera A's frame) moves
+it to ``x' = π(Rᵀ(x̄ − ρ t))`` in image B. The residual is ``B(x') − A(x)`` on locally
+contrast-normalised grey images (a change of light is not a motion), minimised with the
+efficient second-order (ESM) Jacobian ``½(∇A + ∇B(x'))·∂x'/∂ξ``, Huber weights × the network's
+confidence, and kept only when it lowers the robust photometric cost.
+
+All arrays are numpy; images ``(H, W)`` float32, maps ``(h, w)``, ``xi (6,)`` float64.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from vs_lightning.errors import VSLightningError
+
+
+#: what is refined: ``pose`` — ξ itself on the images; ``flow`` — the network's flow, cell by cell
+#: (Lucas–Kanade), then the network's own least-squares solve
+MODES = ("pose", "flow")
+
+
+def contrast_normalised_grey(chw: np.ndarray, sigma_px: float) -> np.ndarray:
+    """``(3, H, W)`` network input (any affine intensity scale) → ``(H, W)`` float32 grey image
+    with zero local mean and unit local contrast (Gaussian window of ``sigma_px`` pixels)."""
+    g = np.ascontiguousarray(np.asarray(chw, np.float32).mean(axis=0))
+    mean = cv2.GaussianBlur(g, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+    d = g - mean
+    var = cv2.GaussianBlur(d * d, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+    # the floor keeps flat regions flat (noise is not amplified into texture): 5 % of the image's
+    # mean local contrast
+    std = np.sqrt(var)
+    return d / np.maximum(std, 0.05 * float(std.mean()) + 1e-6)
+
+
+def image_gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Central-difference gradients ``(∂/∂u, ∂/∂v)`` of an ``(H, W)`` float32 image (per pixel)."""
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=1, scale=0.5, borderType=cv2.BORDER_REFLECT)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=1, scale=0.5, borderType=cv2.BORDER_REFLECT)
+    return gx, gy
+
+
+@dataclass
+class PreparedImage:
+    """An image ready for alignment: contrast-normalised grey and its gradients."""
+    grey: np.ndarray
+    gx: np.ndarray
+    gy: np.ndarray
+
+    @classmethod
+    def from_input(cls, chw: np.ndarray, sigma_px: float) -> "PreparedImage":
+        grey = contrast_normalised_grey(chw, sigma_px)
+        return cls(grey, *image_gradients(grey))
+
+
+def _rotation(w: np.ndarray) -> np.ndarray:
+    th = float(np.linalg.norm(w))
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th < 1e-8:
+        return np.eye(3) + K
+    return np.eye(3) + np.sin(th) / th * K + (1.0 - np.cos(th)) / th ** 2 * (K @ K)
+
+
+@dataclass
+class DirectRefiner:
+    """Photometric Gauss–Newton refinement of ``ξ`` (see the module docstring).
+
+    ``iterations``: Gauss–Newton steps (0: off). ``sigma_px``: the contrast normalisation's window.
+    ``huber``: the residual (in normalised-contrast units) above which a pixel's weight falls as
+    1/|r|. ``min_gradient``: pixels whose ESM gradient is below this fraction of the image's mean
+    gradient are left out (flat areas carry no motion, only noise). ``border_px``: pixels this close
+    to the edge are left out."""
+    iterations: int = 0
+    sigma_px: float = 3.0
+    huber: float = 0.5
+    min_gradient: float = 0.5
+    border_px: int = 2
+    depth_edge: float = 0.0
+    mode: str = "pose"
+    window_px: float = 2.0
+
+    def __post_init__(self) -> None:
+        if int(self.iterations) != self.iterations or self.iterations < 0:
+            raise ValueError(f"iterations must be a whole number >= 0, got {self.iterations}")
+        self.iterations = int(self.iterations)
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        for name in ("sigma_px", "huber", "window_px"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+    def refine_flow(self, a: PreparedImage, b: PreparedImage, flow: np.ndarray) -> np.ndarray:
+        """The flow ``(2, h, w)`` (map cells, ``(x, y)``) of A → B refined by Lucas–Kanade steps on
+        the images: per cell, the 2×2 normal equations of the residual motion over a Gaussian
+        window of ``window_px`` around it (regularised towards no change where the window is flat)."""
+        if not self.iterations:
+            return flow
+        H, W = a.grey.shape
+        h, w = flow.shape[1:]
+        cy, cx = H / h, W / w
+        vv, uu = np.mgrid[0:H, 0:W].astype(np.float32)
+        f = np.asarray(flow, np.float64).copy()
+        ga2 = float(np.mean(a.gx * a.gx + a.gy * a.gy))
+        for _ in range(int(self.iterations)):
+            fu = cv2.resize((f[0] * cx).astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+            fv = cv2.resize((f[1] * cy).astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+            mu, mv = uu + fu, vv + fv
+            bw, bgx, bgy = (cv2.remap(img, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+                            for img in (b.grey, b.gx, b.gy))
+            inside = ((mu >= 0) & (mu <= W - 1) & (mv >= 0) & (mv <= H - 1)).astype(np.float32)
+            gx, gy = 0.5 * (a.gx + bgx), 0.5 * (a.gy + bgy)
+            it = bw - a.grey
+            # Huber weights on the residual: occlusions and specular spots count less
+            wgt = inside * np.where(np.abs(it) <= self.huber, 1.0, self.huber / np.maximum(np.abs(it), 1e-6))
+            terms = [wgt * gx * gx, wgt * gx * gy, wgt * gy * gy, wgt * gx * it, wgt * gy * it]
+            cell = [cv2.resize(cv2.GaussianBlur(t.astype(np.float32), (0, 0), self.window_px), (w, h),
+                               interpolation=cv2.INTER_AREA).astype(np.float64) for t in terms]
+            gxx, gxy, gyy, bx, by = cell
+            lam = 0.05 * ga2  # a flat window moves nothing
+            gxx, gyy = gxx + lam, gyy + lam
+            det = gxx * gyy - gxy * gxy
+            du = -(gyy * bx - gxy * by) / det
+            dv = -(gxx * by - gxy * bx) / det
+            step = np.hypot(du, dv)
+            scale = np.minimum(1.0, 1.0 / np.maximum(step, 1e-9))  # at most a pixel per step
+            f[0] += du * scale / cx
+            f[1] += dv * scale / cy
+        return f.astype(np.float32)
+
+    @classmethod
+    def from_settings(cls, settings, where: str) -> "DirectRefiner":
+        """The refiner of a ``photometric`` setting (a mapping of the fields above; None: off);
+        a bad key or value is a clear error naming ``where`` (e.g. ``controller.photometric``)."""
+        fields = dict(settings or {})
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(fields) - known)
+        if unknown:
+            raise VSLightningError(f"{where}: unknown setting(s) {', '.join(unknown)}; "
+                                   f"expected {', '.join(sorted(known))}")
+        try:
+            return cls(**fields)
+        except (TypeError, ValueError) as exc:
+            raise VSLightningError(f"{where}: {exc}") from None
+
+    def prepare(self, chw: np.ndarray) -> PreparedImage:
+        return PreparedImage.from_input(chw, self.sigma_px)
+
+    def refine(self, a: PreparedImage, b: PreparedImage, inv_depth: np.ndarray, confidence: np.ndarray,
+               xi: np.ndarray, focal: float) -> np.ndarray:
+        """``ξ (6,)`` refined on images A → B (see the module docstring); ``inv_depth`` and
+        ``confidence`` ``(h, w)`` on A's map grid. Returns the input ``ξ`` when no step lowers the cost."""
+        if not self.iterations:
+            return xi
+        H, W = a.grey.shape
+        rho = cv2.resize(np.asarray(inv_depth, np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+        conf = cv2.resize(np.asarray(confidence, np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
+        vv, uu = np.mgrid[0:H, 0:W].astype(np.float32)
+        m = self.border_px
+        inner = np.zeros((H, W), bool)
+        inner[m:H - m, m:W - m] = True
+        ga = np.hypot(a.gx, a.gy)
+        keep = inner & (ga > self.min_gradient * float(ga[inner].mean())) & (conf > 0)
+        if self.depth_edge > 0:  # the upsampled depth is a blend at depth edges: leave those pixels out
+            rx, ry = image_gradients(rho)
+            cell = W / inv_depth.shape[1]
+            rel = np.hypot(rx, ry) * cell / np.maximum(rho, 1e-6)  # relative change of ρ per map cell
+            keep &= rel < self.depth_edge
+        u, v = uu[keep], vv[keep]
+        cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
+        x, y = (u - cx) / focal, (v - cy) / focal
+        r_ = rho[keep].astype(np.float64)
+        w_conf = conf[keep].astype(np.float64)
+        w_conf = w_conf / max(float(w_conf.mean()), 1e-9)
+        A_val = a.grey[keep].astype(np.float64)
+        gax, gay = a.gx[keep].astype(np.float64), a.gy[keep].astype(np.float64)
+        x = x.astype(np.float64)
+        y = y.astype(np.float64)
+        # ∂x'/∂ξ at ξ = 0 (the interaction matrix, normalised units), rows u and v: (N, 6) each
+        Lu = np.stack([-r_, np.zeros_like(r_), r_ * x, x * y, -(1 + x * x), y], axis=1)
+        Lv = np.stack([np.zeros_like(r_), -r_, r_ * y, 1 + y * y, -x * y, -x], axis=1)
+        xyz = np.stack([x, y, np.ones_like(x)], axis=1)
+
+        def residuals(xi_):
+            P = xyz - r_[:, None] * xi_[None, :3]
+            Ps = P @ _rotation(xi_[3:])  # rows (Rᵀ p)ᵀ
+            z = np.maximum(Ps[:, 2], 1e-3)
+            us = (Ps[:, 0] / z * focal + cx).astype(np.float32)[None]
+            vs = (Ps[:, 1] / z * focal + cy).astype(np.float32)[None]
+            inside = (us[0] >= 0) & (us[0] <= W - 1) & (vs[0] >= 0) & (vs[0] <= H - 1)
+            sample = [cv2.remap(img, us, vs, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0].astype(np.float64)
+                      for img in (b.grey, b.gx, b.gy)]
+            return sample[0] - A_val, sample[1], sample[2], inside
+
+        def cost(r, inside):
+            ar = np.abs(r)
+            rho_h = np.where(ar <= self.huber, 0.5 * r * r, self.huber * (ar - 0.5 * self.huber))
+            return float((w_conf * rho_h)[inside].sum() / max(int(inside.sum()), 1)), int(inside.sum())
+
+        r, gbx, gby, inside = residuals(xi)
+        best_xi, (best_cost, _) = xi, cost(r, inside)
+        cur = xi.copy()
+        for _ in range(int(self.iterations)):
+            gx = 0.5 * (gax + gbx) * focal  # per normalised unit
+            gy = 0.5 * (gay + gby) * focal
+            J = gx[:, None] * Lu + gy[:, None] * Lv
+            ar = np.abs(r)
+            w = w_conf * np.where(ar <= self.huber, 1.0, self.huber / np.maximum(ar, 1e-12)) * inside
+            Jw = J * w[:, None]
+            Hm = Jw.T @ J
+            Hm += 1e-6 * np.trace(Hm) / 6.0 * np.eye(6)
+            cur = cur - np.linalg.solve(Hm, Jw.T @ r)
+            r, gbx, gby, inside = residuals(cur)
+            c, n_in = cost(r, inside)
+            if n_in < 0.5 * len(r):  # moved out of view: not a better alignment
+                break
+            if c < best_cost:
+                best_xi, best_cost = cur.copy(), c
+        return best_xi
