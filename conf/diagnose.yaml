@@ -31,14 +31,19 @@ device: cpu
 # torch: the eager network (device above); onnx: the servo loop's ONNX graphs; onnx_int8: those with
 # int8 convolutions (controller.backend=onnx_int8; calibrated once per checkpoint, docs/model.md)
 backend: torch
-# the ONNX backends' direct (photometric) refinement of each estimate, as controller.photometric
-# (conf/controller/cnn.yaml; vs_lightning.models.direct): iterations 0 = off
+# the ONNX backends' direct (photometric) refinement, as controller.photometric (conf/controller/cnn.yaml,
+# where the servo loop has it on): 0 = the network's own estimate; `backend=onnx photometric.iterations=5`
+# measures the servo loop's estimator
 photometric:
   iterations: 0
-  sigma_px: 3.0
+  mode: pose            # pose: ξ itself on the images; flow: the flow cell by cell, then the network's solve
+  sigma_px: 3.0         # the local contrast normalisation's window (a change of light is not a motion)
   huber: 0.5
-  min_gradient: 0.5
+  min_gradient: 0.5     # pixels below this fraction of the mean gradient are left out
+  max_pixels: 4000      # of the rest, the strongest gradients
   border_px: 2
+  window_px: 2.0        # mode=flow: the Lucas–Kanade window
+  each_row: false       # true: refine both image orders, then average (twice the cost)
 threads: 1              # torch.set_num_threads
 out_dir: ${paths.log_dir}/runs/diagnose/${now:%Y-%m-%d_%H-%M-%S}
 progress: true

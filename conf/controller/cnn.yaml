@@ -21,10 +21,17 @@ max_step_m: 0.05
 max_step_deg: 5.0
 threads: 1
 # direct (photometric) refinement of each estimate on the two images, with the network's own focal,
-# inverse depth and confidence (vs_lightning.models.direct; docs/model.md round 12); onnx backends
+# inverse depth and confidence (vs_lightning.models.direct; docs/model.md round 12): Gauss–Newton on
+# locally contrast-normalised intensities from the network's estimate. Chosen on the diagnostic and
+# training-family servo runs (benchmarks/selection_probes.py --photometric 5), never the benchmark's
+# episodes. The onnx backends only (torch: the network's own estimate); iterations 0 = off
 photometric:
-  iterations: 0
-  sigma_px: 3.0
+  iterations: 5
+  mode: pose            # pose: ξ itself on the images; flow: the flow cell by cell, then the network's solve
+  sigma_px: 3.0         # the local contrast normalisation's window (a change of light is not a motion)
   huber: 0.5
-  min_gradient: 0.5
+  min_gradient: 0.5     # pixels below this fraction of the mean gradient are left out
+  max_pixels: 4000      # of the rest, the strongest gradients
   border_px: 2
+  window_px: 2.0        # mode=flow: the Lucas–Kanade window
+  each_row: false       # true: refine both image orders, then average (twice the cost)

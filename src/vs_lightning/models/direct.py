@@ -52,15 +52,18 @@ def image_gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class PreparedImage:
-    """An image ready for alignment: contrast-normalised grey and its gradients."""
+    """An image ready for alignment: contrast-normalised grey and its gradients, also stacked
+    ``(H, W, 3)`` so one ``cv2.remap`` samples all three."""
     grey: np.ndarray
     gx: np.ndarray
     gy: np.ndarray
+    stacked: np.ndarray
 
     @classmethod
     def from_input(cls, chw: np.ndarray, sigma_px: float) -> "PreparedImage":
         grey = contrast_normalised_grey(chw, sigma_px)
-        return cls(grey, *image_gradients(grey))
+        gx, gy = image_gradients(grey)
+        return cls(grey, gx, gy, np.ascontiguousarray(np.dstack([grey, gx, gy])))
 
 
 def _rotation(w: np.ndarray) -> np.ndarray:
@@ -77,22 +80,28 @@ class DirectRefiner:
 
     ``iterations``: Gauss–Newton steps (0: off). ``sigma_px``: the contrast normalisation's window.
     ``huber``: the residual (in normalised-contrast units) above which a pixel's weight falls as
-    1/|r|. ``min_gradient``: pixels whose ESM gradient is below this fraction of the image's mean
-    gradient are left out (flat areas carry no motion, only noise). ``border_px``: pixels this close
-    to the edge are left out."""
+    1/|r|. ``min_gradient``: pixels whose gradient is below this fraction of the image's mean
+    gradient are left out (flat areas carry no motion, only noise); of the rest, the
+    ``max_pixels`` strongest are used. ``border_px``: pixels this close to the edge are left out.
+    ``mode``: :data:`MODES`; ``window_px``: the ``flow`` mode's Lucas–Kanade window (Gaussian σ).
+    ``each_row``: refine both image orders of a symmetric network, then average them (twice the
+    cost), instead of refining the average once on the current image's maps."""
     iterations: int = 0
     sigma_px: float = 3.0
     huber: float = 0.5
     min_gradient: float = 0.5
     border_px: int = 2
-    depth_edge: float = 0.0
     mode: str = "pose"
     window_px: float = 2.0
+    max_pixels: int = 4000
+    each_row: bool = False
 
     def __post_init__(self) -> None:
         if int(self.iterations) != self.iterations or self.iterations < 0:
             raise ValueError(f"iterations must be a whole number >= 0, got {self.iterations}")
-        self.iterations = int(self.iterations)
+        if int(self.max_pixels) != self.max_pixels or self.max_pixels < 50:
+            raise ValueError(f"max_pixels must be a whole number >= 50, got {self.max_pixels}")
+        self.iterations, self.max_pixels = int(self.iterations), int(self.max_pixels)
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         for name in ("sigma_px", "huber", "window_px"):
@@ -164,61 +173,66 @@ class DirectRefiner:
         H, W = a.grey.shape
         rho = cv2.resize(np.asarray(inv_depth, np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         conf = cv2.resize(np.asarray(confidence, np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-        vv, uu = np.mgrid[0:H, 0:W].astype(np.float32)
         m = self.border_px
+        ga = np.hypot(a.gx, a.gy)
         inner = np.zeros((H, W), bool)
         inner[m:H - m, m:W - m] = True
-        ga = np.hypot(a.gx, a.gy)
-        keep = inner & (ga > self.min_gradient * float(ga[inner].mean())) & (conf > 0)
-        if self.depth_edge > 0:  # the upsampled depth is a blend at depth edges: leave those pixels out
-            rx, ry = image_gradients(rho)
-            cell = W / inv_depth.shape[1]
-            rel = np.hypot(rx, ry) * cell / np.maximum(rho, 1e-6)  # relative change of ρ per map cell
-            keep &= rel < self.depth_edge
-        u, v = uu[keep], vv[keep]
+        ok = inner & (ga > self.min_gradient * float(ga[inner].mean())) & (conf > 0) & (rho > 0)
+        idx = np.flatnonzero(ok)
+        if idx.size < 50:
+            return xi
+        if idx.size > self.max_pixels:  # the strongest gradients carry the motion; the rest mostly noise
+            idx = idx[np.argpartition(ga.ravel()[idx], idx.size - self.max_pixels)[-self.max_pixels:]]
+        v, u = np.divmod(idx, W)
         cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
-        x, y = (u - cx) / focal, (v - cy) / focal
-        r_ = rho[keep].astype(np.float64)
-        w_conf = conf[keep].astype(np.float64)
+        x = ((u - cx) / focal).astype(np.float32)
+        y = ((v - cy) / focal).astype(np.float32)
+        r_ = rho.ravel()[idx]
+        w_conf = conf.ravel()[idx]
         w_conf = w_conf / max(float(w_conf.mean()), 1e-9)
-        A_val = a.grey[keep].astype(np.float64)
-        gax, gay = a.gx[keep].astype(np.float64), a.gy[keep].astype(np.float64)
-        x = x.astype(np.float64)
-        y = y.astype(np.float64)
+        A_val = a.grey.ravel()[idx]
+        gax, gay = a.gx.ravel()[idx], a.gy.ravel()[idx]
+        zero = np.zeros_like(r_)
         # ∂x'/∂ξ at ξ = 0 (the interaction matrix, normalised units), rows u and v: (N, 6) each
-        Lu = np.stack([-r_, np.zeros_like(r_), r_ * x, x * y, -(1 + x * x), y], axis=1)
-        Lv = np.stack([np.zeros_like(r_), -r_, r_ * y, 1 + y * y, -x * y, -x], axis=1)
+        Lu = np.stack([-r_, zero, r_ * x, x * y, -(1 + x * x), y], axis=1)
+        Lv = np.stack([zero, -r_, r_ * y, 1 + y * y, -x * y, -x], axis=1)
         xyz = np.stack([x, y, np.ones_like(x)], axis=1)
+        lim_u, lim_v = W - 1, H - 1
 
         def residuals(xi_):
-            P = xyz - r_[:, None] * xi_[None, :3]
-            Ps = P @ _rotation(xi_[3:])  # rows (Rᵀ p)ᵀ
+            P = xyz - r_[:, None] * xi_[None, :3].astype(np.float32)
+            Ps = P @ _rotation(xi_[3:]).astype(np.float32)  # rows (Rᵀ p)ᵀ
             z = np.maximum(Ps[:, 2], 1e-3)
-            us = (Ps[:, 0] / z * focal + cx).astype(np.float32)[None]
-            vs = (Ps[:, 1] / z * focal + cy).astype(np.float32)[None]
-            inside = (us[0] >= 0) & (us[0] <= W - 1) & (vs[0] >= 0) & (vs[0] <= H - 1)
-            sample = [cv2.remap(img, us, vs, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0].astype(np.float64)
-                      for img in (b.grey, b.gx, b.gy)]
-            return sample[0] - A_val, sample[1], sample[2], inside
+            us = Ps[:, 0] / z * focal + cx
+            vs = Ps[:, 1] / z * focal + cy
+            inside = (us >= 0) & (us <= lim_u) & (vs >= 0) & (vs <= lim_v)
+            s = cv2.remap(b.stacked, us[None], vs[None], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
+            return s[:, 0] - A_val, s[:, 1], s[:, 2], inside
+
+        hub = np.float32(self.huber)
+
+        def weights(r, inside):
+            ar = np.abs(r)
+            return w_conf * np.where(ar <= hub, 1.0, hub / np.maximum(ar, 1e-12)) * inside, ar
 
         def cost(r, inside):
-            ar = np.abs(r)
-            rho_h = np.where(ar <= self.huber, 0.5 * r * r, self.huber * (ar - 0.5 * self.huber))
-            return float((w_conf * rho_h)[inside].sum() / max(int(inside.sum()), 1)), int(inside.sum())
+            _, ar = weights(r, inside)
+            rho_h = np.where(ar <= hub, 0.5 * r * r, hub * (ar - 0.5 * hub))
+            n = int(inside.sum())
+            return float((w_conf * rho_h)[inside].sum() / max(n, 1)), n
 
         r, gbx, gby, inside = residuals(xi)
         best_xi, (best_cost, _) = xi, cost(r, inside)
-        cur = xi.copy()
+        cur = np.asarray(xi, np.float64).copy()
         for _ in range(int(self.iterations)):
-            gx = 0.5 * (gax + gbx) * focal  # per normalised unit
-            gy = 0.5 * (gay + gby) * focal
+            gx = (0.5 * focal) * (gax + gbx)  # per normalised unit
+            gy = (0.5 * focal) * (gay + gby)
             J = gx[:, None] * Lu + gy[:, None] * Lv
-            ar = np.abs(r)
-            w = w_conf * np.where(ar <= self.huber, 1.0, self.huber / np.maximum(ar, 1e-12)) * inside
+            w, _ = weights(r, inside)
             Jw = J * w[:, None]
-            Hm = Jw.T @ J
+            Hm = (Jw.T @ J).astype(np.float64)
             Hm += 1e-6 * np.trace(Hm) / 6.0 * np.eye(6)
-            cur = cur - np.linalg.solve(Hm, Jw.T @ r)
+            cur = cur - np.linalg.solve(Hm, (Jw.T @ r).astype(np.float64))
             r, gbx, gby, inside = residuals(cur)
             c, n_in = cost(r, inside)
             if n_in < 0.5 * len(r):  # moved out of view: not a better alignment
@@ -226,3 +240,4 @@ class DirectRefiner:
             if c < best_cost:
                 best_xi, best_cost = cur.copy(), c
         return best_xi
+

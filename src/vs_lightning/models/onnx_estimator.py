@@ -294,15 +294,20 @@ class OnnxPoseEstimator:
                 flow[1] = self.direct.refine_flow(des, cur, flow[1])
             return pose_from_rows(rigid_xi_numpy(flow, rho, conf, **solver), symmetric)[None]
         xi = rigid_xi_numpy(*maps, **solver)
-        if self.direct.iterations:
-            _, rho, conf = maps
-            cur = self.direct.prepare(current[0])
-            des = desired_prepared or self.direct.prepare(desired[0])
-            f = float(solver["focal"])
+        if not self.direct.iterations:
+            return pose_from_rows(xi, symmetric)[None]
+        _, rho, conf = maps
+        cur = self.direct.prepare(current[0])
+        des = desired_prepared or self.direct.prepare(desired[0])
+        f = float(solver["focal"])
+        if self.direct.each_row:
             xi[0] = self.direct.refine(cur, des, rho[0, 0], conf[0, 0], xi[0], f)
             if symmetric:
                 xi[1] = self.direct.refine(des, cur, rho[1, 0], conf[1, 0], xi[1], f)
-        return pose_from_rows(xi, symmetric)[None]
+            return pose_from_rows(xi, symmetric)[None]
+        # the network's estimate (both orders averaged) refined once, on the current image's maps
+        start = average_rows(xi, symmetric)
+        return pose_of_xi(self.direct.refine(cur, des, rho[0, 0], conf[0, 0], start, f))[None]
 
     def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
         """``(7,)`` float64 ``[t (m), q wxyz]`` of the desired camera in the current camera."""
@@ -423,15 +428,24 @@ def rigid_xi_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping
     return xi
 
 
+def average_rows(xi: np.ndarray, symmetric: bool) -> np.ndarray:
+    """``ξ (6,)`` of ``T_c_cs`` from the rows ``ξ (B, 6)``: row 0 alone, or (``symmetric``) the mean
+    of row 0, (current, desired), and the inverse of row 1, (desired, current) —
+    ``pose_from_features``'s average."""
+    if not symmetric:
+        return np.asarray(xi[0], np.float64)
+    fwd, bwd = xi[0], xi[1]
+    R_b = _rotation_matrices(bwd[None, 3:])[0]
+    return np.concatenate([0.5 * (fwd[:3] - R_b.T @ bwd[:3]), 0.5 * (fwd[3:] - bwd[3:])])
+
+
 def pose_from_rows(xi: np.ndarray, symmetric: bool) -> np.ndarray:
-    """Pose ``(7,)`` ``[t, unit q wxyz, w >= 0]`` of ``T_c_cs`` from the rows ``ξ (B, 6)``: row 0
-    alone, or (``symmetric``) the mean of row 0, (current, desired), and the inverse of row 1,
-    (desired, current) — ``pose_from_features``'s average."""
-    if symmetric:
-        fwd, bwd = xi[0], xi[1]
-        R_b = _rotation_matrices(bwd[None, 3:])[0]
-        pose = np.concatenate([0.5 * (fwd[:3] - R_b.T @ bwd[:3]), axis_angle_to_quaternion(0.5 * (fwd[3:] - bwd[3:])[None])[0]])
-    else:
-        pose = np.concatenate([xi[0, :3], axis_angle_to_quaternion(xi[:1, 3:])[0]])
+    """Pose ``(7,)`` ``[t, unit q wxyz, w >= 0]`` of :func:`average_rows`."""
+    return pose_of_xi(average_rows(xi, symmetric))
+
+
+def pose_of_xi(xi: np.ndarray) -> np.ndarray:
+    """``ξ = (t, θu) (6,)`` → pose ``(7,)`` ``[t, unit q wxyz, w >= 0]``."""
+    pose = np.concatenate([xi[:3], axis_angle_to_quaternion(xi[None, 3:])[0]])
     q = pose[3:] / max(np.linalg.norm(pose[3:]), 1e-8)
     return np.concatenate([pose[:3], q if q[0] >= 0 else -q])

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 import time
 import zlib
 from pathlib import Path
@@ -161,8 +162,8 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
 
     refiner = DirectRefiner.from_settings(photometric, "photometric")
     if refiner.iterations and backend == "torch":
-        raise VSLightningError("photometric.iterations > 0 needs backend=onnx or backend=onnx_int8 "
-                               "(the refinement runs on the servo graphs' maps)")
+        print("photometric: not applied (backend=torch runs the network's own estimate; backend=onnx "
+              "measures the servo loop's)", file=sys.stderr)
     path, _ = resolve_checkpoint(str(ckpt), announce=False)
     if backend in ("onnx", "onnx_int8"):
         if backend == "onnx":

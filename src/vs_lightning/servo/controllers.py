@@ -14,6 +14,7 @@ declared, so the table of results can say honestly what each method used.
 """
 from __future__ import annotations
 
+import sys
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any
 
@@ -125,6 +126,10 @@ class OracleController(FeatureController):
                                                       stop_patience, max_step_m, max_step_deg))
 
 
+#: the CNN controller's direct refinement when none is given (conf/controller/cnn.yaml's setting;
+#: :class:`~vs_lightning.models.direct.DirectRefiner`'s other fields at their defaults)
+PHOTOMETRIC_DEFAULT = {"iterations": 5}
+
 #: the CNN controller's inference paths (``controller.backend``)
 BACKENDS = ("onnx", "onnx_int8", "torch")
 
@@ -143,7 +148,12 @@ class CNNController(FeatureController):
     ``"onnx_int8"`` the ONNX graphs with int8 convolutions
     (:mod:`vs_lightning.servo.onnx_int8`: calibrated once per checkpoint on rendered
     training-family scenes, cached; faster on one CPU thread, poses within rounding of the
-    network's own error — docs/model.md measures both)."""
+    network's own error — docs/model.md measures both).
+
+    ``photometric``: the direct refinement of each estimate on the two images
+    (:class:`~vs_lightning.models.direct.DirectRefiner`'s fields; None: :data:`PHOTOMETRIC_DEFAULT`,
+    ``{"iterations": 0}``: the network's own estimate). The onnx backends of the rigid network
+    only; elsewhere it says once that it is not applied."""
 
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
@@ -154,10 +164,8 @@ class CNNController(FeatureController):
                  max_step_deg: float = 5.0, photometric: dict | None = None):
         from vs_lightning.models.direct import DirectRefiner
 
-        refiner = DirectRefiner.from_settings(photometric, "controller.photometric")
-        if refiner.iterations and backend == "torch":
-            raise VSLightningError("controller.photometric.iterations > 0 needs controller.backend=onnx or "
-                                   "onnx_int8 (the refinement runs on the servo graphs' maps)")
+        refiner = DirectRefiner.from_settings(PHOTOMETRIC_DEFAULT if photometric is None else photometric,
+                                              "controller.photometric")
         task = pbvs_task("cnn", gain, stop_translation_m, stop_rotation_deg, stop_patience, max_step_m, max_step_deg)
         if backend not in BACKENDS:
             raise VSLightningError(f"controller.backend={backend!r}: expected one of {', '.join(BACKENDS)}")
@@ -179,8 +187,6 @@ class CNNController(FeatureController):
             from vs_lightning.servo.onnx_int8 import load_int8_estimator
 
             self.estimator = load_int8_estimator(path, threads=int(threads or 1))
-        if backend != "torch":
-            self.estimator.direct = refiner
         else:
             import torch
 
@@ -189,4 +195,11 @@ class CNNController(FeatureController):
             from vs_lightning.models import PoseEstimator
 
             self.estimator = PoseEstimator.from_checkpoint(path, device=device)
+        self.photometric_applied = bool(refiner.iterations) and backend != "torch" and self.estimator.split
+        if self.photometric_applied:
+            self.estimator.direct = refiner
+        elif refiner.iterations:
+            why = ("controller.backend=torch runs the network's own estimate" if backend == "torch" else
+                   "this network solves no rigid motion from maps (model=flownetc_rigid does)")
+            print(f"controller.photometric: not applied ({why})", file=sys.stderr)
         super().__init__(NetworkPose(self.estimator), task)
