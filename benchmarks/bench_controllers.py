@@ -4,7 +4,9 @@ Runs a few episodes of one VSSD scene and tier (default: vssd/house, easy, 3 epi
 160×120 camera) with every controller through the benchmark's own episode runner, on a fixed
 number of CPU threads (default 2: OpenCV, BLAS and torch are all limited to it). The oracle is
 included for reference (its estimate is a pose lookup); ``cnn`` and ``cnn_int8`` (the same
-network with int8 convolutions, ``controller.backend=onnx_int8``) only when ``--ckpt`` is given.
+network with int8 convolutions, ``controller.backend=onnx_int8``) only when ``--ckpt`` is given,
+both with the default direct refinement (``controller.photometric``); ``cnn_plain`` and
+``cnn_int8_plain`` are the same without it (the network's own estimate).
 ``reset`` (per-episode setup: keypoints of the desired view, interaction matrices, ...) is timed
 on its own, outside the loop.
 
@@ -61,9 +63,13 @@ def make_controller(name: str, ckpt: str | None = None):
         return CNNController(ckpt=ckpt)
     if name == "cnn_int8":  # the same network, int8 convolutions (controller.backend=onnx_int8)
         return CNNController(ckpt=ckpt, backend="onnx_int8")
+    if name == "cnn_plain":  # the network's own estimate, no direct refinement (controller.photometric.iterations=0)
+        return CNNController(ckpt=ckpt, photometric={"iterations": 0})
+    if name == "cnn_int8_plain":
+        return CNNController(ckpt=ckpt, backend="onnx_int8", photometric={"iterations": 0})
     if name in CLASSICAL_CONTROLLERS:
         return CLASSICAL_CONTROLLERS[name]()
-    raise SystemExit(f"unknown controller {name!r}: expected oracle, cnn, cnn_int8 or one of {sorted(CLASSICAL_CONTROLLERS)}")
+    raise SystemExit(f"unknown controller {name!r}: expected oracle, cnn, cnn_int8, cnn_plain, cnn_int8_plain or one of {sorted(CLASSICAL_CONTROLLERS)}")
 
 
 def measure(name: str, renderer, info, episodes, ckpt: str | None, max_iterations: int) -> dict:

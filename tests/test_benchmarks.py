@@ -122,6 +122,13 @@ def test_selection_probes_commands_resume_and_summary_of_real_outputs(tmp_path, 
     commands = [line for line in out.splitlines() if "ckpt" in line and "done before" not in line]
     assert len(commands) == len(selection_probes.STAGES) - 2
     assert all("shipped" in c and str(base) in c for c in commands)
+    # --photometric: every probe's estimator with that many refinement steps (the diagnostic on the servo graphs)
+    selection_probes.main(["--ckpt", "shipped", "--name", "ph", "--out", str(tmp_path / "probe"), "--dry-run",
+                           "--photometric", "0"])
+    commands = [line for line in capsys.readouterr().out.splitlines() if "ckpt" in line]
+    assert len(commands) == len(selection_probes.STAGES)
+    for c in commands:
+        assert ("backend=onnx photometric.iterations=0" in c) if "diagnose.py" in c else ("--photometric-iterations 0" in c)
     with pytest.raises(SystemExit, match="no such file"):
         selection_probes.main(["--ckpt", str(tmp_path / "nope.ckpt")])
     with pytest.raises(SystemExit, match="no probe folder"):
