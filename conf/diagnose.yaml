@@ -31,8 +31,8 @@ device: cpu
 # torch: the eager network (device above); onnx: the servo loop's ONNX graphs; onnx_int8: those with
 # int8 convolutions (controller.backend=onnx_int8; calibrated once per checkpoint, docs/model.md)
 backend: torch
-# the ONNX backends' direct (photometric) refinement, as controller.photometric (conf/controller/cnn.yaml,
-# where the servo loop has it on): 0 = the network's own estimate; `backend=onnx photometric.iterations=5`
+# the direct (photometric) refinement of each estimate, as controller.photometric (conf/controller/cnn.yaml,
+# where the servo loop has it on): 0 = the network's own estimate; `photometric.iterations=5`
 # measures the servo loop's estimator
 photometric:
   iterations: 0

@@ -130,7 +130,7 @@ def test_settings_are_checked_with_the_setting_named():
         DirectRefiner.from_settings({"sigma_px": 0}, "photometric")
 
 
-def test_the_servo_estimator_refines_and_the_torch_backend_says_it_does_not(capsys):
+def test_both_backends_refine_alike_and_the_goal_stays_the_goal(capsys):
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
     from vs_lightning.servo.controllers import CNNController
 
@@ -143,9 +143,15 @@ def test_the_servo_estimator_refines_and_the_torch_backend_says_it_does_not(caps
     refined = est.predict_pose(shifted, img)
     assert np.isfinite(refined).all() and not np.allclose(plain, refined)
     assert np.abs(est.predict_pose(img, img)[:3]).max() < 1e-5  # the goal stays the goal (float32 arithmetic)
+    # the eager network refines the same way: the same pose as the ONNX graphs' to float rounding
+    from vs_lightning.models.estimator import PoseEstimator
+
+    eager = PoseEstimator.from_checkpoint(SHIPPED)
+    eager.direct = DirectRefiner(iterations=5)
+    np.testing.assert_allclose(eager.predict_pose(shifted, img), refined, atol=2e-5)
     ctrl = CNNController(ckpt="shipped", backend="torch", photometric={"iterations": 5})
-    assert not ctrl.photometric_applied
-    assert "controller.photometric: not applied (controller.backend=torch" in capsys.readouterr().err
+    assert ctrl.photometric_applied and ctrl.estimator.direct.iterations == 5
+    assert "not applied" not in capsys.readouterr().err
     assert CNNController(ckpt="shipped", photometric={"iterations": 5}).photometric_applied
     with pytest.raises(VSLightningError, match=r"controller\.photometric: max_pixels must be a whole number"):
         CNNController(ckpt="shipped", photometric={"iterations": 5, "max_pixels": 10})

@@ -24,7 +24,7 @@ threads: 1
 # inverse depth and confidence (vs_lightning.models.direct; docs/model.md round 12): Gauss–Newton on
 # locally contrast-normalised intensities from the network's estimate. Chosen on the diagnostic and
 # training-family servo runs (benchmarks/selection_probes.py --photometric 5), never the benchmark's
-# episodes. The onnx backends only (torch: the network's own estimate); iterations 0 = off
+# episodes. Every backend; the rigid network only (another says it is not applied); iterations 0 = off
 photometric:
   iterations: 5
   mode: pose            # pose: ξ itself on the images; flow: the flow cell by cell, then the network's solve

@@ -110,6 +110,15 @@ class PoseEstimator:
         self.mean = tuple(float(m) for m in (mean if mean is not None else FLOWNET_MEAN_RGB))
         self.hparams = dict(hparams or {})
         self._desired_rgb: np.ndarray | None = None
+        from vs_lightning.models.direct import DirectRefiner
+
+        #: photometric refinement of each estimate (:mod:`vs_lightning.models.direct`); off by default
+        self.direct = DirectRefiner()
+
+    @property
+    def split(self) -> bool:
+        """Whether the network solves its pose from maps (the rigid network), so :attr:`direct` applies."""
+        return all(hasattr(self.net, a) for a in ("encode", "_maps_from", "_solve_refined", "focal"))
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, device: str | torch.device = "cpu") -> "PoseEstimator":
@@ -153,8 +162,37 @@ class PoseEstimator:
             return np.zeros((0, 7))
         cur = torch.stack([self.preprocess(c, f"current[{i}]") for i, c in enumerate(currents)]).to(self.device)
         des = torch.stack([self.preprocess(d, f"desired[{i}]") for i, d in enumerate(desireds)]).to(self.device)
+        if self.direct.iterations and self.split:
+            return self._refined_poses(cur, des)
         pose = normalize_pose(self.net(cur, des).float())
         return pose.double().cpu().numpy()
+
+    def _refined_poses(self, cur: torch.Tensor, des: torch.Tensor) -> np.ndarray:
+        """(N, 7) poses of the rigid network's estimate refined on the images by :attr:`direct`, as
+        the ONNX estimator does: the rows' solve, their symmetric average, one refinement on the
+        current image's maps."""
+        from vs_lightning.models.direct import average_rows, pose_of_xi
+
+        net, B = self.net, cur.shape[0]
+        conv2, conv3 = net.encode(torch.cat([cur, des]))
+        c2, c3, d2, d3 = conv2[:B], conv3[:B], conv2[B:], conv3[B:]
+        if net.symmetric:
+            a2, b2 = torch.cat([c2, d2]), torch.cat([d2, c2])
+            flows, rho, conf = net._maps_from(a2, torch.cat([c3, d3]), b2, torch.cat([d3, c3]))
+        else:
+            a2, b2 = c2, d2
+            flows, rho, conf = net._maps_from(c2, c3, d2, d3)
+        xi = net._solve_refined(a2, b2, flows, rho, conf).double().cpu().numpy()
+        rho, conf = rho.float().cpu().numpy(), conf.float().cpu().numpy()
+        cur_np, des_np = cur.float().cpu().numpy(), des.float().cpu().numpy()
+        focal = float(net.focal)
+        out = []
+        for i in range(B):
+            rows = np.stack([xi[i], xi[B + i]]) if net.symmetric else xi[i:i + 1]
+            start = average_rows(rows, bool(net.symmetric))
+            a, b = self.direct.prepare(cur_np[i]), self.direct.prepare(des_np[i])
+            out.append(pose_of_xi(self.direct.refine(a, b, rho[i, 0], conf[i, 0], start, focal)))
+        return np.stack(out)
 
     def predict_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
         """(N, 4, 4) float64 ``T_c_cs`` for N image pairs."""

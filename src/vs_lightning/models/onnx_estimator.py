@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.geometry import axis_angle_to_quaternion, quaternion_to_matrix
-from vs_lightning.models.direct import DirectRefiner
+from vs_lightning.geometry import quaternion_to_matrix
+from vs_lightning.models.direct import DirectRefiner, _rotation_matrices, average_rows, pose_from_rows, pose_of_xi
 from vs_lightning.preprocess import FLOWNET_MEAN_RGB, preprocess_array
 from vs_lightning.provenance import file_digest
 
@@ -357,20 +357,6 @@ def _first_line(exc: BaseException) -> str:
 # --------------------------------------------------------------------------- the pose solve
 # Written for B = 2 rows of 768 cells: a servo iteration calls it once, so the cost is numpy's
 # per-call overhead more than arithmetic (the generic batched geometry helpers cost ≈ 1 ms here).
-def _rotation_matrices(w: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula: axis-angle ``w (B, 3)`` (rad) → ``(B, 3, 3)``, series-exact near 0."""
-    th2 = np.einsum("bi,bi->b", w, w)
-    th = np.sqrt(th2)
-    small = th2 < 1e-8
-    safe = np.where(small, 1.0, th)
-    a = np.where(small, 1.0 - th2 / 6.0, np.sin(safe) / safe)  # sin θ / θ
-    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))  # (1 − cos θ) / θ²
-    K = np.zeros((len(w), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
-
-
 def _point_flow(xy1, rho, xi):
     """``rigid.rigid_point_flow``: exact displacement ``(B, N, 2)`` of the points ``xy1 (N, 3)``
     (normalised ``x, y, 1``) seen from ``T_c_cs = (R(θu), t)``, ``xi (B, 6)``, ``rho (B, N)``."""
@@ -428,24 +414,3 @@ def rigid_xi_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping
     return xi
 
 
-def average_rows(xi: np.ndarray, symmetric: bool) -> np.ndarray:
-    """``ξ (6,)`` of ``T_c_cs`` from the rows ``ξ (B, 6)``: row 0 alone, or (``symmetric``) the mean
-    of row 0, (current, desired), and the inverse of row 1, (desired, current) —
-    ``pose_from_features``'s average."""
-    if not symmetric:
-        return np.asarray(xi[0], np.float64)
-    fwd, bwd = xi[0], xi[1]
-    R_b = _rotation_matrices(bwd[None, 3:])[0]
-    return np.concatenate([0.5 * (fwd[:3] - R_b.T @ bwd[:3]), 0.5 * (fwd[3:] - bwd[3:])])
-
-
-def pose_from_rows(xi: np.ndarray, symmetric: bool) -> np.ndarray:
-    """Pose ``(7,)`` ``[t, unit q wxyz, w >= 0]`` of :func:`average_rows`."""
-    return pose_of_xi(average_rows(xi, symmetric))
-
-
-def pose_of_xi(xi: np.ndarray) -> np.ndarray:
-    """``ξ = (t, θu) (6,)`` → pose ``(7,)`` ``[t, unit q wxyz, w >= 0]``."""
-    pose = np.concatenate([xi[:3], axis_angle_to_quaternion(xi[None, 3:])[0]])
-    q = pose[3:] / max(np.linalg.norm(pose[3:]), 1e-8)
-    return np.concatenate([pose[:3], q if q[0] >= 0 else -q])

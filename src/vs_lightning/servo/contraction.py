@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
 import time
 import zlib
 from pathlib import Path
@@ -143,7 +142,7 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
     :class:`~vs_lightning.models.estimator.PoseEstimator` on ``device``, one batch per view; or
     ``"onnx"``, the servo loop's :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator`),
     ``"oracle"`` (:class:`OracleEstimator`) or ``"zero"`` (:class:`NoMotionEstimator`).
-    ``photometric``: the ONNX backends' direct refinement (``controller.photometric``'s fields)."""
+    ``photometric``: the direct refinement of each estimate (``controller.photometric``'s fields)."""
     if kind == "zero":
         return NoMotionEstimator()
     if kind == "oracle":
@@ -161,9 +160,6 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
     from vs_lightning.models.direct import DirectRefiner
 
     refiner = DirectRefiner.from_settings(photometric, "photometric")
-    if refiner.iterations and backend == "torch":
-        print("photometric: not applied (backend=torch runs the network's own estimate; backend=onnx "
-              "measures the servo loop's)", file=sys.stderr)
     path, _ = resolve_checkpoint(str(ckpt), announce=False)
     if backend in ("onnx", "onnx_int8"):
         if backend == "onnx":
@@ -178,7 +174,9 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
         return est
     from vs_lightning.models.estimator import PoseEstimator
 
-    return PoseEstimator.from_checkpoint(str(path), device=device)
+    est = PoseEstimator.from_checkpoint(str(path), device=device)
+    est.direct = refiner
+    return est
 
 
 # ----------------------------------------------------------------------------------------------

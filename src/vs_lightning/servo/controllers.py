@@ -152,8 +152,8 @@ class CNNController(FeatureController):
 
     ``photometric``: the direct refinement of each estimate on the two images
     (:class:`~vs_lightning.models.direct.DirectRefiner`'s fields; None: :data:`PHOTOMETRIC_DEFAULT`,
-    ``{"iterations": 0}``: the network's own estimate). The onnx backends of the rigid network
-    only; elsewhere it says once that it is not applied."""
+    ``{"iterations": 0}``: the network's own estimate). The rigid network only (every backend);
+    for another it says once that it is not applied."""
 
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
@@ -195,11 +195,10 @@ class CNNController(FeatureController):
             from vs_lightning.models import PoseEstimator
 
             self.estimator = PoseEstimator.from_checkpoint(path, device=device)
-        self.photometric_applied = bool(refiner.iterations) and backend != "torch" and self.estimator.split
+        self.photometric_applied = bool(refiner.iterations) and self.estimator.split
         if self.photometric_applied:
             self.estimator.direct = refiner
         elif refiner.iterations:
-            why = ("controller.backend=torch runs the network's own estimate" if backend == "torch" else
-                   "this network solves no rigid motion from maps (model=flownetc_rigid does)")
-            print(f"controller.photometric: not applied ({why})", file=sys.stderr)
+            print("controller.photometric: not applied (this network solves no rigid motion from maps; "
+                  "model=flownetc_rigid does)", file=sys.stderr)
         super().__init__(NetworkPose(self.estimator), task)
