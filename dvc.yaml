@@ -143,8 +143,9 @@ stages:
   diagnose:
     # estimator contraction: error ratio per displacement size on held-out views (a fast proxy
     # for servo success); the benchmark's scenes and camera, its own seeds
-    # the same light, and the current views under other lights than the desired one (dim, bright,
-    # moved, tinted in turn): two one-thread runs, side by side (vs_lightning/side_by_side.py)
+    # the same light, the current views under other lights than the desired one (dim, bright,
+    # moved, tinted in turn), and the servo loop's estimator (the network's estimate refined on the
+    # images, controller.photometric): three one-thread runs, two at a time (vs_lightning/side_by_side.py)
     cmd: >-
         python -m vs_lightning.side_by_side --jobs ${evaluate.jobs} --logs outputs/logs/diagnose
         "python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose progress=false
@@ -153,6 +154,10 @@ stages:
         "python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose/lighting progress=false
         'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
         views_per_scene=${diagnose.lighting_views_per_scene} seed=${diagnose.seed} lighting=mixed"
+        "python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose/refined progress=false
+        'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        views_per_scene=${diagnose.views_per_scene} seed=${diagnose.seed}
+        photometric.iterations=${diagnose.photometric_iterations}"
     deps:
       - outputs/train/checkpoints/best.ckpt
       - diagnose.py
@@ -179,6 +184,8 @@ stages:
       - outputs/diagnose/samples.csv:
           cache: false
       - outputs/diagnose/lighting:
+          cache: false
+      - outputs/diagnose/refined:
           cache: false
     metrics:
       - outputs/diagnose/contraction.json:

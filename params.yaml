@@ -23,6 +23,9 @@ diagnose:                  # python diagnose.py (estimator contraction; scenes a
   views_per_scene: 6
   lighting_views_per_scene: 8   # lighting=mixed: two views per scene under each of the four lightings
   seed: 1
+  # the servo loop's estimator, reported beside the network's own: conf/controller/cnn.yaml's
+  # controller.photometric.iterations (keep the two equal)
+  photometric_iterations: 5
 evaluate:                  # python evaluate.py scene=all controller=all
   tier: medium
   episodes: 6              # per scene, identical for every controller

@@ -155,3 +155,21 @@ def test_both_backends_refine_alike_and_the_goal_stays_the_goal(capsys):
     assert CNNController(ckpt="shipped", photometric={"iterations": 5}).photometric_applied
     with pytest.raises(VSLightningError, match=r"controller\.photometric: max_pixels must be a whole number"):
         CNNController(ckpt="shipped", photometric={"iterations": 5, "max_pixels": 10})
+
+
+def test_the_pipeline_reports_the_controllers_refinement():
+    """params.yaml's diagnose.photometric_iterations (the report's "servo loop's estimator") is the
+    CNN controller's own setting, and the Python default is the config's."""
+    import yaml
+
+    from vs_lightning.servo.controllers import PHOTOMETRIC_DEFAULT
+
+    root = Path(__file__).resolve().parents[1]
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    cnn = yaml.safe_load((root / "conf" / "controller" / "cnn.yaml").read_text())
+    assert params["diagnose"]["photometric_iterations"] == cnn["photometric"]["iterations"]
+    assert PHOTOMETRIC_DEFAULT["iterations"] == cnn["photometric"]["iterations"]
+    defaults = DirectRefiner()
+    for key, value in cnn["photometric"].items():
+        if key != "iterations":
+            assert getattr(defaults, key) == value, key  # the yaml shows the refiner's own defaults

@@ -63,6 +63,7 @@ def test_pipeline_all_stages_tiny(tmp_path):
         assert table in report_md, (table, report_md[-3000:])
     assert (work / "outputs/report/figures/contraction.png").is_file()
     assert "### The same under changed light" in report_md and "current views lit mixed" in report_md
+    assert "### The servo loop's estimator" in report_md and "photometric.iterations=5" in report_md
     assert "Training (experiment=cpu): **finished**, 4 of 4 planned steps" in report_md
     # nothing changed: every stage is up to date
     p = _dvc(work, "repro")

@@ -234,6 +234,17 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
                   "`python diagnose.py lighting=mixed`: the desired view under the scene's own lights, the "
                   "current views under another (view v: dim, bright, moved, tinted in turn).", "",
                   format_tables(relit)]
+    refined = _contraction(diag_dir / "refined") if diag_dir is not None else None
+    if refined is not None:
+        from vs_lightning.servo.contraction import format_tables
+
+        steps = (refined.get("meta", {}).get("photometric") or {}).get("iterations")
+        lines += ["", "### The servo loop's estimator: the same views, each estimate refined on the images", "",
+                  f"`python diagnose.py photometric.iterations={steps}` (`controller.photometric`, the CNN "
+                  "controller's default: Gauss–Newton on the two images with the network's own focal, depth "
+                  "and confidence; docs/model.md, round 12). A ratio above 1 here is mostly an overestimate of "
+                  "the motion's size in a good direction, which the loop's gain absorbs.", "",
+                  format_tables(refined)]
     if train_metrics:
         experiment = _experiment(train_dir)
         lines += ["", f"## Training ({experiment})", "", "```", json.dumps(train_metrics, indent=2), "```"]
