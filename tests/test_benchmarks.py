@@ -133,3 +133,25 @@ def test_selection_probes_commands_resume_and_summary_of_real_outputs(tmp_path, 
         selection_probes.main(["--ckpt", str(tmp_path / "nope.ckpt")])
     with pytest.raises(SystemExit, match="no probe folder"):
         selection_probes.main(["--summary", "nope", "--out", str(tmp_path / "probe")])
+
+
+def test_depth_limit_separates_the_networks_depth_from_the_optimisation(tmp_path, capsys):
+    # real renders of one diagnostic view and the shipped network: every way of refining is measured
+    # on the same pairs, the render's inverse depth is compared with the network's, and the JSON
+    # holds the rows the table was made of
+    import json
+
+    import depth_limit
+
+    out = tmp_path / "dl.json"
+    assert depth_limit.main(["--scenes", "office", "--views", "1", "--max-mm", "20", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    saved = json.loads(out.read_text())
+    assert [r["size_mm"] for r in saved["rows"]] == [5.0, 10.0, 20.0]
+    for r in saved["rows"]:
+        assert all(0 <= r[w] < 10 for w in depth_limit.WAYS) and 0.2 < r["rho_scale"] < 5
+    # started at the truth, the refinement moves off it only as far as its cost's minimum lies
+    assert all(r["from_truth"] < max(1.5 * r["refined"], 0.6) for r in saved["rows"])
+    assert saved["table"] in printed and printed.count("| 5 mm |") == 1
+    assert depth_limit.main(["--scenes", "castle"]) == 2
+    assert "expected some of the held-out scenes" in capsys.readouterr().err
