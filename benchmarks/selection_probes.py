@@ -25,6 +25,7 @@ run resumes where it stopped (``--force`` reruns); each stage's log is ``OUT/NAM
     python benchmarks/selection_probes.py --ckpt shipped --name shipped --stages goal diag mixed
     python benchmarks/selection_probes.py --ckpt shipped --name shipped_int8 --backend onnx_int8   # int8 convolutions
     python benchmarks/selection_probes.py --ckpt shipped --name shipped_ph5 --photometric 5      # direct refinement
+    python benchmarks/selection_probes.py --ckpt shipped --name shipped_tr2 --network-every 2 --stages loop lmixed blank moved hard  # tracked steps
     python benchmarks/selection_probes.py --summary shipped r9shade        # the table only
 
 The table (``OUT/NAME/summary.md``, and printed): translation error ratio median range / p90 at
@@ -61,11 +62,13 @@ LOOPS = ("loop", "lmixed", "blank", "moved", "hard")
 
 
 def stage_command(stage: str, ckpt: str, folder: Path, backend: str | None = None,
-                  photometric: int | None = None) -> list[str]:
+                  photometric: int | None = None, network_every: int | None = None) -> list[str]:
     """The command line of ``stage`` on ``ckpt``, writing into ``folder``; ``backend``: the
     network's inference path (``onnx_int8``: int8 convolutions; default each program's own);
     ``photometric``: the direct refinement's iterations (default each program's own; the
-    diagnostic then runs the servo graphs, ``backend=onnx`` unless another is given)."""
+    diagnostic then runs the servo graphs, ``backend=onnx`` unless another is given);
+    ``network_every``: the loops' ``controller.tracking.network_every`` (the diagnostic's single
+    pairs have no loop to track in)."""
     program, args, _ = STAGES[stage]
     if program == "diagnose.py":
         extra = [f"backend={backend}"] if backend else []
@@ -75,17 +78,20 @@ def stage_command(stage: str, ckpt: str, folder: Path, backend: str | None = Non
     extra = ["--backend", backend] if backend else []
     if photometric is not None:
         extra += ["--photometric-iterations", str(photometric)]
+    if network_every is not None:
+        extra += ["--network-every", str(network_every)]
     return [sys.executable, str(ROOT / program), "--ckpt", ckpt, *args, *extra, "--out", str(folder)]
 
 
 def run_probes(ckpt: str, name: str, out: Path, stages: list[str], force: bool = False,
-               dry_run: bool = False, backend: str | None = None, photometric: int | None = None) -> None:
+               dry_run: bool = False, backend: str | None = None, photometric: int | None = None,
+               network_every: int | None = None) -> None:
     """Run ``stages`` on ``ckpt`` into ``out/name/STAGE/`` (skipping those already done)."""
     base = out / name
     for stage in stages:
         folder = base / stage
         result = folder / STAGES[stage][2]
-        cmd = stage_command(stage, ckpt, folder, backend, photometric)
+        cmd = stage_command(stage, ckpt, folder, backend, photometric, network_every)
         if result.is_file() and not force:
             print(f"[{name}] {stage}: done before ({result}); --force reruns it")
             continue
@@ -165,6 +171,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--photometric", type=int, default=None, metavar="N",
                     help="the direct refinement's iterations in every probe (controller.photometric.iterations; "
                     "default: each program's own)")
+    ap.add_argument("--network-every", type=int, default=None, metavar="N",
+                    help="the loops' controller.tracking.network_every (near the goal the network every N-th "
+                    "iteration only; default: conf/controller/cnn.yaml's)")
     ap.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     ap.add_argument("--summary", nargs="+", metavar="NAME", help="only print the table of these runs under --out")
     args = ap.parse_args(argv)
@@ -182,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.exit(f"error: --ckpt {ckpt}: no such file (a .ckpt of train.py, a released .pt, or 'shipped')")
     name = args.name or (Path(ckpt).resolve().parents[1].name if ckpt.endswith(".ckpt") else Path(ckpt).stem)
     run_probes(ckpt, name, out, args.stages, force=args.force, dry_run=args.dry_run, backend=args.backend,
-               photometric=args.photometric)
+               photometric=args.photometric, network_every=args.network_every)
     if not args.dry_run:
         table = summary_table([out / name])
         (out / name / "summary.md").write_text(table + "\n")

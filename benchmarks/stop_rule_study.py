@@ -87,6 +87,9 @@ def main(argv=None) -> int:
     ap.add_argument("--photometric-iterations", type=int, default=None,
                     help="the CNN controller's controller.photometric.iterations (direct refinement; "
                     "default: conf/controller/cnn.yaml's)")
+    ap.add_argument("--network-every", type=int, default=None,
+                    help="the CNN controller's controller.tracking.network_every (near the goal the network "
+                    "every N-th iteration, the refinement alone between; default: conf/controller/cnn.yaml's)")
     ap.add_argument("--out", default=str(ROOT / "outputs" / "stop_rule_study"))
     args = ap.parse_args(argv)
     if not 0 <= args.weak_scenes <= args.scenes:
@@ -105,6 +108,9 @@ def main(argv=None) -> int:
     photometric = dict(ccfg.get("photometric") or {})
     if args.photometric_iterations is not None:
         photometric["iterations"] = args.photometric_iterations
+    tracking = dict(ccfg.get("tracking") or {})
+    if args.network_every is not None:
+        tracking["network_every"] = args.network_every
     # stop test off: no size is strictly below 0
     from vs_lightning.errors import VSLightningError
     from vs_lightning.servo.episodes import episode_lighting
@@ -113,7 +119,7 @@ def main(argv=None) -> int:
         episode_lighting(args.lighting, 0)  # checked before the network loads
         ctrl = CNNController(ckpt=args.ckpt, gain=gain, backend=args.backend, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
                              max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]),
-                             photometric=photometric)
+                             photometric=photometric, tracking=tracking)
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

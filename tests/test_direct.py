@@ -162,7 +162,7 @@ def test_the_pipeline_reports_the_controllers_refinement():
     CNN controller's own setting, and the Python default is the config's."""
     import yaml
 
-    from vs_lightning.servo.controllers import PHOTOMETRIC_DEFAULT
+    from vs_lightning.servo.controllers import PHOTOMETRIC_DEFAULT, TRACKING_FIELDS
 
     root = Path(__file__).resolve().parents[1]
     params = yaml.safe_load((root / "params.yaml").read_text())
@@ -173,3 +173,44 @@ def test_the_pipeline_reports_the_controllers_refinement():
     for key, value in cnn["photometric"].items():
         if key != "iterations":
             assert getattr(defaults, key) == value, key  # the yaml shows the refiner's own defaults
+    assert cnn["tracking"] == TRACKING_FIELDS  # the controller's tracking: the Python defaults are the config's
+
+
+def test_tracked_steps_refine_from_the_last_estimate_only_near_the_goal(scene, capsys):
+    """controller.tracking: near the goal the network runs every N-th step and the refinement alone,
+    from the last estimate with the last network run's maps, measures the steps between; far from
+    the goal every step is the network's; a new desired image starts over."""
+    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
+    from vs_lightning.servo.controllers import CNNController, NetworkPose
+    from vs_lightning.servo.features import Observation
+
+    est = OnnxPoseEstimator.from_checkpoint(SHIPPED)
+    est.direct = DirectRefiner(iterations=5)
+    est.set_desired(scene.desired)
+    with pytest.raises(VSLightningError, match="no refined estimate of this desired image yet"):
+        est.track_pose(scene.desired)
+    feature = NetworkPose(est, network_every=3, within_m=0.02, within_rad=np.radians(2.0))
+    feature.set_desired(Observation(scene.desired))
+    tracked = []
+    for t_mm in (12.0, 8.0, 5.0, 3.0, 2.0):  # a camera closing in on the goal along x
+        rgb, _, xi = scene.pair(_motion((t_mm, 0.0, 0.0), (0.0, 0.0, 0.0)))
+        m = feature.measure(Observation(rgb))
+        tracked.append(m.info["tracked"])
+        # every step, tracked or not, measures the motion to within half its size and the 1 mm the
+        # network's own estimate is off by here too (a tracked step starts where the last one ended)
+        assert np.linalg.norm(m.error[:3] - xi[:3]) < (0.5 * t_mm + 1.0) / 1000, (t_mm, m.error[:3], xi[:3])
+    assert tracked == [False, True, True, False, True]
+    feature.set_desired(Observation(scene.desired))  # a new episode: the network first
+    far = [feature.measure(Observation(scene.pair(_motion((0.0, 60.0, 30.0), (0.0, 0.0, 0.0)))[0])).info["tracked"]
+           for _ in range(2)]
+    assert far == [False, False]  # 67 mm away: outside within_m, the network every time
+
+    # settings: one clear error each; without a refinement tracking is not applied, and says so
+    for bad, match in (({"network_every": 0}, r"network_every=0: expected a whole number >= 1"),
+                       ({"every": 2}, r"unknown setting\(s\) every"),
+                       ({"within_mm": -1.0}, r"within_mm=-1.0: expected a number > 0")):
+        with pytest.raises(VSLightningError, match=match):
+            CNNController(ckpt="shipped", tracking=bad)
+    plain = CNNController(ckpt="shipped", photometric={"iterations": 0}, tracking={"network_every": 2})
+    assert plain.tracking["network_every"] == 1 and "controller.tracking: not applied" in capsys.readouterr().err
+    assert CNNController(ckpt="shipped", tracking={"network_every": 2}).feature.network_every == 2

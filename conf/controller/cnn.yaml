@@ -35,3 +35,10 @@ photometric:
   border_px: 2
   window_px: 2.0        # mode=flow: the Lucas–Kanade window
   each_row: false       # true: refine both image orders, then average (twice the cost)
+# near the goal, the network every N-th iteration only and the refinement alone in between (from the
+# last estimate, with the last network run's depth and confidence: the camera moves a fraction of a
+# pixel per step there). 1: the network at every iteration. Needs photometric on (mode=pose)
+tracking:
+  network_every: 1
+  within_mm: 20.0       # tracked steps only while the last estimate is this close to the goal ...
+  within_deg: 2.0       # ... in both

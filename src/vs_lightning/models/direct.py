@@ -26,6 +26,10 @@ from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_quaternion
 
 
+#: a Gauss–Newton step that moves the pixels by less than this on average (input pixels) ends the
+#: refinement: the rest would change the estimate by less than the images can tell
+STEP_TOL_PX = 0.005
+
 #: what is refined: ``pose`` — ξ itself on the images; ``flow`` — the network's flow, cell by cell
 #: (Lucas–Kanade), then the network's own least-squares solve
 MODES = ("pose", "flow")
@@ -212,35 +216,51 @@ class DirectRefiner:
 
         hub = np.float32(self.huber)
 
-        def weights(r, inside):
+        def evaluate(xi_):
+            """Residuals, B's sampled gradients, the in-view mask, the robust weights and the cost."""
+            r, gbx, gby, inside = residuals(xi_)
             ar = np.abs(r)
-            return w_conf * np.where(ar <= hub, 1.0, hub / np.maximum(ar, 1e-12)) * inside, ar
-
-        def cost(r, inside):
-            _, ar = weights(r, inside)
-            rho_h = np.where(ar <= hub, 0.5 * r * r, hub * (ar - 0.5 * hub))
+            small = ar <= hub
+            w = w_conf * np.where(small, 1.0, hub / np.maximum(ar, 1e-12)) * inside
+            rho_h = np.where(small, 0.5 * r * r, hub * (ar - 0.5 * hub))
             n = int(inside.sum())
-            return float((w_conf * rho_h)[inside].sum() / max(n, 1)), n
+            return r, gbx, gby, w, float((w_conf * rho_h)[inside].sum() / max(n, 1)), n
 
-        r, gbx, gby, inside = residuals(xi)
-        best_xi, (best_cost, _) = xi, cost(r, inside)
+        r, gbx, gby, w, best_cost, _ = evaluate(xi)
+        best_xi = xi
         cur = np.asarray(xi, np.float64).copy()
         for _ in range(int(self.iterations)):
             gx = (0.5 * focal) * (gax + gbx)  # per normalised unit
             gy = (0.5 * focal) * (gay + gby)
             J = gx[:, None] * Lu + gy[:, None] * Lv
-            w, _ = weights(r, inside)
             Jw = J * w[:, None]
             Hm = (Jw.T @ J).astype(np.float64)
             Hm += 1e-6 * np.trace(Hm) / 6.0 * np.eye(6)
-            cur = cur - np.linalg.solve(Hm, (Jw.T @ r).astype(np.float64))
-            r, gbx, gby, inside = residuals(cur)
-            c, n_in = cost(r, inside)
+            step = np.linalg.solve(Hm, (Jw.T @ r).astype(np.float64))
+            cur = cur - step
+            r, gbx, gby, w, c, n_in = evaluate(cur)
             if n_in < 0.5 * len(r):  # moved out of view: not a better alignment
                 break
             if c < best_cost:
                 best_xi, best_cost = cur.copy(), c
+            # converged: the step moved the pixels by less than STEP_TOL_PX on average
+            s32 = step.astype(np.float32)
+            if focal * float(np.mean(np.hypot(Lu @ s32, Lv @ s32))) < STEP_TOL_PX:
+                break
         return best_xi
+
+
+@dataclass
+class TrackedMaps:
+    """What a tracked servo step refines with (:meth:`OnnxPoseEstimator.track_pose`): the last
+    network run's maps of its current image — ``inv_depth``, ``confidence`` ``(h, w)`` and the
+    learned ``focal`` (input pixels) — and the last estimate ``xi (6,)``. Between two network runs
+    near the goal the camera moves by a fraction of a pixel per iteration, so the maps still hold and
+    the last estimate is a start well inside the refinement's reach."""
+    inv_depth: np.ndarray
+    confidence: np.ndarray
+    focal: float
+    xi: np.ndarray
 
 
 # --------------------------------------------------------------------------- the rows of a symmetric solve

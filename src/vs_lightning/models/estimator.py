@@ -114,6 +114,8 @@ class PoseEstimator:
 
         #: photometric refinement of each estimate (:mod:`vs_lightning.models.direct`); off by default
         self.direct = DirectRefiner()
+        #: the last refined single prediction's maps and estimate (for :meth:`track_pose`)
+        self.last_maps = None
 
     @property
     def split(self) -> bool:
@@ -171,7 +173,7 @@ class PoseEstimator:
         """(N, 7) poses of the rigid network's estimate refined on the images by :attr:`direct`, as
         the ONNX estimator does: the rows' solve, their symmetric average, one refinement on the
         current image's maps."""
-        from vs_lightning.models.direct import average_rows, pose_of_xi
+        from vs_lightning.models.direct import TrackedMaps, average_rows, pose_of_xi
 
         net, B = self.net, cur.shape[0]
         conv2, conv3 = net.encode(torch.cat([cur, des]))
@@ -191,8 +193,24 @@ class PoseEstimator:
             rows = np.stack([xi[i], xi[B + i]]) if net.symmetric else xi[i:i + 1]
             start = average_rows(rows, bool(net.symmetric))
             a, b = self.direct.prepare(cur_np[i]), self.direct.prepare(des_np[i])
-            out.append(pose_of_xi(self.direct.refine(a, b, rho[i, 0], conf[i, 0], start, focal)))
+            refined = self.direct.refine(a, b, rho[i, 0], conf[i, 0], start, focal)
+            out.append(pose_of_xi(refined))
+            self.last_maps = TrackedMaps(rho[i, 0], conf[i, 0], focal, refined)
         return np.stack(out)
+
+    def track_pose(self, current_rgb: np.ndarray) -> np.ndarray:
+        """``(7,)`` pose of a servo step without the network: the refinement alone, from the last
+        estimate, with the last network run's maps (as
+        :meth:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator.track_pose`)."""
+        from vs_lightning.models.direct import pose_of_xi
+
+        if self.last_maps is None or self._desired_rgb is None:
+            raise VSLightningError("PoseEstimator.track_pose: no refined estimate of this desired image yet")
+        m = self.last_maps
+        cur = self.direct.prepare(self.preprocess(current_rgb, "current").numpy())
+        des = self.direct.prepare(self.preprocess(self._desired_rgb, "desired").numpy())
+        m.xi = self.direct.refine(cur, des, m.inv_depth, m.confidence, m.xi, m.focal)
+        return pose_of_xi(m.xi)
 
     def predict_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
         """(N, 4, 4) float64 ``T_c_cs`` for N image pairs."""
@@ -204,6 +222,7 @@ class PoseEstimator:
         """Keep ``desired_rgb`` for :meth:`predict` / :meth:`predict_pose` calls without one (the
         eager network has no per-image encoder to run ahead: it is preprocessed per call)."""
         self._desired_rgb = self._check_image(desired_rgb, "desired")
+        self.last_maps = None
 
     def _desired(self, desired_rgb: np.ndarray | None) -> np.ndarray:
         if desired_rgb is not None:

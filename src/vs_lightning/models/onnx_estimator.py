@@ -38,7 +38,8 @@ import numpy as np
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import quaternion_to_matrix
-from vs_lightning.models.direct import DirectRefiner, _rotation_matrices, average_rows, pose_from_rows, pose_of_xi
+from vs_lightning.models.direct import (DirectRefiner, TrackedMaps, _rotation_matrices, average_rows, pose_from_rows,
+                                       pose_of_xi)
 from vs_lightning.preprocess import FLOWNET_MEAN_RGB, preprocess_array
 from vs_lightning.provenance import file_digest
 
@@ -217,6 +218,8 @@ class OnnxPoseEstimator:
         self._desired = None  # preprocessed (1, 3, H, W) or its encoder outputs
         self._desired_input = None  # preprocessed (1, 3, H, W)
         self._desired_prepared = None  # for the direct refinement, made on first use
+        #: the last refined single prediction's maps and estimate (for :meth:`track_pose`)
+        self.last_maps: TrackedMaps | None = None
         #: photometric refinement of the solve (:mod:`vs_lightning.models.direct`); off by default
         self.direct = DirectRefiner()
 
@@ -264,6 +267,7 @@ class OnnxPoseEstimator:
         self._desired = self._encoder.run(None, {"image": x}) if self.split else x
         self._desired_rgb = desired_rgb
         self._desired_input, self._desired_prepared = x, None
+        self.last_maps = None
 
     # ------------------------------------------------------------------ prediction
     def predict_pose_tensors(self, current: np.ndarray, desired: np.ndarray) -> np.ndarray:
@@ -307,7 +311,23 @@ class OnnxPoseEstimator:
             return pose_from_rows(xi, symmetric)[None]
         # the network's estimate (both orders averaged) refined once, on the current image's maps
         start = average_rows(xi, symmetric)
-        return pose_of_xi(self.direct.refine(cur, des, rho[0, 0], conf[0, 0], start, f))[None]
+        refined = self.direct.refine(cur, des, rho[0, 0], conf[0, 0], start, f)
+        self.last_maps = TrackedMaps(rho[0, 0], conf[0, 0], f, refined)
+        return pose_of_xi(refined)[None]
+
+    def track_pose(self, current_rgb: np.ndarray) -> np.ndarray:
+        """``(7,)`` pose of a servo step without the network: the refinement alone, from the last
+        estimate, with the last network run's maps (:class:`~vs_lightning.models.direct.TrackedMaps`;
+        needs a refined :meth:`predict_pose` since :meth:`set_desired`)."""
+        if self.last_maps is None or self._desired is None:
+            raise VSLightningError("OnnxPoseEstimator.track_pose: no refined estimate of this desired image yet")
+        x = self._input(current_rgb, "current")
+        if self._desired_prepared is None:
+            self._desired_prepared = self.direct.prepare(self._desired_input[0])
+        m = self.last_maps
+        m.xi = self.direct.refine(self.direct.prepare(x[0]), self._desired_prepared, m.inv_depth, m.confidence,
+                                  m.xi, m.focal)
+        return pose_of_xi(m.xi)
 
     def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
         """``(7,)`` float64 ``[t (m), q wxyz]`` of the desired camera in the current camera."""

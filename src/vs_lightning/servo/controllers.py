@@ -102,16 +102,40 @@ class GroundTruthPose(Feature):
 
 class NetworkPose(Feature):
     """``T_c_cs`` regressed by the network from the current and the desired image, through any
-    :class:`~vs_lightning.models.estimator.RelativePoseEstimator` (eager or ONNX Runtime)."""
+    :class:`~vs_lightning.models.estimator.RelativePoseEstimator` (eager or ONNX Runtime).
 
-    def __init__(self, estimator: RelativePoseEstimator):
+    ``network_every`` > 1 (a refining rigid network only): while the last estimate is within
+    ``within_m`` and ``within_rad`` of the goal, the network runs every ``network_every``-th
+    iteration and the steps between are the direct refinement alone, from the last estimate with
+    the last network run's maps (the estimator's ``track_pose``). Far from the goal every step is
+    the network's. The measurement's ``info["tracked"]`` says which."""
+
+    def __init__(self, estimator: RelativePoseEstimator, network_every: int = 1, within_m: float = 0.02,
+                 within_rad: float = 0.035):
         self.estimator = estimator
+        self.network_every, self.within_m, self.within_rad = int(network_every), float(within_m), float(within_rad)
+        self._since_network = 0
 
     def set_desired(self, desired: Observation) -> None:
         self.estimator.set_desired(desired.rgb)  # ONNX: preprocessed and encoded once per episode
+        self._since_network = 0
+
+    def _tracks(self) -> bool:
+        import numpy as np
+
+        last = getattr(self.estimator, "last_maps", None)
+        return (self.network_every > 1 and last is not None and self._since_network < self.network_every - 1
+                and float(np.linalg.norm(last.xi[:3])) < self.within_m
+                and float(np.linalg.norm(last.xi[3:])) < self.within_rad)
 
     def measure(self, current: Observation) -> Measurement:
-        return pose_measurement(self.estimator.predict(current.rgb))
+        if self._tracks():
+            from vs_lightning.geometry import pose_to_matrix
+
+            self._since_network += 1
+            return pose_measurement(pose_to_matrix(self.estimator.track_pose(current.rgb)[None])[0], tracked=True)
+        self._since_network = 0
+        return pose_measurement(self.estimator.predict(current.rgb), tracked=False)
 
 
 class OracleController(FeatureController):
@@ -129,6 +153,30 @@ class OracleController(FeatureController):
 #: the CNN controller's direct refinement when none is given (conf/controller/cnn.yaml's setting;
 #: :class:`~vs_lightning.models.direct.DirectRefiner`'s other fields at their defaults)
 PHOTOMETRIC_DEFAULT = {"iterations": 5}
+#: ``controller.tracking``: the network at every iteration (``network_every: 1``) unless set
+TRACKING_FIELDS = {"network_every": 1, "within_mm": 20.0, "within_deg": 2.0}
+
+
+def tracking_settings(settings) -> dict:
+    """``controller.tracking`` (a mapping of :data:`TRACKING_FIELDS`; None: the defaults) checked:
+    one clear error naming the setting."""
+    import math
+
+    fields = dict(TRACKING_FIELDS, **dict(settings or {}))
+    unknown = sorted(set(fields) - set(TRACKING_FIELDS))
+    if unknown:
+        raise VSLightningError(f"controller.tracking: unknown setting(s) {', '.join(unknown)}; "
+                               f"expected {', '.join(TRACKING_FIELDS)}")
+    every = fields["network_every"]
+    if isinstance(every, bool) or not isinstance(every, (int, float)) or every != int(every) or every < 1:
+        raise VSLightningError(f"controller.tracking.network_every={every!r}: expected a whole number >= 1 "
+                               "(1: the network at every iteration)")
+    for key in ("within_mm", "within_deg"):
+        v = fields[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+            raise VSLightningError(f"controller.tracking.{key}={v!r}: expected a number > 0")
+    return {"network_every": int(every), "within_m": float(fields["within_mm"]) / 1000.0,
+            "within_rad": math.radians(float(fields["within_deg"]))}
 
 #: the CNN controller's inference paths (``controller.backend``)
 BACKENDS = ("onnx", "onnx_int8", "torch")
@@ -161,11 +209,12 @@ class CNNController(FeatureController):
     def __init__(self, ckpt: str | None = "auto", gain: float = 0.2, device: str = "cpu", threads: int | None = 1,
                  pipeline_ckpt: str | None = None, backend: str = "onnx", stop_translation_m: float = 0.002,
                  stop_rotation_deg: float = 0.2, stop_patience: int = 3, max_step_m: float = 0.05,
-                 max_step_deg: float = 5.0, photometric: dict | None = None):
+                 max_step_deg: float = 5.0, photometric: dict | None = None, tracking: dict | None = None):
         from vs_lightning.models.direct import DirectRefiner
 
         refiner = DirectRefiner.from_settings(PHOTOMETRIC_DEFAULT if photometric is None else photometric,
                                               "controller.photometric")
+        track = tracking_settings(tracking)
         task = pbvs_task("cnn", gain, stop_translation_m, stop_rotation_deg, stop_patience, max_step_m, max_step_deg)
         if backend not in BACKENDS:
             raise VSLightningError(f"controller.backend={backend!r}: expected one of {', '.join(BACKENDS)}")
@@ -201,4 +250,12 @@ class CNNController(FeatureController):
         elif refiner.iterations:
             print("controller.photometric: not applied (this network solves no rigid motion from maps; "
                   "model=flownetc_rigid does)", file=sys.stderr)
-        super().__init__(NetworkPose(self.estimator), task)
+        # tracked steps are the refinement alone: without one (or in flow mode, which refines the
+        # network's flow) every step is the network's
+        if track["network_every"] > 1 and not (self.photometric_applied and refiner.mode == "pose"
+                                                 and not refiner.each_row):
+            print("controller.tracking: not applied (it needs controller.photometric on, mode=pose, "
+                  "each_row=false, and a rigid network)", file=sys.stderr)
+            track["network_every"] = 1
+        self.tracking = track
+        super().__init__(NetworkPose(self.estimator, **track), task)
