@@ -258,8 +258,6 @@ def test_train_and_diagnose_refuse_unknown_options_and_bad_settings(tmp_path):
         "data": (train + ["data=imagenet", "model=flownet_small"], ("data=imagenet", "sevenscenes, synthetic")),
         "init_weights": (train + [f"init_weights={tmp_path / 'none.ckpt'}", f"hydra.run.dir={tmp_path / 'run'}"],
                          ("init_weights=", "none.ckpt: no such file")),
-        "depth_loss": (train + ["model=flownetc_rigid", "model.depth_loss=l2", f"hydra.run.dir={tmp_path / 'run'}"],
-                       ("model.depth_loss='l2'", "expected one of l1, log")),
         "diagnose_paths": (diagnose + ["paths=elsewhere"], ("paths=elsewhere", "config group 'paths'", "default")),
         "diagnose_scene": (diagnose + ["scenes=[castle]"], ("scenes=['castle']", "house")),
         "diagnose_views": (diagnose + ["views_per_scene=abc"], ("views_per_scene=abc",)),

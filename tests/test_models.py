@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import math
 import numpy as np
 import pytest
 import torch
@@ -278,14 +277,6 @@ def test_rigid_net_outputs_aux_loss_and_onnx_solver():
     _, out_w = weighted._forward_loss(batch)
     assert 0 < float(out_w["conf_epe"]) < 2 * float(out_w["flow_epe"])
     assert float(out_w["loss"]) == pytest.approx(float(out["loss"]) + 3.0 * float(out_w["conf_epe"]), rel=1e-5)
-    # model.depth_loss=log: the same network's relative depth error, |log ρ̂ − log ρ| (ρ = 1/2 m here)
-    logged = PoseRegressor(net={**net, "depth_loss": "log"}, image_size=[24, 32])
-    logged.net.load_state_dict(reg.net.state_dict())
-    _, out_l = logged._forward_loss(batch)
-    inv = reg.net.forward_with_aux(x, x)[1]["inv_depth"].detach()
-    assert float(out_l["depth_err"]) == pytest.approx(float((torch.log(inv) - math.log(0.5)).abs().mean()), rel=1e-4)
-    with pytest.raises(VSLightningError, match="model.depth_loss='l2': expected one of l1, log"):
-        PoseRegressor(net={**net, "depth_loss": "l2"}, image_size=[24, 32])
 
 
 def test_rigid_symmetric_inference_is_inverse_consistent():

@@ -74,12 +74,6 @@ def check_train_config(cfg: DictConfig) -> None:
                                        "(e.g. [96, 128], or [384, 512] for the paper)")
     for key in ("model.flow_weight", "model.depth_weight", "model.confidence_weight"):
         _number(cfg, key, low=0)
-    depth_loss = _get(cfg, "model.depth_loss")
-    if depth_loss is not None:
-        from vs_lightning.models.utils import DEPTH_LOSSES
-
-        if depth_loss not in DEPTH_LOSSES:
-            raise VSLightningError(f"model.depth_loss={depth_loss!r}: expected one of {', '.join(DEPTH_LOSSES)}")
     if "trainer" in cfg and cfg.trainer is not None:
         steps = _get(cfg, "trainer.max_steps")
         if steps is not None and steps != -1:

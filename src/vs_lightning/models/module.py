@@ -17,7 +17,7 @@ import torch
 
 from vs_lightning.geometry_torch import normalize_quaternion, quaternion_angle
 from vs_lightning.models.head import normalize_pose
-from vs_lightning.models.utils import DEPTH_LOSSES, build_net, instantiate_plain, to_plain
+from vs_lightning.models.utils import build_net, instantiate_plain, to_plain
 
 __all__ = ["PoseRegressor", "pose_errors", "resolve_scheduler_config", "DEFAULT_LOSS", "DEFAULT_OPTIMIZER"]
 
@@ -119,13 +119,6 @@ class PoseRegressor(L.LightningModule):
         self.flow_weight = float(net.get("flow_weight") or 0.0)
         #: weight of the auxiliary inverse-depth loss of networks that predict depth (forward_with_aux)
         self.depth_weight = float(net.get("depth_weight") or 0.0)
-        #: that loss's form: ``l1`` on inverse depth (1/m; near points weigh most) or ``log`` (L1 on
-        #: log inverse depth: every point's relative error alike, what scales a translation)
-        self.depth_loss = str(net.get("depth_loss") or "l1")
-        if self.depth_loss not in DEPTH_LOSSES:
-            from vs_lightning.errors import VSLightningError
-
-            raise VSLightningError(f"model.depth_loss={self.depth_loss!r}: expected one of {', '.join(DEPTH_LOSSES)}")
         #: weight of the confidence term of networks that predict a confidence map
         #: (:func:`~vs_lightning.models.losses.confidence_weighted_epe` on flow2; needs depth)
         self.confidence_weight = float(net.get("confidence_weight") or 0.0)
@@ -198,11 +191,8 @@ class PoseRegressor(L.LightningModule):
 
             inv = aux["inv_depth"][:, 0].float()
             gt, valid = coarse_inverse_depth(batch["current_depth"].float(), tuple(inv.shape[-2:]))
-            if self.depth_loss == "log":  # relative error: log ρ̂ − log ρ (the floor keeps it finite)
-                diff = torch.log(inv.clamp(min=1e-3)) - torch.log(gt.clamp(min=1e-3))
-            else:  # L1 on inverse depth (1/m): bounded for far points, weights the near ones that carry parallax
-                diff = inv - gt
-            depth_err = (diff.abs() * valid).sum() / valid.sum().clamp(min=1)
+            # L1 on inverse depth (1/m): bounded for far points, weights the near ones that carry parallax
+            depth_err = ((inv - gt).abs() * valid).sum() / valid.sum().clamp(min=1)
             out = dict(out)
             out["depth_err"] = depth_err.detach()
             out["loss"] = out["loss"] + self.depth_weight * depth_err

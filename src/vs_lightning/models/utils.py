@@ -6,12 +6,9 @@ from collections.abc import Mapping
 from typing import Any
 
 #: model-config keys that configure training, not the network constructor (module and estimator share it)
-NON_NET_KEYS = ("pretrained", "name", "flow_weight", "flow_scale_weights", "depth_weight", "depth_loss", "confidence_weight")
+NON_NET_KEYS = ("pretrained", "name", "flow_weight", "flow_scale_weights", "depth_weight", "confidence_weight")
 
-#: ``model.depth_loss``: the inverse-depth loss's form (:class:`~vs_lightning.models.module.PoseRegressor`)
-DEPTH_LOSSES = ("l1", "log")
-
-__all__ = ["DEPTH_LOSSES", "NON_NET_KEYS", "build_net", "instantiate_plain", "to_plain"]
+__all__ = ["NON_NET_KEYS", "build_net", "instantiate_plain", "to_plain"]
 
 
 def to_plain(obj: Any) -> Any:
