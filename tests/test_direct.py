@@ -181,7 +181,7 @@ def test_tracked_steps_refine_from_the_last_estimate_only_near_the_goal(scene, c
     from the last estimate with the last network run's maps, measures the steps between; far from
     the goal every step is the network's; a new desired image starts over."""
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
-    from vs_lightning.servo.controllers import CNNController, NetworkPose
+    from vs_lightning.servo.controllers import TRACKING_FIELDS, CNNController, NetworkPose
     from vs_lightning.servo.features import Observation
 
     est = OnnxPoseEstimator.from_checkpoint(SHIPPED)
@@ -211,6 +211,11 @@ def test_tracked_steps_refine_from_the_last_estimate_only_near_the_goal(scene, c
                        ({"within_mm": -1.0}, r"within_mm=-1.0: expected a number > 0")):
         with pytest.raises(VSLightningError, match=match):
             CNNController(ckpt="shipped", tracking=bad)
+    capsys.readouterr()
     plain = CNNController(ckpt="shipped", photometric={"iterations": 0}, tracking={"network_every": 2})
-    assert plain.tracking["network_every"] == 1 and "controller.tracking: not applied" in capsys.readouterr().err
+    assert plain.tracking["network_every"] == 1 and "tracking" not in capsys.readouterr().err  # off with it
+    flow = CNNController(ckpt="shipped", photometric={"iterations": 5, "mode": "flow"}, tracking={"network_every": 2})
+    assert flow.tracking["network_every"] == 1
+    assert "controller.tracking: not applied (it needs controller.photometric.mode=pose" in capsys.readouterr().err
     assert CNNController(ckpt="shipped", tracking={"network_every": 2}).feature.network_every == 2
+    assert CNNController(ckpt="shipped").feature.network_every == TRACKING_FIELDS["network_every"]

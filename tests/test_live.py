@@ -46,6 +46,20 @@ def _udp_robot(sim: SimCamera, sock: socket.socket, dt: float, received: list):
         sim.command(np.array(msg["v"] + msg["w"]), dt)
 
 
+def test_the_live_loops_controller_defaults_are_the_cnn_controllers():
+    """LiveConfig's controller block repeats conf/controller/cnn.yaml's defaults: the same values,
+    and every setting of the yaml but its target and name."""
+    import yaml
+
+    cnn = yaml.safe_load((ROOT / "conf" / "controller" / "cnn.yaml").read_text())
+    live = LiveConfig().controller
+    for key, value in live.items():
+        if key == "pipeline_ckpt":  # an interpolation in the yaml, a plain path here
+            continue
+        assert (value.items() <= cnn[key].items()) if isinstance(value, dict) else (value == cnn[key]), key
+    assert set(cnn) - set(live) == {"_target_", "name"}
+
+
 def test_sim_camera_over_udp_converges_exactly_as_evaluate(tmp_path):
     from vs_lightning.servo.controllers import CNNController
     from vs_lightning.servo.robots import make_robot

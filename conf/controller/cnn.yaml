@@ -37,8 +37,10 @@ photometric:
   each_row: false       # true: refine both image orders, then average (twice the cost)
 # near the goal, the network every N-th iteration only and the refinement alone in between (from the
 # last estimate, with the last network run's depth and confidence: the camera moves a fraction of a
-# pixel per step there). 1: the network at every iteration. Needs photometric on (mode=pose)
+# pixel per step there). 1: the network at every iteration. Needs photometric on (mode=pose). Chosen
+# on training-family servo runs (benchmarks/selection_probes.py --network-every N; docs/model.md
+# round 13): 3 and 5 as precise as 1, 5 the cheapest
 tracking:
-  network_every: 1
+  network_every: 5
   within_mm: 20.0       # tracked steps only while the last estimate is this close to the goal ...
   within_deg: 2.0       # ... in both

@@ -153,8 +153,9 @@ class OracleController(FeatureController):
 #: the CNN controller's direct refinement when none is given (conf/controller/cnn.yaml's setting;
 #: :class:`~vs_lightning.models.direct.DirectRefiner`'s other fields at their defaults)
 PHOTOMETRIC_DEFAULT = {"iterations": 5}
-#: ``controller.tracking``: the network at every iteration (``network_every: 1``) unless set
-TRACKING_FIELDS = {"network_every": 1, "within_mm": 20.0, "within_deg": 2.0}
+#: ``controller.tracking`` (conf/controller/cnn.yaml): within 20 mm and 2° of the goal the network
+#: every 5th iteration, the refinement alone between
+TRACKING_FIELDS = {"network_every": 5, "within_mm": 20.0, "within_deg": 2.0}
 
 
 def tracking_settings(settings) -> dict:
@@ -201,7 +202,11 @@ class CNNController(FeatureController):
     ``photometric``: the direct refinement of each estimate on the two images
     (:class:`~vs_lightning.models.direct.DirectRefiner`'s fields; None: :data:`PHOTOMETRIC_DEFAULT`,
     ``{"iterations": 0}``: the network's own estimate). The rigid network only (every backend);
-    for another it says once that it is not applied."""
+    for another it says once that it is not applied.
+
+    ``tracking``: :data:`TRACKING_FIELDS` (None: those defaults) — near the goal the network every
+    ``network_every``-th iteration and the refinement alone between (:class:`NetworkPose`); off
+    without a refinement."""
 
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
@@ -250,12 +255,13 @@ class CNNController(FeatureController):
         elif refiner.iterations:
             print("controller.photometric: not applied (this network solves no rigid motion from maps; "
                   "model=flownetc_rigid does)", file=sys.stderr)
-        # tracked steps are the refinement alone: without one (or in flow mode, which refines the
-        # network's flow) every step is the network's
+        # tracked steps are the refinement alone: without one every step is the network's (said
+        # only where a refinement runs that cannot track: mode=flow refines the flow, each_row both orders)
         if track["network_every"] > 1 and not (self.photometric_applied and refiner.mode == "pose"
                                                  and not refiner.each_row):
-            print("controller.tracking: not applied (it needs controller.photometric on, mode=pose, "
-                  "each_row=false, and a rigid network)", file=sys.stderr)
+            if self.photometric_applied:
+                print("controller.tracking: not applied (it needs controller.photometric.mode=pose and "
+                      "each_row=false)", file=sys.stderr)
             track["network_every"] = 1
         self.tracking = track
         super().__init__(NetworkPose(self.estimator, **track), task)
