@@ -116,6 +116,7 @@ class PoseEstimator:
         self.direct = DirectRefiner()
         #: the last refined single prediction's maps and estimate (for :meth:`track_pose`)
         self.last_maps = None
+        self._desired_prepared = None  # the desired image prepared for tracked steps, made on first use
 
     @property
     def split(self) -> bool:
@@ -208,8 +209,9 @@ class PoseEstimator:
             raise VSLightningError("PoseEstimator.track_pose: no refined estimate of this desired image yet")
         m = self.last_maps
         cur = self.direct.prepare(self.preprocess(current_rgb, "current").numpy())
-        des = self.direct.prepare(self.preprocess(self._desired_rgb, "desired").numpy())
-        m.xi = self.direct.refine(cur, des, m.inv_depth, m.confidence, m.xi, m.focal)
+        if self._desired_prepared is None:  # once per desired image, as the ONNX estimator does
+            self._desired_prepared = self.direct.prepare(self.preprocess(self._desired_rgb, "desired").numpy())
+        m.xi = self.direct.refine(cur, self._desired_prepared, m.inv_depth, m.confidence, m.xi, m.focal)
         return pose_of_xi(m.xi)
 
     def predict_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
@@ -222,7 +224,7 @@ class PoseEstimator:
         """Keep ``desired_rgb`` for :meth:`predict` / :meth:`predict_pose` calls without one (the
         eager network has no per-image encoder to run ahead: it is preprocessed per call)."""
         self._desired_rgb = self._check_image(desired_rgb, "desired")
-        self.last_maps = None
+        self.last_maps, self._desired_prepared = None, None
 
     def _desired(self, desired_rgb: np.ndarray | None) -> np.ndarray:
         if desired_rgb is not None:
