@@ -13,12 +13,13 @@ PYTEST_ARGS ?=
 TEST_WORKERS ?= 2
 XDIST = $(if $(filter 0,$(TEST_WORKERS)),-p no:xdist,-n $(TEST_WORKERS) --dist loadfile)
 
-.PHONY: help install dev test test-slow test-all lock clean-venv demo bench
+.PHONY: help install dev test test-pipeline test-slow test-all lock clean-venv demo bench
 
 help:
 	@echo "make install    create $(VENV)/ with pinned deps + the package (editable); CPU Vulkan for SAPIEN"
 	@echo "make dev        install + the development tools of pyproject's [dev] extra (ruff)"
 	@echo "make test       install if needed, then run the default (fast) test suite"
+	@echo "make test-pipeline  the pipeline smoke test: every dvc stage at tiny sizes (≈ 2 min; slow-marked)"
 	@echo "make test-slow  run the slow tests too"
 	@echo "make demo       the main job: dvc repro (render data → train → servo benchmark → report)"
 	@echo "make bench      speed benchmarks → outputs/bench/bench.json and a table"
@@ -63,6 +64,9 @@ dev: install
 
 test: install
 	$(PY) -m pytest $(XDIST) $(PYTEST_ARGS)
+
+test-pipeline: install
+	$(PY) -m pytest -m slow tests/test_pipeline.py $(PYTEST_ARGS)
 
 test-slow: install
 	$(PY) -m pytest -m slow $(PYTEST_ARGS)

@@ -191,15 +191,21 @@ def test_tracked_steps_refine_from_the_last_estimate_only_near_the_goal(scene, c
         est.track_pose(scene.desired)
     feature = NetworkPose(est, network_every=3, within_m=0.02, within_rad=np.radians(2.0))
     feature.set_desired(Observation(scene.desired))
-    tracked = []
+    tracked, references = [], []
     for t_mm in (12.0, 8.0, 5.0, 3.0, 2.0):  # a camera closing in on the goal along x
         rgb, _, xi = scene.pair(_motion((t_mm, 0.0, 0.0), (0.0, 0.0, 0.0)))
         m = feature.measure(Observation(rgb))
         tracked.append(m.info["tracked"])
+        references.append(est.last_maps.reference)
         # every step, tracked or not, measures the motion to within half its size and the 1 mm the
         # network's own estimate is off by here too (a tracked step starts where the last one ended)
         assert np.linalg.norm(m.error[:3] - xi[:3]) < (0.5 * t_mm + 1.0) / 1000, (t_mm, m.error[:3], xi[:3])
     assert tracked == [False, True, True, False, True]
+    # the symmetric network's desired-image maps are the tracked steps' reference: made at the first
+    # tracked step after a network run, kept for the next, made again after the next run
+    assert est.last_maps.desired_inv_depth is not None
+    assert references[0] is None and references[1] is not None and references[2] is references[1]
+    assert references[4] is not None and references[4] is not references[1]
     feature.set_desired(Observation(scene.desired))  # a new episode: the network first
     far = [feature.measure(Observation(scene.pair(_motion((0.0, 60.0, 30.0), (0.0, 0.0, 0.0)))[0])).info["tracked"]
            for _ in range(2)]
@@ -219,3 +225,14 @@ def test_tracked_steps_refine_from_the_last_estimate_only_near_the_goal(scene, c
     assert "controller.tracking: not applied (it needs controller.photometric.mode=pose" in capsys.readouterr().err
     assert CNNController(ckpt="shipped", tracking={"network_every": 2}).feature.network_every == 2
     assert CNNController(ckpt="shipped").feature.network_every == TRACKING_FIELDS["network_every"]
+
+
+def test_inverse_xi_inverts_the_transform():
+    from vs_lightning.geometry import pose_to_matrix
+    from vs_lightning.models.direct import inverse_xi, pose_of_xi
+
+    xi = np.array([0.03, -0.01, 0.02, 0.05, -0.1, 0.2])
+    T = pose_to_matrix(pose_of_xi(xi)[None])[0]
+    T_inv = pose_to_matrix(pose_of_xi(inverse_xi(xi))[None])[0]
+    np.testing.assert_allclose(T @ T_inv, np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(inverse_xi(inverse_xi(xi)), xi, atol=1e-12)

@@ -1,4 +1,7 @@
-"""Pipeline smoke test: every DVC stage at tiny sizes, then `dvc repro` again has nothing to do."""
+"""Pipeline smoke test: every DVC stage at tiny sizes, then `dvc repro` again has nothing to do.
+
+About 110 s of its own (fifteen stage processes), a third of the default suite's budget: marked
+``slow`` and run by ``make test-pipeline``, which CI (``.ci/run``) runs after ``make test``."""
 from __future__ import annotations
 
 import json
@@ -8,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,6 +38,7 @@ def _dvc(cwd: Path, *args: str, timeout: int = 900) -> subprocess.CompletedProce
                           text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_pipeline_all_stages_tiny(tmp_path):
     work = tmp_path / "repo"
     work.mkdir()

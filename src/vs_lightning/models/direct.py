@@ -175,6 +175,15 @@ class DirectRefiner:
         ``confidence`` ``(h, w)`` on A's map grid. Returns the input ``ξ`` when no step lowers the cost."""
         if not self.iterations:
             return xi
+        ref = self.reference(a, inv_depth, confidence, focal)
+        return xi if ref is None else self.refine_on(ref, b, xi)
+
+    def reference(self, a: PreparedImage, inv_depth: np.ndarray, confidence: np.ndarray,
+                  focal: float) -> "Reference | None":
+        """What the refinement needs of image A and its maps, independent of B and ξ: the chosen
+        pixels, their normalised coordinates, inverse depth, weights, values, gradients and
+        interaction matrices (made once, it serves any number of B's). None: fewer than 50 usable
+        pixels (nothing to refine on)."""
         H, W = a.grey.shape
         rho = cv2.resize(np.asarray(inv_depth, np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
         conf = cv2.resize(np.asarray(confidence, np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
@@ -185,7 +194,7 @@ class DirectRefiner:
         ok = inner & (ga > self.min_gradient * float(ga[inner].mean())) & (conf > 0) & (rho > 0)
         idx = np.flatnonzero(ok)
         if idx.size < 50:
-            return xi
+            return None
         if idx.size > self.max_pixels:  # the strongest gradients carry the motion; the rest mostly noise
             idx = idx[np.argpartition(ga.ravel()[idx], idx.size - self.max_pixels)[-self.max_pixels:]]
         v, u = np.divmod(idx, W)
@@ -195,13 +204,22 @@ class DirectRefiner:
         r_ = rho.ravel()[idx]
         w_conf = conf.ravel()[idx]
         w_conf = w_conf / max(float(w_conf.mean()), 1e-9)
-        A_val = a.grey.ravel()[idx]
-        gax, gay = a.gx.ravel()[idx], a.gy.ravel()[idx]
         zero = np.zeros_like(r_)
         # ∂x'/∂ξ at ξ = 0 (the interaction matrix, normalised units), rows u and v: (N, 6) each
         Lu = np.stack([-r_, zero, r_ * x, x * y, -(1 + x * x), y], axis=1)
         Lv = np.stack([zero, -r_, r_ * y, 1 + y * y, -x * y, -x], axis=1)
-        xyz = np.stack([x, y, np.ones_like(x)], axis=1)
+        return Reference(xyz=np.stack([x, y, np.ones_like(x)], axis=1), inv_depth=r_, weight=w_conf,
+                         value=a.grey.ravel()[idx], gx=a.gx.ravel()[idx], gy=a.gy.ravel()[idx], Lu=Lu, Lv=Lv,
+                         focal=float(focal), size=(W, H))
+
+    def refine_on(self, ref: "Reference", b: PreparedImage, xi: np.ndarray) -> np.ndarray:
+        """``ξ (6,)`` refined on the reference image A (:meth:`reference`) → B; as :meth:`refine`."""
+        if not self.iterations:
+            return xi
+        focal, (W, H) = ref.focal, ref.size
+        cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
+        xyz, r_, w_conf, A_val, gax, gay, Lu, Lv = (ref.xyz, ref.inv_depth, ref.weight, ref.value, ref.gx, ref.gy,
+                                                      ref.Lu, ref.Lv)
         lim_u, lim_v = W - 1, H - 1
 
         def residuals(xi_):
@@ -251,16 +269,64 @@ class DirectRefiner:
 
 
 @dataclass
+class Reference:
+    """:meth:`DirectRefiner.reference`: image A's chosen pixels (N of them) and what the steps need
+    of them — ``xyz (N, 3)`` normalised homogeneous coordinates, ``inv_depth``, ``weight`` (the
+    confidence over its mean), ``value``, ``gx``, ``gy`` (N,) (grey and its per-pixel gradients),
+    ``Lu``, ``Lv`` (N, 6) (the interaction matrix's rows), ``focal`` (pixels) and ``size`` (W, H)."""
+    xyz: np.ndarray
+    inv_depth: np.ndarray
+    weight: np.ndarray
+    value: np.ndarray
+    gx: np.ndarray
+    gy: np.ndarray
+    Lu: np.ndarray
+    Lv: np.ndarray
+    focal: float
+    size: tuple[int, int]
+
+
+@dataclass
 class TrackedMaps:
-    """What a tracked servo step refines with (:meth:`OnnxPoseEstimator.track_pose`): the last
-    network run's maps of its current image — ``inv_depth``, ``confidence`` ``(h, w)`` and the
-    learned ``focal`` (input pixels) — and the last estimate ``xi (6,)``. Between two network runs
-    near the goal the camera moves by a fraction of a pixel per iteration, so the maps still hold and
-    the last estimate is a start well inside the refinement's reach."""
+    """What a tracked servo step refines with (:func:`track`): the last network run's learned
+    ``focal`` (input pixels), its maps of the current image — ``inv_depth``, ``confidence``
+    ``(h, w)`` — and, from a symmetric network, of the desired image (``desired_inv_depth``,
+    ``desired_confidence``), and the last estimate ``xi (6,)`` of ``T_c_cs``. Between two network
+    runs near the goal the camera moves by a fraction of a pixel per iteration, so the last
+    estimate is a start well inside the refinement's reach. ``reference``: the desired image's
+    :class:`Reference`, made at the first tracked step after a network run and kept until the next."""
     inv_depth: np.ndarray
     confidence: np.ndarray
     focal: float
     xi: np.ndarray
+    desired_inv_depth: np.ndarray | None = None
+    desired_confidence: np.ndarray | None = None
+    reference: Reference | None = None
+
+
+def inverse_xi(xi: np.ndarray) -> np.ndarray:
+    """``ξ = (t, θu) (6,)`` of ``T`` → that of ``T⁻¹ = (Rᵀ, −Rᵀt)``."""
+    xi = np.asarray(xi, np.float64)
+    return np.concatenate([-(_rotation(xi[3:]).T @ xi[:3]), -xi[3:]])
+
+
+def track(refiner: DirectRefiner, maps: TrackedMaps, current: PreparedImage, desired: PreparedImage) -> np.ndarray:
+    """A tracked servo step: ``ξ (6,)`` of ``T_c_cs`` refined from ``maps.xi`` on the current and
+    the desired image without the network (``maps.xi`` becomes it).
+
+    With the desired image's maps (a symmetric network) the desired image is the reference: its
+    depth belongs to the image it is used on (the current image's maps are the last network run's,
+    of a view the camera has since left), and its pixels, weights and interaction matrices are made
+    once per network run, not once per step; ``T_cs_c`` is refined, then inverted. Without them the
+    current image is the reference, with the last run's maps."""
+    if maps.desired_inv_depth is None:
+        maps.xi = refiner.refine(current, desired, maps.inv_depth, maps.confidence, maps.xi, maps.focal)
+        return maps.xi
+    if maps.reference is None:
+        maps.reference = refiner.reference(desired, maps.desired_inv_depth, maps.desired_confidence, maps.focal)
+    if maps.reference is not None:
+        maps.xi = inverse_xi(refiner.refine_on(maps.reference, current, inverse_xi(maps.xi)))
+    return maps.xi
 
 
 # --------------------------------------------------------------------------- the rows of a symmetric solve

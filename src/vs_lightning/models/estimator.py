@@ -196,14 +196,15 @@ class PoseEstimator:
             a, b = self.direct.prepare(cur_np[i]), self.direct.prepare(des_np[i])
             refined = self.direct.refine(a, b, rho[i, 0], conf[i, 0], start, focal)
             out.append(pose_of_xi(refined))
-            self.last_maps = TrackedMaps(rho[i, 0], conf[i, 0], focal, refined)
+            self.last_maps = TrackedMaps(rho[i, 0], conf[i, 0], focal, refined,
+                                         *((rho[B + i, 0], conf[B + i, 0]) if net.symmetric else ()))
         return np.stack(out)
 
     def track_pose(self, current_rgb: np.ndarray) -> np.ndarray:
         """``(7,)`` pose of a servo step without the network: the refinement alone, from the last
         estimate, with the last network run's maps (as
         :meth:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator.track_pose`)."""
-        from vs_lightning.models.direct import pose_of_xi
+        from vs_lightning.models.direct import pose_of_xi, track
 
         if self.last_maps is None or self._desired_rgb is None:
             raise VSLightningError("PoseEstimator.track_pose: no refined estimate of this desired image yet")
@@ -211,8 +212,7 @@ class PoseEstimator:
         cur = self.direct.prepare(self.preprocess(current_rgb, "current").numpy())
         if self._desired_prepared is None:  # once per desired image, as the ONNX estimator does
             self._desired_prepared = self.direct.prepare(self.preprocess(self._desired_rgb, "desired").numpy())
-        m.xi = self.direct.refine(cur, self._desired_prepared, m.inv_depth, m.confidence, m.xi, m.focal)
-        return pose_of_xi(m.xi)
+        return pose_of_xi(track(self.direct, m, cur, self._desired_prepared))
 
     def predict_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
         """(N, 4, 4) float64 ``T_c_cs`` for N image pairs."""

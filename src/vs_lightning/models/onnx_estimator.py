@@ -39,7 +39,7 @@ import numpy as np
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import quaternion_to_matrix
 from vs_lightning.models.direct import (DirectRefiner, TrackedMaps, _rotation_matrices, average_rows, pose_from_rows,
-                                       pose_of_xi)
+                                       pose_of_xi, track)
 from vs_lightning.preprocess import FLOWNET_MEAN_RGB, preprocess_array
 from vs_lightning.provenance import file_digest
 
@@ -312,7 +312,7 @@ class OnnxPoseEstimator:
         # the network's estimate (both orders averaged) refined once, on the current image's maps
         start = average_rows(xi, symmetric)
         refined = self.direct.refine(cur, des, rho[0, 0], conf[0, 0], start, f)
-        self.last_maps = TrackedMaps(rho[0, 0], conf[0, 0], f, refined)
+        self.last_maps = TrackedMaps(rho[0, 0], conf[0, 0], f, refined, *((rho[1, 0], conf[1, 0]) if symmetric else ()))
         return pose_of_xi(refined)[None]
 
     def track_pose(self, current_rgb: np.ndarray) -> np.ndarray:
@@ -324,10 +324,7 @@ class OnnxPoseEstimator:
         x = self._input(current_rgb, "current")
         if self._desired_prepared is None:
             self._desired_prepared = self.direct.prepare(self._desired_input[0])
-        m = self.last_maps
-        m.xi = self.direct.refine(self.direct.prepare(x[0]), self._desired_prepared, m.inv_depth, m.confidence,
-                                  m.xi, m.focal)
-        return pose_of_xi(m.xi)
+        return pose_of_xi(track(self.direct, self.last_maps, self.direct.prepare(x[0]), self._desired_prepared))
 
     def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
         """``(7,)`` float64 ``[t (m), q wxyz]`` of the desired camera in the current camera."""
