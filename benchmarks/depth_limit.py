@@ -14,9 +14,13 @@ four ways on each pair and prints, per translation size, the translation error r
   depth in place of the network's (an oracle: the ceiling of a better depth; never in the loop).
 
 and the network's inverse-depth scale ``median(ρ̂ / ρ)`` over the view (1 = right; the
-translation that explains an image motion scales with its inverse).
+translation that explains an image motion scales with its inverse). ``--mixed`` adds each view's
+mixed medium-tier displacement (the diagnostic's ``mixed`` row: ≈ 14 cm and 9° at the median),
+where the start is several pixels off and the rendered-depth way also shows the refinement's reach,
+with each way's rotation error.
 
     python benchmarks/depth_limit.py --ckpt shipped
+    python benchmarks/depth_limit.py --ckpt shipped --mixed
     python benchmarks/depth_limit.py --ckpt outputs/r13/checkpoints/last.ckpt --views 6 --out outputs/depth_limit/r13.json
 
 Needs a network with the split servo graphs (the rigid-flow models, e.g. the shipped one).
@@ -37,9 +41,11 @@ WAYS = ("own", "refined", "from_truth", "rendered_depth")
 
 
 def depth_limit_rows(ckpt: str, scenes, views: int, seed: int = 1, max_mm: float = 50.0, iterations: int = 5,
-                     width: int = 160, height: int = 120, progress: bool = True) -> list[dict]:
-    """One dict per translated pair: scene, view, size (mm), the ratio of each of :data:`WAYS`,
-    and ``rho_scale`` (the network's inverse depth over the render's, median over the view)."""
+                     width: int = 160, height: int = 120, progress: bool = True, mixed: bool = False) -> list[dict]:
+    """One dict per translated pair (and with ``mixed`` per mixed displacement): scene, view,
+    ``kind`` (``translation`` / ``mixed``), size (mm), the translation ratio of each of
+    :data:`WAYS`, its rotation error (``<way>_rot_deg``), and ``rho_scale`` (the network's inverse
+    depth over the render's, median over the view)."""
     import cv2
     import numpy as np
     from tqdm import tqdm
@@ -74,7 +80,7 @@ def depth_limit_rows(ckpt: str, scenes, views: int, seed: int = 1, max_mm: float
             d2, d3 = est._desired
             des = refiner.prepare(est._desired_input[0])
             for kind, size, D in displacements:
-                if kind != "translation" or size > max_mm:
+                if not ((kind == "translation" and size <= max_mm) or (kind == "mixed" and mixed)):
                     continue
                 T_w_c = T_w_cs @ D
                 current_rgb, depth = renderer.render(T_w_c)
@@ -97,8 +103,10 @@ def depth_limit_rows(ckpt: str, scenes, views: int, seed: int = 1, max_mm: float
                 }
                 rho_up = cv2.resize(rho[0, 0], (W, H), interpolation=cv2.INTER_LINEAR)
                 t = xi_true[:3]
-                rows.append({"scene": scene, "view": view, "size_mm": float(size),
+                rows.append({"scene": scene, "view": view, "kind": kind, "size_mm": float(size),
                              **{k: float(np.linalg.norm(v[:3] - t) / np.linalg.norm(t)) for k, v in est_xi.items()},
+                             **{f"{k}_rot_deg": float(np.degrees(np.linalg.norm(v[3:] - xi_true[3:])))
+                                for k, v in est_xi.items()},
                              "rho_scale": float(np.median(rho_up[hit] / rho_true[hit])) if hit.any() else float("nan")})
             bar.update()
         del renderer, info
@@ -110,14 +118,23 @@ def table(rows: list[dict]) -> str:
     """Markdown: per size, each way's ratio median / p90, and the depth scale's median / p10–p90."""
     import numpy as np
 
-    lines = ["| size | pairs | " + " | ".join(f"{w} (median / p90)" for w in WAYS) + " | ρ̂/ρ median (p10–p90) |",
-             "|---|---|" + "---|" * (len(WAYS) + 1)]
-    for size in sorted({r["size_mm"] for r in rows}):
-        sel = [r for r in rows if r["size_mm"] == size]
+    def line(label: str, sel: list[dict]) -> str:
         cells = [f"{np.median([r[w] for r in sel]):.2f} / {np.percentile([r[w] for r in sel], 90):.2f}" for w in WAYS]
         s = [r["rho_scale"] for r in sel]
-        lines.append(f"| {size:g} mm | {len(sel)} | " + " | ".join(cells)
-                     + f" | {np.median(s):.2f} ({np.percentile(s, 10):.2f}–{np.percentile(s, 90):.2f}) |")
+        return (f"| {label} | {len(sel)} | " + " | ".join(cells)
+                + f" | {np.median(s):.2f} ({np.percentile(s, 10):.2f}–{np.percentile(s, 90):.2f}) |")
+
+    lines = ["| size | pairs | " + " | ".join(f"{w} (median / p90)" for w in WAYS) + " | ρ̂/ρ median (p10–p90) |",
+             "|---|---|" + "---|" * (len(WAYS) + 1)]
+    translated = [r for r in rows if r.get("kind", "translation") == "translation"]
+    for size in sorted({r["size_mm"] for r in translated}):
+        lines.append(line(f"{size:g} mm", [r for r in translated if r["size_mm"] == size]))
+    mixed = [r for r in rows if r.get("kind") == "mixed"]
+    if mixed:
+        lines.append(line("mixed (medium tier)", mixed))
+        lines += ["", "Mixed displacement, rotation error (degrees, median / p90): " + "; ".join(
+            f"{w} {np.median([r[f'{w}_rot_deg'] for r in mixed]):.2f} / "
+            f"{np.percentile([r[f'{w}_rot_deg'] for r in mixed], 90):.2f}" for w in WAYS)]
     return "\n".join(lines)
 
 
@@ -129,6 +146,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="the diagnostic's seed (default: %(default)s)")
     ap.add_argument("--max-mm", type=float, default=50.0, help="largest translation size kept (default: %(default)s)")
     ap.add_argument("--iterations", type=int, default=5, help="Gauss–Newton steps (default: %(default)s)")
+    ap.add_argument("--mixed", action="store_true",
+                    help="also each view's mixed medium-tier displacement (the diagnostic's mixed row)")
     ap.add_argument("--out", type=Path, default=None, help="also write the rows and the table as JSON here")
     args = ap.parse_args(argv)
     from vs_lightning.errors import VSLightningError
@@ -139,7 +158,8 @@ def main(argv=None) -> int:
 
         scenes = args.scenes or held_out_scenes()
         check_settings(scenes, args.views, args.seed, 160, 120)
-        rows = depth_limit_rows(args.ckpt, scenes, args.views, args.seed, args.max_mm, args.iterations)
+        rows = depth_limit_rows(args.ckpt, scenes, args.views, args.seed, args.max_mm, args.iterations,
+                                mixed=args.mixed)
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

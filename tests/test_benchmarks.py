@@ -144,14 +144,17 @@ def test_depth_limit_separates_the_networks_depth_from_the_optimisation(tmp_path
     import depth_limit
 
     out = tmp_path / "dl.json"
-    assert depth_limit.main(["--scenes", "office", "--views", "1", "--max-mm", "20", "--out", str(out)]) == 0
+    assert depth_limit.main(["--scenes", "office", "--views", "1", "--max-mm", "20", "--mixed",
+                             "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     saved = json.loads(out.read_text())
-    assert [r["size_mm"] for r in saved["rows"]] == [5.0, 10.0, 20.0]
+    assert [(r["kind"], r["size_mm"]) for r in saved["rows"][:3]] == [("translation", s) for s in (5.0, 10.0, 20.0)]
+    assert [r["kind"] for r in saved["rows"][3:]] == ["mixed"] and saved["rows"][3]["size_mm"] > 20
     for r in saved["rows"]:
-        assert all(0 <= r[w] < 10 for w in depth_limit.WAYS) and 0.2 < r["rho_scale"] < 5
+        assert all(0 <= r[w] < 10 and 0 <= r[f"{w}_rot_deg"] < 90 for w in depth_limit.WAYS)
+        assert 0.2 < r["rho_scale"] < 5
     # started at the truth, the refinement moves off it only as far as its cost's minimum lies
     assert all(r["from_truth"] < max(1.5 * r["refined"], 0.6) for r in saved["rows"])
-    assert saved["table"] in printed and printed.count("| 5 mm |") == 1
+    assert saved["table"] in printed and printed.count("| 5 mm |") == 1 and "| mixed (medium tier) | 1 |" in printed
     assert depth_limit.main(["--scenes", "castle"]) == 2
     assert "expected some of the held-out scenes" in capsys.readouterr().err
