@@ -182,6 +182,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         "benchmark": "controllers", "scene": f"vssd/{args.scene}", "tier": args.tier, "episodes": args.episodes,
         "seed": args.seed, "camera": {"width": args.size[0], "height": args.size[1], "fovy_deg": args.fovy},
         "threads": args.threads, "cpu_count": os.cpu_count(), "startup_s": startup_s, "episodes_s": episodes_s,
+        "ckpt": args.ckpt,
         "python": platform.python_version(), "opencv": cv2.__version__, "numpy": np.__version__,
         "rows": rows,
     }, indent=2) + "\n")

@@ -26,7 +26,8 @@ HERE = Path(__file__).resolve().parent
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default="outputs/bench/bench.json")
-    ap.add_argument("--ckpt", default="outputs/train/checkpoints/best.ckpt")
+    ap.add_argument("--ckpt", default="outputs/train/checkpoints/best.ckpt",
+                    help="the CNN controller's checkpoint (default: the pipeline's; the shipped model without one)")
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--only", nargs="+", metavar="SECTION",
                     help="run only these sections (render model decode data controllers train_step)")
@@ -38,8 +39,10 @@ def main() -> int:
         "model": [str(HERE / "bench_model.py"), "--out", str(out.parent / "model.json")] + (["--quick"] if args.quick else []),
         "decode": [str(HERE / "bench_decode.py"), str(out.parent / "decode.json")] + (["--reps", "5"] if args.quick else []),
         "data": [str(HERE / "bench_data.py"), str(out.parent / "data.json")] + (["--batches", "4"] if args.quick else []),
-        "controllers": [str(HERE / "bench_controllers.py"), str(out.parent / "controllers.json")]
-        + (["--ckpt", args.ckpt] if Path(args.ckpt).is_file() else []),
+        # one thread, as the CNN controller runs (its estimate's budget is per iteration on one thread);
+        # a fresh clone has no pipeline checkpoint: the shipped model, and the table says which
+        "controllers": [str(HERE / "bench_controllers.py"), str(out.parent / "controllers.json"), "--threads", "1",
+                        "--ckpt", args.ckpt if Path(args.ckpt).is_file() else "shipped"],
     }
     if Path("data/synthetic").is_dir():  # the preset's real training step needs the rendered data
         jobs["train_step"] = [str(HERE / "bench_train_step.py"), "--data", "data/synthetic", "--settings", "1x1", "2x1",
@@ -127,7 +130,11 @@ def summary_table(merged: dict) -> str:
         rows.append(("render start-up (first scene + frame)", f"{rd['first_scene_and_render_s']:.1f} s"))
     c = merged.get("controllers", {})
     for r in c.get("rows", []):
-        rows.append((f"servo {r['controller']} ({c.get('scene')}, {c.get('tier')}), ms/iteration",
+        where = ", ".join(str(x) for x in (c.get("scene"), c.get("tier"),
+                                           f"{c['threads']} thread(s)" if c.get("threads") else None,
+                                           f"ckpt {c['ckpt']}" if c.get("ckpt") and r["controller"].startswith("cnn")
+                                           else None) if x)
+        rows.append((f"servo {r['controller']} ({where}), ms/iteration",
                      f"{r['ms_total']:.1f} (render {r['ms_render']:.1f} / estimate {r['ms_estimate']:.1f} / "
                      f"control {r['ms_control']:.1f})"))
     lines = [f"# make bench — {merged.get('date')}, {merged.get('machine')}", "",

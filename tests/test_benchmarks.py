@@ -45,13 +45,16 @@ def test_summary_table_lists_every_benchmark():
                             {"decoder": "pyspng (libspng)", "kind": "depth", "ms_median": 4.2, "ms_min": 4.1,
                              "identical": False}]},
         "render": {"render": [{"size": "160x120", "ms_per_frame": 6.6}], "first_scene_and_render_s": 12.0},
-        "controllers": {"scene": "vssd/house", "tier": "easy",
+        "controllers": {"scene": "vssd/house", "tier": "easy", "threads": 1, "ckpt": "shipped",
                         "rows": [{"controller": "cnn", "ms_total": 24.0, "ms_render": 8.0, "ms_estimate": 15.5,
+                                  "ms_control": 0.5},
+                                 {"controller": "pnp", "ms_total": 70.0, "ms_render": 8.0, "ms_estimate": 61.5,
                                   "ms_control": 0.5}]},
     }
     table = summary_table(merged)
     for text in ("1500.0 ms/pair", "FlowNetCPose(width=0.25) 128x96", "50 pairs/s (640 ms/step)", "2.50 s",
-                 "200 pairs/s", "6.6 ms/frame", "12.0 s", "servo cnn (vssd/house, easy)", "render 8.0 / estimate 15.5",
+                 "200 pairs/s", "6.6 ms/frame", "12.0 s", "servo cnn (vssd/house, easy, 1 thread(s), ckpt shipped)",
+                 "render 8.0 / estimate 15.5", "servo pnp (vssd/house, easy, 1 thread(s)), ms/iteration",
                  "512x384 + depth, old path (cv2), workers 0, jitter True, cold", "55 per CPU-s",
                  "PNG decode 640x480 pyspng (libspng): colour / uint16 depth", "4.50 ms (min 4.40)",
                  "4.20 ms (min 4.10) (NOT identical to cv2)"):
@@ -158,3 +161,17 @@ def test_depth_limit_separates_the_networks_depth_from_the_optimisation(tmp_path
     assert saved["table"] in printed and printed.count("| 5 mm |") == 1 and "| mixed (medium tier) | 1 |" in printed
     assert depth_limit.main(["--scenes", "castle"]) == 2
     assert "expected some of the held-out scenes" in capsys.readouterr().err
+
+
+def test_bench_tracking_times_both_ways_of_a_tracked_step(capsys):
+    # real renders of one diagnostic view and the shipped network: a tracked step on the current image
+    # (round 13) and on the desired image (round 14), both landing near the truth
+    import bench_tracking
+
+    res = bench_tracking.time_tracked_steps("shipped", ["office"], 20, reps=5)
+    for way in ("current", "desired"):
+        assert len(res["times"][way]) == 5 and all(t > 0 for t in res["times"][way])
+        assert res["error_mm"][way][0] < 15.0  # 15 mm from the goal: within its size
+    assert bench_tracking.main(["--scenes", "office", "--reps", "2"]) == 0
+    assert "on the desired image (round 14)" in capsys.readouterr().out
+    assert bench_tracking.main(["--reps", "0"]) == 2
