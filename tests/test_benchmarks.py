@@ -175,3 +175,22 @@ def test_bench_tracking_times_both_ways_of_a_tracked_step(capsys):
     assert bench_tracking.main(["--scenes", "office", "--reps", "2"]) == 0
     assert "on the desired image (round 14)" in capsys.readouterr().out
     assert bench_tracking.main(["--reps", "0"]) == 2
+
+
+def test_episode_trace_replays_a_benchmark_episode_beside_the_truth(tmp_path, capsys):
+    # a real episode of the benchmark's (the same poses), three iterations, the shipped network: every
+    # row holds the truth and the estimate, the first is a network run, the CSV has every row
+    import csv
+
+    import episode_trace
+
+    out = tmp_path / "trace.csv"
+    assert episode_trace.main(["--scene", "house", "--index", "0", "--max-iterations", "3", "--csv", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "house medium seed 0 episode 0, lighting same" in printed and "after 3 iterations" in printed
+    rows = list(csv.DictReader(out.open()))
+    assert len(rows) == 3 and rows[0]["network"] == "True"
+    assert all(float(r["true_t_mm"]) > 10 and -1 <= float(r["cos"]) <= 1 for r in rows)
+    assert episode_trace.main(["--scene", "castle"]) == 2
+    assert episode_trace.main(["--scene", "house", "--lighting", "sunset"]) == 2
+    assert "expected same or one of" in capsys.readouterr().err
