@@ -66,17 +66,17 @@ def time_tracked_steps(ckpt: str, scenes, size_mm: int, reps: int, seed: int = 1
         x = est._input(renderer.render(T_w_cs @ closer)[0], "current")
         des = est.direct.prepare(est._desired_input[0])
         m = est.last_maps
-        one_sided = TrackedMaps(m.inv_depth, m.confidence, m.focal, m.xi)  # no desired maps: round 13's way
+        reference = None  # the desired image's, made at a network run's first tracked step
         for i in range(reps):
+            # without the desired image's maps track() takes round 13's way (the current image's)
             for way, maps in (("current", TrackedMaps(m.inv_depth, m.confidence, m.focal, m.xi.copy())),
                               ("desired", TrackedMaps(m.inv_depth, m.confidence, m.focal, m.xi.copy(),
-                                                      m.desired_inv_depth, m.desired_confidence,
-                                                      one_sided.reference))):
+                                                      m.desired_inv_depth, m.desired_confidence, reference))):
                 t0 = time.perf_counter()
                 xi = track(est.direct, maps, est.direct.prepare(x[0]), des)
                 times[way].append(1e3 * (time.perf_counter() - t0))
-                if way == "desired":  # made at a network run's first tracked step, kept for its 4 (network_every 5)
-                    one_sided.reference = maps.reference if (i + 1) % 4 else None
+                if way == "desired":  # kept for a network run's 4 tracked steps (network_every 5)
+                    reference = maps.reference if (i + 1) % 4 else None
                 if i == 0:
                     errors[way].append(1e3 * float(np.linalg.norm(xi[:3] - truth)))
         del renderer, info

@@ -42,14 +42,14 @@ def trace_episode(scene: str, index: int, tier: str = "medium", seed: int = 0, l
     from vs_lightning.servo.runner import run_episode
     from vs_lightning.sim.scenes import build_scene, builtin_kind
 
-    if lighting != "same" and lighting not in LIGHTING:
-        raise VSLightningError(f"--lighting {lighting}: expected same or one of {', '.join(LIGHTING)}")
+    if lighting not in LIGHTING:  # one light for the whole episode ("mixed" is the benchmark's cycle)
+        raise VSLightningError(f"--lighting {lighting}: expected same or one of "
+                               f"{', '.join(k for k in LIGHTING if k != 'same')}")
     if index < 0:
         raise VSLightningError(f"--index {index}: expected a whole number >= 0")
     renderer, info = build_scene(builtin_kind(scene), scene, SimpleNamespace(width=160, height=120, fovy_deg=60.0))
     robot = make_robot("free_flyer")
-    episode = make_episodes(info, renderer, tier, index + 1, seed, robot=robot)[index]  # poses as the benchmark's
-    episode.lighting = lighting
+    episode = make_episodes(info, renderer, tier, index + 1, seed, robot, lighting)[index]  # poses as the benchmark's
     controller = CNNController(ckpt=ckpt, **(controller_settings or {}))
     feature, pose = controller.feature, {"T": episode.T_w_c0.copy()}
     step, measure = robot.step, feature.measure

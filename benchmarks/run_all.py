@@ -129,12 +129,10 @@ def summary_table(merged: dict) -> str:
     if "first_scene_and_render_s" in rd:
         rows.append(("render start-up (first scene + frame)", f"{rd['first_scene_and_render_s']:.1f} s"))
     c = merged.get("controllers", {})
+    where = [str(x) for x in (c.get("scene"), c.get("tier"), c.get("threads") and f"{c['threads']} thread(s)") if x]
     for r in c.get("rows", []):
-        where = ", ".join(str(x) for x in (c.get("scene"), c.get("tier"),
-                                           f"{c['threads']} thread(s)" if c.get("threads") else None,
-                                           f"ckpt {c['ckpt']}" if c.get("ckpt") and r["controller"].startswith("cnn")
-                                           else None) if x)
-        rows.append((f"servo {r['controller']} ({where}), ms/iteration",
+        ckpt = [f"ckpt {c['ckpt']}"] if c.get("ckpt") and r["controller"].startswith("cnn") else []
+        rows.append((f"servo {r['controller']} ({', '.join(where + ckpt)}), ms/iteration",
                      f"{r['ms_total']:.1f} (render {r['ms_render']:.1f} / estimate {r['ms_estimate']:.1f} / "
                      f"control {r['ms_control']:.1f})"))
     lines = [f"# make bench — {merged.get('date')}, {merged.get('machine')}", "",
