@@ -90,6 +90,12 @@ def main(argv=None) -> int:
     ap.add_argument("--network-every", type=int, default=None,
                     help="the CNN controller's controller.tracking.network_every (near the goal the network "
                     "every N-th iteration, the refinement alone between; default: conf/controller/cnn.yaml's)")
+    ap.add_argument("--tracking-within-mm", type=float, default=None,
+                    help="the CNN controller's controller.tracking.within_mm (tracked steps only while the last "
+                    "estimate is this close to the goal; default: conf/controller/cnn.yaml's)")
+    ap.add_argument("--motion-scale", type=float, nargs="?", const=-1.0, default=None, metavar="MEMORY",
+                    help="the CNN controller's controller.motion_scale on (the translation's scale fitted on the "
+                    "loop's own steps); MEMORY: its memory (default: conf/controller/cnn.yaml's)")
     ap.add_argument("--out", default=str(ROOT / "outputs" / "stop_rule_study"))
     args = ap.parse_args(argv)
     if not 0 <= args.weak_scenes <= args.scenes:
@@ -111,6 +117,13 @@ def main(argv=None) -> int:
     tracking = dict(ccfg.get("tracking") or {})
     if args.network_every is not None:
         tracking["network_every"] = args.network_every
+    if args.tracking_within_mm is not None:
+        tracking["within_mm"] = args.tracking_within_mm
+    motion_scale = dict(ccfg.get("motion_scale") or {})
+    if args.motion_scale is not None:
+        motion_scale["enabled"] = True
+        if args.motion_scale >= 0:
+            motion_scale["memory"] = args.motion_scale
     # stop test off: no size is strictly below 0
     from vs_lightning.errors import VSLightningError
     from vs_lightning.servo.episodes import episode_lighting
@@ -119,7 +132,7 @@ def main(argv=None) -> int:
         episode_lighting(args.lighting, 0)  # checked before the network loads
         ctrl = CNNController(ckpt=args.ckpt, gain=gain, backend=args.backend, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
                              max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]),
-                             photometric=photometric, tracking=tracking)
+                             photometric=photometric, tracking=tracking, motion_scale=motion_scale)
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

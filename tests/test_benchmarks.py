@@ -132,6 +132,13 @@ def test_selection_probes_commands_resume_and_summary_of_real_outputs(tmp_path, 
     assert len(commands) == len(selection_probes.STAGES)
     for c in commands:
         assert ("backend=onnx photometric.iterations=0" in c) if "diagnose.py" in c else ("--photometric-iterations 0" in c)
+    # --network-every / --within-mm: the loops' tracking settings, not the diagnostic's (no loop there)
+    selection_probes.main(["--ckpt", "shipped", "--name", "tr", "--out", str(tmp_path / "probe"), "--dry-run",
+                           "--network-every", "3", "--within-mm", "50", "--motion-scale"])
+    commands = [line for line in capsys.readouterr().out.splitlines() if "ckpt" in line]
+    for c in commands:
+        looped = all(flag in c for flag in ("--network-every 3", "--tracking-within-mm 50", "--motion-scale --out"))
+        assert looped != ("diagnose.py" in c)
     with pytest.raises(SystemExit, match="no such file"):
         selection_probes.main(["--ckpt", str(tmp_path / "nope.ckpt")])
     with pytest.raises(SystemExit, match="no probe folder"):

@@ -44,3 +44,11 @@ tracking:
   network_every: 5
   within_mm: 20.0       # tracked steps only while the last estimate is this close to the goal ...
   within_deg: 2.0       # ... in both
+# the estimated translation's scale fitted on the loop's own commanded steps and divided out
+# (vs_lightning.servo.motion_scale: t̂_prev − R_M t̂ = s·t_M per step; docs/model.md round 15)
+motion_scale:
+  enabled: false
+  memory: 0.9           # the previous steps' weight after one more iteration
+  min_step_mm: 0.5      # shorter steps carry no evidence (near the goal the noise is larger)
+  min_evidence_mm: 10.0 # √(Σ weighted step²) needed before the scale is used (1 until then)
+  bounds: [0.3, 3.0]

@@ -67,7 +67,11 @@ class FeatureController(Controller):
         return self.feature.measure(current)
 
     def control(self, estimate: Measurement) -> ControlOutput:
-        return self.task.step(estimate)
+        out = self.task.step(estimate)
+        moved = getattr(self.feature, "moved", None)
+        if moved is not None:  # a feature that learns from the loop's own motion (servo/motion_scale.py)
+            moved(out.twist)
+        return out
 
 
 def pbvs_task(who: str, gain: float = 0.2, stop_translation_m: float = 0.002, stop_rotation_deg: float = 0.2,
@@ -206,7 +210,11 @@ class CNNController(FeatureController):
 
     ``tracking``: :data:`TRACKING_FIELDS` (None: those defaults) — near the goal the network every
     ``network_every``-th iteration and the refinement alone between (:class:`NetworkPose`); off
-    without a refinement."""
+    without a refinement.
+
+    ``motion_scale``: :class:`~vs_lightning.servo.motion_scale.MotionScale`'s fields (None: off) —
+    the estimated translation's scale fitted on the loop's own commanded steps and divided out
+    (:class:`~vs_lightning.servo.motion_scale.ScaledPose`)."""
 
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
@@ -214,12 +222,15 @@ class CNNController(FeatureController):
     def __init__(self, ckpt: str | None = "auto", gain: float = 0.2, device: str = "cpu", threads: int | None = 1,
                  pipeline_ckpt: str | None = None, backend: str = "onnx", stop_translation_m: float = 0.002,
                  stop_rotation_deg: float = 0.2, stop_patience: int = 3, max_step_m: float = 0.05,
-                 max_step_deg: float = 5.0, photometric: dict | None = None, tracking: dict | None = None):
+                 max_step_deg: float = 5.0, photometric: dict | None = None, tracking: dict | None = None,
+                 motion_scale: dict | None = None):
         from vs_lightning.models.direct import DirectRefiner
+        from vs_lightning.servo.motion_scale import MotionScale, ScaledPose
 
         refiner = DirectRefiner.from_settings(PHOTOMETRIC_DEFAULT if photometric is None else photometric,
                                               "controller.photometric")
         track = tracking_settings(tracking)
+        scale = MotionScale.from_settings(motion_scale, "controller.motion_scale")
         task = pbvs_task("cnn", gain, stop_translation_m, stop_rotation_deg, stop_patience, max_step_m, max_step_deg)
         if backend not in BACKENDS:
             raise VSLightningError(f"controller.backend={backend!r}: expected one of {', '.join(BACKENDS)}")
@@ -264,4 +275,5 @@ class CNNController(FeatureController):
                       "each_row=false)", file=sys.stderr)
             track["network_every"] = 1
         self.tracking = track
-        super().__init__(NetworkPose(self.estimator, **track), task)
+        feature = NetworkPose(self.estimator, **track)
+        super().__init__(ScaledPose(feature, scale) if scale.enabled else feature, task)
