@@ -8,7 +8,9 @@ network with int8 convolutions, ``controller.backend=onnx_int8``) only when ``--
 both with the default direct refinement (``controller.photometric``); ``cnn_plain`` and
 ``cnn_int8_plain`` are the same without it (the network's own estimate); ``cnn_everyN`` (e.g.
 ``cnn_every2``; ``cnn_int8_everyN`` with int8 convolutions) runs the network every N-th iteration near
-the goal and the refinement alone between (``controller.tracking.network_every=N``).
+the goal and the refinement alone between (``controller.tracking.network_every=N``);
+``cnn_withinN`` (``cnn_int8_withinN``) has those tracked steps only within N mm of the goal
+(``controller.tracking.within_mm=N``).
 ``reset`` (per-episode setup: keypoints of the desired view, interaction matrices, ...) is timed
 on its own, outside the loop.
 
@@ -73,10 +75,14 @@ def make_controller(name: str, ckpt: str | None = None):
         if name.startswith(prefix) and name[len(prefix):].isdigit():
             # near the goal the network every N-th iteration, the refinement alone between (controller.tracking)
             return CNNController(ckpt=ckpt, backend=backend, tracking={"network_every": int(name[len(prefix):])})
+    for prefix, backend in (("cnn_within", "onnx"), ("cnn_int8_within", "onnx_int8")):
+        if name.startswith(prefix) and name[len(prefix):].isdigit():
+            # tracked steps only within N mm of the goal (controller.tracking.within_mm)
+            return CNNController(ckpt=ckpt, backend=backend, tracking={"within_mm": float(name[len(prefix):])})
     if name in CLASSICAL_CONTROLLERS:
         return CLASSICAL_CONTROLLERS[name]()
     raise SystemExit(f"unknown controller {name!r}: expected oracle, cnn, cnn_int8, cnn_plain, cnn_int8_plain, "
-                     f"cnn_everyN, cnn_int8_everyN or one of {sorted(CLASSICAL_CONTROLLERS)}")
+                     f"cnn_everyN, cnn_int8_everyN, cnn_withinN, cnn_int8_withinN or one of {sorted(CLASSICAL_CONTROLLERS)}")
 
 
 def measure(name: str, renderer, info, episodes, ckpt: str | None, max_iterations: int) -> dict:

@@ -201,3 +201,13 @@ def test_episode_trace_replays_a_benchmark_episode_beside_the_truth(tmp_path, ca
     assert episode_trace.main(["--scene", "castle"]) == 2
     assert episode_trace.main(["--scene", "house", "--lighting", "sunset"]) == 2
     assert "expected same or one of" in capsys.readouterr().err
+
+
+def test_bench_controllers_names_set_the_cnn_controllers_tracking():
+    import bench_controllers
+
+    assert bench_controllers.make_controller("cnn_every3", "shipped").tracking["network_every"] == 3
+    within = bench_controllers.make_controller("cnn_within50", "shipped")
+    assert within.tracking["within_m"] == pytest.approx(0.05) and within.backend == "onnx"
+    with pytest.raises(SystemExit, match="cnn_withinN"):
+        bench_controllers.make_controller("cnn_within", "shipped")

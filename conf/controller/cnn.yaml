@@ -39,10 +39,11 @@ photometric:
 # last estimate, with the last network run's depth and confidence: the camera moves a fraction of a
 # pixel per step there). 1: the network at every iteration. Needs photometric on (mode=pose). Chosen
 # on training-family servo runs (benchmarks/selection_probes.py --network-every N; docs/model.md
-# round 13): 3 and 5 as precise as 1, 5 the cheapest
+# round 13): 3 and 5 as precise as 1, 5 the cheapest; within 50 mm (round 15: --within-mm 50, two
+# seeds of the changed-light probes) as precise as within 20, ≈ 2 ms less per iteration
 tracking:
   network_every: 5
-  within_mm: 20.0       # tracked steps only while the last estimate is this close to the goal ...
+  within_mm: 50.0       # tracked steps only while the last estimate is this close to the goal ...
   within_deg: 2.0       # ... in both
 # the estimated translation's scale fitted on the loop's own commanded steps and divided out
 # (vs_lightning.servo.motion_scale: t̂_prev − R_M t̂ = s·t_M per step; docs/model.md round 15)

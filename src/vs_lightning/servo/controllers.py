@@ -157,9 +157,9 @@ class OracleController(FeatureController):
 #: the CNN controller's direct refinement when none is given (conf/controller/cnn.yaml's setting;
 #: :class:`~vs_lightning.models.direct.DirectRefiner`'s other fields at their defaults)
 PHOTOMETRIC_DEFAULT = {"iterations": 5}
-#: ``controller.tracking`` (conf/controller/cnn.yaml): within 20 mm and 2° of the goal the network
+#: ``controller.tracking`` (conf/controller/cnn.yaml): within 50 mm and 2° of the goal the network
 #: every 5th iteration, the refinement alone between
-TRACKING_FIELDS = {"network_every": 5, "within_mm": 20.0, "within_deg": 2.0}
+TRACKING_FIELDS = {"network_every": 5, "within_mm": 50.0, "within_deg": 2.0}
 
 
 def tracking_settings(settings) -> dict:
