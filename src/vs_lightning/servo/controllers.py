@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.servo.features import Feature, Observation, pose_measurement
+from vs_lightning.servo.motion_scale import MotionScale, ScaledPose
 from vs_lightning.servo.task import ControlOutput, Measurement, ServoTask, StopTest
 
 if TYPE_CHECKING:
@@ -225,7 +226,6 @@ class CNNController(FeatureController):
                  max_step_deg: float = 5.0, photometric: dict | None = None, tracking: dict | None = None,
                  motion_scale: dict | None = None):
         from vs_lightning.models.direct import DirectRefiner
-        from vs_lightning.servo.motion_scale import MotionScale, ScaledPose
 
         refiner = DirectRefiner.from_settings(PHOTOMETRIC_DEFAULT if photometric is None else photometric,
                                               "controller.photometric")
