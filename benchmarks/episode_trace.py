@@ -7,8 +7,14 @@ the current camera's frame), the cosine between them, and the true and estimated
 degrees). For understanding a failure, not for choosing a design: choices are made on the
 diagnostic and the training-family probes (docs/model.md).
 
+``--training-scene INDEX`` replays an episode of the training-family probes instead
+(``benchmarks/stop_rule_study.py``, ``selection_probes.py``: the same scene, seed and poses;
+``--blank``: the blank room of that index; the probes' scenes are ``train_scene_<INDEX>``, their
+``runs.npz`` lists each run's scene and episode) — where a design may be chosen.
+
     python benchmarks/episode_trace.py --scene office --index 2 --lighting moved
     python benchmarks/episode_trace.py --scene office --index 2 --every 4 --csv outputs/trace/office_2.csv
+    python benchmarks/episode_trace.py --training-scene 100009 --index 2 --lighting moved --max-iterations 150
 
 ``--lighting``: the current views' light (``same``, ``bright``, ``dim``, ``moved``, ``tinted``; the
 benchmark's ``episode.lighting=mixed`` gives episode i the i-th of bright … tinted in turn, so its
@@ -29,9 +35,12 @@ FIELDS = ("iteration", "network", "true_t_mm", "est_t_mm", "cos", "true_tx_mm", 
           "true_rz_deg", "est_rx_deg", "est_ry_deg", "est_rz_deg")
 
 
-def trace_episode(scene: str, index: int, tier: str = "medium", seed: int = 0, lighting: str = "same",
-                  ckpt: str = "shipped", max_iterations: int = 200, controller_settings: dict | None = None):
-    """``(rows, result)``: one dict of :data:`FIELDS` per iteration, and the episode's result."""
+def trace_episode(scene: str | int, index: int, tier: str = "medium", seed: int = 0, lighting: str = "same",
+                  ckpt: str = "shipped", max_iterations: int = 200, controller_settings: dict | None = None,
+                  blank: bool = False):
+    """``(rows, result)``: one dict of :data:`FIELDS` per iteration, and the episode's result.
+    ``scene``: a held-out scene's name, or a training-family scene's index (an int: the probes'
+    scene, ``blank``: its blank room)."""
     import numpy as np
 
     from vs_lightning.errors import VSLightningError
@@ -47,7 +56,15 @@ def trace_episode(scene: str, index: int, tier: str = "medium", seed: int = 0, l
                                f"{', '.join(k for k in LIGHTING if k != 'same')}")
     if index < 0:
         raise VSLightningError(f"--index {index}: expected a whole number >= 0")
-    renderer, info = build_scene(builtin_kind(scene), scene, SimpleNamespace(width=160, height=120, fovy_deg=60.0))
+    if isinstance(scene, int):  # as the probes' rollouts build it (their 160×120 camera)
+        from vs_lightning.camera import PinholeCamera
+        from vs_lightning.servo.onpolicy import training_family_scene
+
+        renderer, info = training_family_scene(PinholeCamera.from_fov(160, 120, 60.0, 0.02, 80.0), scene, seed,
+                                               blank)
+    else:
+        renderer, info = build_scene(builtin_kind(scene), scene, SimpleNamespace(width=160, height=120,
+                                                                                 fovy_deg=60.0))
     robot = make_robot("free_flyer")
     episode = make_episodes(info, renderer, tier, index + 1, seed, robot, lighting)[index]  # poses as the benchmark's
     controller = CNNController(ckpt=ckpt, **(controller_settings or {}))
@@ -77,9 +94,22 @@ def trace_episode(scene: str, index: int, tier: str = "medium", seed: int = 0, l
     return rows, result
 
 
+def info_name(args) -> str:
+    """The traced scene as the probes and the benchmark name it."""
+    if args.scene is not None:
+        return args.scene
+    from vs_lightning.sim.training_scenes import BLANK_PREFIX, SCENE_PREFIX
+
+    return f"{BLANK_PREFIX if args.blank else SCENE_PREFIX}{args.training_scene}"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scene", required=True, help="a held-out scene (house, kitchen, outdoor, office, objects, tabletop)")
+    where = ap.add_mutually_exclusive_group(required=True)
+    where.add_argument("--scene", help="a held-out scene (house, kitchen, outdoor, office, objects, tabletop)")
+    where.add_argument("--training-scene", type=int, metavar="INDEX",
+                       help="a training-family scene of the probes (e.g. 100009: train_scene_100009)")
+    ap.add_argument("--blank", action="store_true", help="with --training-scene: the blank room of that index")
     ap.add_argument("--index", type=int, default=0, help="the episode's index in its scene (default: %(default)s)")
     ap.add_argument("--tier", default="medium", help="easy, medium or hard (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="the benchmark's seed (default: %(default)s)")
@@ -95,16 +125,22 @@ def main(argv=None) -> int:
         from vs_lightning.servo.contraction import check_settings
         from vs_lightning.servo.episodes import check_tier
 
-        check_settings([args.scene], 1, args.seed, 160, 120)
+        if args.scene is not None:
+            check_settings([args.scene], 1, args.seed, 160, 120)
+        elif args.training_scene < 0:
+            raise VSLightningError(f"--training-scene {args.training_scene}: expected a scene index >= 0")
+        if args.blank and args.scene is not None:
+            raise VSLightningError("--blank: only with --training-scene")
         check_tier(args.tier)
         if args.every < 1 or args.max_iterations < 1:
             raise VSLightningError("--every and --max-iterations: expected whole numbers >= 1")
-        rows, result = trace_episode(args.scene, args.index, args.tier, args.seed, args.lighting, args.ckpt,
-                                     args.max_iterations)
+        scene = args.scene if args.scene is not None else args.training_scene
+        rows, result = trace_episode(scene, args.index, args.tier, args.seed, args.lighting, args.ckpt,
+                                     args.max_iterations, blank=args.blank)
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.scene} {args.tier} seed {args.seed} episode {args.index}, lighting {args.lighting}: "
+    print(f"{info_name(args)} {args.tier} seed {args.seed} episode {args.index}, lighting {args.lighting}: "
           f"{'success' if result.success else 'failure'}"
           + (f" ({result.failure})" if result.failure else "")
           + f", final {result.final_translation_mm:.1f} mm / {result.final_rotation_deg:.2f}° after {result.iterations} iterations")

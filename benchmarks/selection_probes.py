@@ -63,14 +63,16 @@ LOOPS = ("loop", "lmixed", "blank", "moved", "hard")
 
 def stage_command(stage: str, ckpt: str, folder: Path, backend: str | None = None,
                   photometric: int | None = None, network_every: int | None = None,
-                  within_mm: float | None = None, motion_scale: float | None = None) -> list[str]:
+                  within_mm: float | None = None, motion_scale: float | None = None,
+                  predict: bool = False) -> list[str]:
     """The command line of ``stage`` on ``ckpt``, writing into ``folder``; ``backend``: the
     network's inference path (``onnx_int8``: int8 convolutions; default each program's own);
     ``photometric``: the direct refinement's iterations (default each program's own; the
     diagnostic then runs the servo graphs, ``backend=onnx`` unless another is given);
     ``network_every``: the loops' ``controller.tracking.network_every`` (the diagnostic's single
     pairs have no loop to track in); ``within_mm``: the loops' ``controller.tracking.within_mm``;
-    ``motion_scale``: the loops' ``controller.motion_scale`` on with this memory (< 0: its default)."""
+    ``motion_scale``: the loops' ``controller.motion_scale`` on with this memory (< 0: its default);
+    ``predict``: the loops' ``controller.tracking.predict=true``."""
     program, args, _ = STAGES[stage]
     if program == "diagnose.py":
         extra = [f"backend={backend}"] if backend else []
@@ -86,19 +88,22 @@ def stage_command(stage: str, ckpt: str, folder: Path, backend: str | None = Non
         extra += ["--tracking-within-mm", f"{within_mm:g}"]
     if motion_scale is not None:
         extra += ["--motion-scale"] + ([f"{motion_scale:g}"] if motion_scale >= 0 else [])
+    if predict:
+        extra += ["--tracking-predict"]
     return [sys.executable, str(ROOT / program), "--ckpt", ckpt, *args, *extra, "--out", str(folder)]
 
 
 def run_probes(ckpt: str, name: str, out: Path, stages: list[str], force: bool = False,
                dry_run: bool = False, backend: str | None = None, photometric: int | None = None,
                network_every: int | None = None, within_mm: float | None = None,
-               motion_scale: float | None = None) -> None:
+               motion_scale: float | None = None, predict: bool = False) -> None:
     """Run ``stages`` on ``ckpt`` into ``out/name/STAGE/`` (skipping those already done)."""
     base = out / name
     for stage in stages:
         folder = base / stage
         result = folder / STAGES[stage][2]
-        cmd = stage_command(stage, ckpt, folder, backend, photometric, network_every, within_mm, motion_scale)
+        cmd = stage_command(stage, ckpt, folder, backend, photometric, network_every, within_mm, motion_scale,
+                            predict)
         if result.is_file() and not force:
             print(f"[{name}] {stage}: done before ({result}); --force reruns it")
             continue
@@ -187,6 +192,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--motion-scale", type=float, nargs="?", const=-1.0, default=None, metavar="MEMORY",
                     help="the loops' controller.motion_scale on (the translation's scale from the loop's own "
                     "steps), with this memory (default: conf/controller/cnn.yaml's)")
+    ap.add_argument("--predict", action="store_true",
+                    help="the loops' controller.tracking.predict=true (tracked steps start from the last estimate "
+                    "moved by the commanded twist)")
     ap.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     ap.add_argument("--summary", nargs="+", metavar="NAME", help="only print the table of these runs under --out")
     args = ap.parse_args(argv)
@@ -205,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     name = args.name or (Path(ckpt).resolve().parents[1].name if ckpt.endswith(".ckpt") else Path(ckpt).stem)
     run_probes(ckpt, name, out, args.stages, force=args.force, dry_run=args.dry_run, backend=args.backend,
                photometric=args.photometric, network_every=args.network_every, within_mm=args.within_mm,
-               motion_scale=args.motion_scale)
+               motion_scale=args.motion_scale, predict=args.predict)
     if not args.dry_run:
         table = summary_table([out / name])
         (out / name / "summary.md").write_text(table + "\n")

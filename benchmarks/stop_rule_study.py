@@ -93,6 +93,9 @@ def main(argv=None) -> int:
     ap.add_argument("--tracking-within-mm", type=float, default=None,
                     help="the CNN controller's controller.tracking.within_mm (tracked steps only while the last "
                     "estimate is this close to the goal; default: conf/controller/cnn.yaml's)")
+    ap.add_argument("--tracking-predict", action="store_true",
+                    help="the CNN controller's controller.tracking.predict=true (a tracked step starts from the "
+                    "last estimate moved by the commanded twist)")
     ap.add_argument("--motion-scale", type=float, nargs="?", const=-1.0, default=None, metavar="MEMORY",
                     help="the CNN controller's controller.motion_scale on (the translation's scale fitted on the "
                     "loop's own steps); MEMORY: its memory (default: conf/controller/cnn.yaml's)")
@@ -119,6 +122,8 @@ def main(argv=None) -> int:
         tracking["network_every"] = args.network_every
     if args.tracking_within_mm is not None:
         tracking["within_mm"] = args.tracking_within_mm
+    if args.tracking_predict:
+        tracking["predict"] = True
     motion_scale = dict(ccfg.get("motion_scale") or {})
     if args.motion_scale is not None:
         motion_scale["enabled"] = True

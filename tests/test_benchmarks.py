@@ -201,6 +201,19 @@ def test_episode_trace_replays_a_benchmark_episode_beside_the_truth(tmp_path, ca
     assert episode_trace.main(["--scene", "castle"]) == 2
     assert episode_trace.main(["--scene", "house", "--lighting", "sunset"]) == 2
     assert "expected same or one of" in capsys.readouterr().err
+    # a training-family probe's episode: its first iteration starts where the probes' rollout does
+    from vs_lightning.servo.controllers import CNNController
+    from vs_lightning.servo.onpolicy import FIRST_INDEX, rollouts
+
+    assert episode_trace.main(["--training-scene", str(FIRST_INDEX), "--index", "0", "--max-iterations", "2",
+                               "--csv", str(out)]) == 0
+    assert f"train_scene_{FIRST_INDEX} medium seed 0 episode 0" in capsys.readouterr().out
+    first = float(next(csv.DictReader(out.open()))["true_t_mm"])
+    (run,) = rollouts(CNNController(ckpt="shipped"), n_scenes=1, episodes_per_scene=1, max_iterations=1)
+    assert first == pytest.approx(run.result.traces["t_err_mm"][0], rel=1e-6)
+    assert episode_trace.main(["--training-scene", "-1"]) == 2
+    assert episode_trace.main(["--scene", "house", "--blank"]) == 2
+    assert "only with --training-scene" in capsys.readouterr().err
 
 
 def test_bench_controllers_names_set_the_cnn_controllers_tracking():

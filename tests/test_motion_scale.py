@@ -104,3 +104,23 @@ def test_the_cnn_controller_with_motion_scale_servos_a_training_family_episode()
     assert t[-1] < 0.2 * t[0]
     # off (the default): the network's feature itself, no wrapper
     assert type(CNNController(ckpt="shipped").feature).__name__ == "NetworkPose"
+
+
+def test_a_tracked_step_can_start_from_the_last_estimate_moved_by_the_commanded_twist():
+    # controller.tracking.predict: exp(twist)⁻¹ · T̂ — the desired camera seen from where the camera
+    # moved to (the truth after a step of the free flyer), and a bad value is a clear error
+    from vs_lightning.servo.controllers import CNNController, moved_xi, tracking_settings
+
+    T_c_cs = se3_exp(np.array([0.03, -0.01, 0.02, 0.02, -0.01, 0.03]))
+    xi = np.concatenate([T_c_cs[:3, 3], matrix_to_axis_angle(T_c_cs[None, :3, :3])[0]])
+    twist = 0.25 * xi
+    T_w_c = integrate_twist(np.eye(4), twist)
+    truth = relative_pose(T_w_c, T_c_cs)  # the desired camera at T_c_cs of the world origin
+    got = moved_xi(xi, twist)
+    assert np.allclose(got[:3], truth[:3, 3], atol=1e-9)
+    assert np.allclose(got[3:], matrix_to_axis_angle(truth[None, :3, :3])[0], atol=1e-9)
+    assert tracking_settings({"predict": True})["predict"] is True
+    with pytest.raises(VSLightningError, match=r"controller\.tracking\.predict='yes': expected true or false"):
+        tracking_settings({"predict": "yes"})
+    ctrl = CNNController(ckpt="shipped", tracking={"predict": True})
+    assert ctrl.feature.predict and ctrl.tracking["predict"]

@@ -45,6 +45,7 @@ tracking:
   network_every: 5
   within_mm: 50.0       # tracked steps only while the last estimate is this close to the goal ...
   within_deg: 2.0       # ... in both
+  predict: false        # true: a tracked step starts from the last estimate moved by the commanded twist
 # the estimated translation's scale fitted on the loop's own commanded steps and divided out
 # (vs_lightning.servo.motion_scale: t̂_prev − R_M t̂ = s·t_M per step; docs/model.md round 15)
 motion_scale:

@@ -113,17 +113,28 @@ class NetworkPose(Feature):
     ``within_m`` and ``within_rad`` of the goal, the network runs every ``network_every``-th
     iteration and the steps between are the direct refinement alone, from the last estimate with
     the last network run's maps (the estimator's ``track_pose``). Far from the goal every step is
-    the network's. The measurement's ``info["tracked"]`` says which."""
+    the network's. The measurement's ``info["tracked"]`` says which. ``predict``: a tracked step
+    starts from the last estimate moved by the twist commanded since (``exp(ξ)⁻¹ · T̂``, the
+    controller reports it through :meth:`moved`) instead of the last estimate itself — where the
+    refinement finds no better alignment, the estimate then follows the camera's own motion rather
+    than repeating the last one."""
 
     def __init__(self, estimator: RelativePoseEstimator, network_every: int = 1, within_m: float = 0.02,
-                 within_rad: float = 0.035):
+                 within_rad: float = 0.035, predict: bool = False):
         self.estimator = estimator
         self.network_every, self.within_m, self.within_rad = int(network_every), float(within_m), float(within_rad)
+        self.predict = bool(predict)
         self._since_network = 0
+        self._twist = None
 
     def set_desired(self, desired: Observation) -> None:
         self.estimator.set_desired(desired.rgb)  # ONNX: preprocessed and encoded once per episode
         self._since_network = 0
+        self._twist = None
+
+    def moved(self, twist) -> None:
+        """The twist ``(6,)`` commanded after the last measurement (what ``predict`` moves it by)."""
+        self._twist = twist
 
     def _tracks(self) -> bool:
         import numpy as np
@@ -138,9 +149,27 @@ class NetworkPose(Feature):
             from vs_lightning.geometry import pose_to_matrix
 
             self._since_network += 1
+            if self.predict and self._twist is not None:
+                last = self.estimator.last_maps
+                last.xi = moved_xi(last.xi, self._twist)
             return pose_measurement(pose_to_matrix(self.estimator.track_pose(current.rgb)[None])[0], tracked=True)
         self._since_network = 0
         return pose_measurement(self.estimator.predict(current.rgb), tracked=False)
+
+
+def moved_xi(xi, twist):
+    """``ξ = (t, θu) (6,)`` of ``T_c_cs`` after the camera moved by ``twist`` ``[v, ω]`` (its own
+    frame, one iteration): that of ``exp(twist)⁻¹ · T_c_cs``."""
+    import numpy as np
+
+    from vs_lightning.geometry import matrix_to_axis_angle, se3_exp
+    from vs_lightning.models.direct import _rotation
+
+    xi = np.asarray(xi, np.float64)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = _rotation(xi[3:]), xi[:3]
+    T = np.linalg.inv(se3_exp(np.asarray(twist, np.float64))) @ T
+    return np.concatenate([T[:3, 3], matrix_to_axis_angle(T[None, :3, :3])[0]])
 
 
 class OracleController(FeatureController):
@@ -160,7 +189,7 @@ class OracleController(FeatureController):
 PHOTOMETRIC_DEFAULT = {"iterations": 5}
 #: ``controller.tracking`` (conf/controller/cnn.yaml): within 50 mm and 2° of the goal the network
 #: every 5th iteration, the refinement alone between
-TRACKING_FIELDS = {"network_every": 5, "within_mm": 50.0, "within_deg": 2.0}
+TRACKING_FIELDS = {"network_every": 5, "within_mm": 50.0, "within_deg": 2.0, "predict": False}
 
 
 def tracking_settings(settings) -> dict:
@@ -181,7 +210,10 @@ def tracking_settings(settings) -> dict:
         v = fields[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
             raise VSLightningError(f"controller.tracking.{key}={v!r}: expected a number > 0")
+    if not isinstance(fields["predict"], bool):
+        raise VSLightningError(f"controller.tracking.predict={fields['predict']!r}: expected true or false")
     return {"network_every": int(every), "within_m": float(fields["within_mm"]) / 1000.0,
+            "predict": fields["predict"],
             "within_rad": math.radians(float(fields["within_deg"]))}
 
 #: the CNN controller's inference paths (``controller.backend``)

@@ -88,8 +88,9 @@ class LiveConfig:
                                                       "stop_translation_m": 0.001, "stop_rotation_deg": 0.3,
                                                       "stop_patience": 8, "max_step_m": 0.05, "max_step_deg": 5.0,
                                                       "threads": 1, "photometric": {"iterations": 5},
-                                                      "tracking": {"network_every": 5, "within_mm": 20.0,
-                                                                   "within_deg": 2.0},
+                                                      "tracking": {"network_every": 5, "within_mm": 50.0,
+                                                                   "within_deg": 2.0, "predict": False},
+                                                      "motion_scale": {"enabled": False},
                                                       "pipeline_ckpt": "outputs/train/checkpoints/best.ckpt"})
     rate_hz: float = 10.0  # 0: as fast as frames come (simulation)
     max_linear_mps: float = 0.5

@@ -140,6 +140,9 @@ class ScaledPose(Feature):
 
     def moved(self, twist: np.ndarray) -> None:
         self.motion_scale.moved(twist)
+        inner = getattr(self.feature, "moved", None)
+        if inner is not None:  # e.g. NetworkPose's tracked-step prediction
+            inner(twist)
 
     def measure(self, current: Observation) -> Measurement:
         m = self.feature.measure(current)

@@ -22,6 +22,7 @@ import numpy as np
 from vs_lightning.sim.training_scenes import BLANK_PREFIX, build_blank_room  # noqa: F401 (public here too)
 
 __all__ = ["FIRST_INDEX", "BLANK_PREFIX", "TrainingSceneRun", "build_blank_room", "rollouts", "scene_indices",
+           "training_family_scene",
            "MeasuringController"]
 
 #: training scenes rendered for datasets use indices 0 … num_scenes − 1; these start far above
@@ -82,6 +83,22 @@ def scene_indices(n_scenes: int, seed: int = 0, weak_scenes: int = 0) -> list[in
     return out
 
 
+def training_family_scene(cam, index: int, seed: int = 0, blank: bool = False, outdoor_fraction: float = 0.3):
+    """``(renderer, info)`` of training-family scene ``index`` as :func:`rollouts` builds it for
+    ``seed`` (a room or a yard, drawn with ``outdoor_fraction``; ``blank``: the blank room of that
+    index), rendered by a camera ``cam`` (:class:`~vs_lightning.camera.PinholeCamera`)."""
+    from vs_lightning.sim.render import Renderer
+    from vs_lightning.sim.training_scenes import build_reachable_training_scene
+
+    if blank:
+        renderer = Renderer(cam)
+        return renderer, build_blank_room(renderer, index, int(seed))
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), index, 7]))
+    outdoor = bool(rng.random() < outdoor_fraction)
+    sky = tuple(rng.uniform([0.4, 0.5, 0.6], [0.7, 0.8, 1.0])) if outdoor else None
+    return build_reachable_training_scene(lambda: Renderer(cam, background=sky), index, int(seed), outdoor)
+
+
 def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: str = "medium", seed: int = 0,
              max_iterations: int = 200, camera_width: int = 160, camera_height: int = 120,
              camera_fovy_deg: float = 60.0, lighting: str = "same", outdoor_fraction: float = 0.3,
@@ -102,11 +119,9 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
     Episodes are drawn by :func:`vs_lightning.servo.episodes.make_episodes`, so they are a pure
     function of (scene, tier, seed, index). Images are not kept (``record_images=False``)."""
     from vs_lightning.camera import PinholeCamera
-    from vs_lightning.sim.training_scenes import build_reachable_training_scene
     from vs_lightning.servo.episodes import make_episodes
     from vs_lightning.servo.robots import make_robot
     from vs_lightning.servo.runner import run_episode
-    from vs_lightning.sim.render import Renderer
 
     measuring = MeasuringController(controller)
     bot = make_robot(robot)
@@ -116,15 +131,7 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
     scenes = [(i, False) for i in scene_indices(int(n_scenes), int(seed), int(weak_scenes))]
     scenes += [(FIRST_INDEX + k, True) for k in range(int(blank_scenes))]
     for index, blank in scenes:
-        if blank:
-            renderer = Renderer(cam)
-            info = build_blank_room(renderer, index, int(seed))
-        else:
-            rng = np.random.default_rng(np.random.SeedSequence([int(seed), index, 7]))
-            outdoor = bool(rng.random() < outdoor_fraction)
-            sky = tuple(rng.uniform([0.4, 0.5, 0.6], [0.7, 0.8, 1.0])) if outdoor else None
-            renderer, info = build_reachable_training_scene(lambda: Renderer(cam, background=sky), index, int(seed),
-                                                            outdoor)
+        renderer, info = training_family_scene(cam, index, int(seed), blank, outdoor_fraction)
         for ep in make_episodes(info, renderer, tier, int(episodes_per_scene), int(seed), bot, lighting):
             res = run_episode(renderer, info, ep, measuring, bot, max_iterations=int(max_iterations),
                               record_images=False)
