@@ -162,14 +162,12 @@ def moved_xi(xi, twist):
     frame, one iteration): that of ``exp(twist)⁻¹ · T_c_cs``."""
     import numpy as np
 
-    from vs_lightning.geometry import matrix_to_axis_angle, se3_exp
-    from vs_lightning.models.direct import _rotation
+    from vs_lightning.geometry import (axis_angle_to_matrix, invert_transform, make_transform, matrix_to_axis_angle,
+                                       se3_exp)
 
     xi = np.asarray(xi, np.float64)
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = _rotation(xi[3:]), xi[:3]
-    T = np.linalg.inv(se3_exp(np.asarray(twist, np.float64))) @ T
-    return np.concatenate([T[:3, 3], matrix_to_axis_angle(T[None, :3, :3])[0]])
+    T = invert_transform(se3_exp(np.asarray(twist, np.float64))) @ make_transform(axis_angle_to_matrix(xi[3:]), xi[:3])
+    return np.concatenate([T[:3, 3], matrix_to_axis_angle(T[:3, :3])])
 
 
 class OracleController(FeatureController):
