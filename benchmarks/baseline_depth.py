@@ -32,6 +32,7 @@ from types import SimpleNamespace
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # depth_limit's diagnostic views
 
 WAYS = ("network", "baseline", "rendered")
 
@@ -57,16 +58,13 @@ def baseline_rows(ckpt: str, scenes, views: int, sizes_mm, baseline_mm: float, s
     """One dict per (scene, view, size): each way's translation ratio and each depth's scale."""
     import cv2
     import numpy as np
-    from tqdm import tqdm
+    from depth_limit import diagnostic_views
 
     from vs_lightning.errors import VSLightningError
     from vs_lightning.geometry import matrix_to_axis_angle, relative_pose, se3_exp
     from vs_lightning.models.direct import DirectRefiner, average_rows
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, rigid_xi_numpy
     from vs_lightning.models.release import resolve_checkpoint
-    from vs_lightning.servo.contraction import _displacements, view_rng
-    from vs_lightning.servo.episodes import sample_desired
-    from vs_lightning.sim.scenes import build_scene, builtin_kind
 
     est = OnnxPoseEstimator.from_checkpoint(resolve_checkpoint(ckpt, announce=False)[0])
     if not est.split:
@@ -81,51 +79,42 @@ def baseline_rows(ckpt: str, scenes, views: int, sizes_mm, baseline_mm: float, s
 
     rows: list[dict] = []
     cam = SimpleNamespace(width=160, height=120, fovy_deg=60.0)
-    bar = tqdm(total=len(scenes) * views, desc="baseline-depth views", unit="view", disable=not progress)
-    for scene in scenes:
-        renderer, info = build_scene(builtin_kind(scene), scene, cam)
-        for view in range(views):
-            rng = view_rng(seed, scene, view)
-            T_w_cs, _ = sample_desired(info, renderer, rng)
-            displacements = _displacements(info, rng, T_w_cs)  # drawn in the diagnostic's order
-            desired, _ = renderer.render(T_w_cs)
-            for kind, size, D in displacements:
-                if kind != "translation" or float(size) not in sizes_mm:
-                    continue
-                T_w_a = T_w_cs @ D
-                truth = xi_of(relative_pose(T_w_a, T_w_cs))
-                back = np.zeros(6)
-                back[:3] = -truth[:3] / np.linalg.norm(truth[:3]) * baseline_mm / 1000.0
-                T_w_b = T_w_a @ se3_exp(back)  # the loop's earlier frame, further out on the same line
-                rgb_a, depth_a = renderer.render(T_w_a)
-                rgb_b, _ = renderer.render(T_w_b)
-                x_a = est._input(rgb_a, "current")
-                est.set_desired(rgb_b)
-                flow_ab = est._match(x_a, *est._desired)[0][0]
-                rho_tri = triangulated_inverse_depth(flow_ab, xi_of(relative_pose(T_w_a, T_w_b)), solver["grid_uv"],
-                                                     focal, solver["cell"])
-                est.set_desired(desired)
-                maps = est._match(x_a, *est._desired)
-                own = average_rows(rigid_xi_numpy(*maps, **solver), symmetric)
-                rho_net, conf = maps[1][0, 0], maps[2][0, 0]
-                a, d = refiner.prepare(x_a[0]), refiner.prepare(est._desired_input[0])
-                H, W = a.grey.shape
-                z = cv2.resize(depth_a, (W, H), interpolation=cv2.INTER_NEAREST)
-                hit = z > 0
-                rho_render = np.where(hit, 1.0 / np.maximum(z, 1e-6), 0.0).astype(np.float32)
-                zq = cv2.resize(depth_a, rho_net.shape[::-1], interpolation=cv2.INTER_AREA)
-                rho_q = np.where(zq > 0, 1.0 / np.maximum(zq, 1e-6), np.nan)
-                est_xi = {"network": refiner.refine(a, d, rho_net, conf, own, focal),
-                          "baseline": refiner.refine(a, d, np.clip(rho_tri, 0.02, 5.0), conf, own, focal),
-                          "rendered": refiner.refine(a, d, rho_render, hit.astype(np.float32), own, focal)}
-                t = truth[:3]
-                rows.append({"scene": scene, "view": view, "size_mm": float(size), "baseline_mm": float(baseline_mm),
-                             **{k: float(np.linalg.norm(v[:3] - t) / np.linalg.norm(t)) for k, v in est_xi.items()},
-                             "network_scale": float(np.nanmedian(rho_net / rho_q)),
-                             "baseline_scale": float(np.nanmedian(rho_tri / rho_q))})
-            bar.update()
-        del renderer, info
-    bar.close()
+    for scene, view, renderer, T_w_cs, displacements, desired in diagnostic_views(scenes, views, seed, cam,
+                                                                                   "baseline-depth views", progress):
+        for kind, size, D in displacements:
+            if kind != "translation" or float(size) not in sizes_mm:
+                continue
+            T_w_a = T_w_cs @ D
+            truth = xi_of(relative_pose(T_w_a, T_w_cs))
+            back = np.zeros(6)
+            back[:3] = -truth[:3] / np.linalg.norm(truth[:3]) * baseline_mm / 1000.0
+            T_w_b = T_w_a @ se3_exp(back)  # the loop's earlier frame, further out on the same line
+            rgb_a, depth_a = renderer.render(T_w_a)
+            rgb_b, _ = renderer.render(T_w_b)
+            x_a = est._input(rgb_a, "current")
+            est.set_desired(rgb_b)
+            flow_ab = est._match(x_a, *est._desired)[0][0]
+            rho_tri = triangulated_inverse_depth(flow_ab, xi_of(relative_pose(T_w_a, T_w_b)), solver["grid_uv"],
+                                                 focal, solver["cell"])
+            est.set_desired(desired)
+            maps = est._match(x_a, *est._desired)
+            own = average_rows(rigid_xi_numpy(*maps, **solver), symmetric)
+            rho_net, conf = maps[1][0, 0], maps[2][0, 0]
+            a, d = refiner.prepare(x_a[0]), refiner.prepare(est._desired_input[0])
+            H, W = a.grey.shape
+            z = cv2.resize(depth_a, (W, H), interpolation=cv2.INTER_NEAREST)
+            hit = z > 0
+            rho_render = np.where(hit, 1.0 / np.maximum(z, 1e-6), 0.0).astype(np.float32)
+            zq = cv2.resize(depth_a, rho_net.shape[::-1], interpolation=cv2.INTER_AREA)
+            rho_q = np.where(zq > 0, 1.0 / np.maximum(zq, 1e-6), np.nan)
+            est_xi = {"network": refiner.refine(a, d, rho_net, conf, own, focal),
+                      "baseline": refiner.refine(a, d, np.clip(rho_tri, 0.02, 5.0), conf, own, focal),
+                      "rendered": refiner.refine(a, d, rho_render, hit.astype(np.float32), own, focal)}
+            t = truth[:3]
+            rows.append({"scene": scene, "view": view, "size_mm": float(size), "baseline_mm": float(baseline_mm),
+                         **{k: float(np.linalg.norm(v[:3] - t) / np.linalg.norm(t)) for k, v in est_xi.items()},
+                         "network_scale": float(np.nanmedian(rho_net / rho_q)),
+                         "baseline_scale": float(np.nanmedian(rho_tri / rho_q))})
     return rows
 
 

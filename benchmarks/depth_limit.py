@@ -48,16 +48,12 @@ def depth_limit_rows(ckpt: str, scenes, views: int, seed: int = 1, max_mm: float
     depth over the render's, median over the view)."""
     import cv2
     import numpy as np
-    from tqdm import tqdm
 
     from vs_lightning.errors import VSLightningError
     from vs_lightning.geometry import matrix_to_axis_angle, relative_pose
     from vs_lightning.models.direct import DirectRefiner, average_rows
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, rigid_xi_numpy
     from vs_lightning.models.release import resolve_checkpoint
-    from vs_lightning.servo.contraction import _displacements, view_rng
-    from vs_lightning.servo.episodes import sample_desired
-    from vs_lightning.sim.scenes import build_scene, builtin_kind
 
     est = OnnxPoseEstimator.from_checkpoint(resolve_checkpoint(ckpt, announce=False)[0])
     if not est.split:
@@ -68,50 +64,66 @@ def depth_limit_rows(ckpt: str, scenes, views: int, seed: int = 1, max_mm: float
     focal = float(solver["focal"])
     cam = SimpleNamespace(width=width, height=height, fovy_deg=60.0)
     rows: list[dict] = []
-    bar = tqdm(total=len(scenes) * views, desc="depth-limit views", unit="view", disable=not progress)
+    for scene, view, renderer, T_w_cs, displacements, desired in diagnostic_views(scenes, views, seed, cam,
+                                                                                   "depth-limit views", progress):
+        est.set_desired(desired)
+        d2, d3 = est._desired
+        des = refiner.prepare(est._desired_input[0])
+        for kind, size, D in displacements:
+            if not ((kind == "translation" and size <= max_mm) or (kind == "mixed" and mixed)):
+                continue
+            T_w_c = T_w_cs @ D
+            current_rgb, depth = renderer.render(T_w_c)
+            truth = relative_pose(T_w_c, T_w_cs)
+            xi_true = np.concatenate([truth[:3, 3], matrix_to_axis_angle(truth[None, :3, :3])[0]])
+            x = est._input(current_rgb, "current")
+            maps = est._match(x, d2, d3)
+            _, rho, conf = maps
+            own = average_rows(rigid_xi_numpy(*maps, **solver), symmetric)
+            cur = refiner.prepare(x[0])
+            H, W = cur.grey.shape
+            z = cv2.resize(depth, (W, H), interpolation=cv2.INTER_NEAREST)
+            hit = z > 0
+            rho_true = np.where(hit, 1.0 / np.maximum(z, 1e-6), 0.0).astype(np.float32)
+            est_xi = {
+                "own": own,
+                "refined": refiner.refine(cur, des, rho[0, 0], conf[0, 0], own, focal),
+                "from_truth": refiner.refine(cur, des, rho[0, 0], conf[0, 0], xi_true, focal),
+                "rendered_depth": refiner.refine(cur, des, rho_true, hit.astype(np.float32), own, focal),
+            }
+            rho_up = cv2.resize(rho[0, 0], (W, H), interpolation=cv2.INTER_LINEAR)
+            t = xi_true[:3]
+            rows.append({"scene": scene, "view": view, "kind": kind, "size_mm": float(size),
+                         **{k: float(np.linalg.norm(v[:3] - t) / np.linalg.norm(t)) for k, v in est_xi.items()},
+                         **{f"{k}_rot_deg": float(np.degrees(np.linalg.norm(v[3:] - xi_true[3:])))
+                            for k, v in est_xi.items()},
+                         "rho_scale": float(np.median(rho_up[hit] / rho_true[hit])) if hit.any() else float("nan")})
+    return rows
+
+
+def diagnostic_views(scenes, views: int, seed: int, cam, desc: str, progress: bool = True):
+    """The contraction diagnostic's desired views, as ``python diagnose.py seed=…`` draws them:
+    per view ``(scene, view, renderer, T_w_cs, displacements, desired_rgb)``, the displacements in
+    the diagnostic's order (``(kind, size, D)``, the current camera at ``T_w_cs @ D``); a progress
+    bar over the views."""
+    from tqdm import tqdm
+
+    from vs_lightning.servo.contraction import _displacements, view_rng
+    from vs_lightning.servo.episodes import sample_desired
+    from vs_lightning.sim.scenes import build_scene, builtin_kind
+
+    bar = tqdm(total=len(scenes) * views, desc=desc, unit="view", disable=not progress)
     for scene in scenes:
         renderer, info = build_scene(builtin_kind(scene), scene, cam)
         for view in range(views):
             rng = view_rng(seed, scene, view)
             T_w_cs, _ = sample_desired(info, renderer, rng)
-            displacements = _displacements(info, rng, T_w_cs)  # drawn in the diagnostic's order
+            displacements = _displacements(info, rng, T_w_cs)
             desired, _ = renderer.render(T_w_cs)
-            est.set_desired(desired)
-            d2, d3 = est._desired
-            des = refiner.prepare(est._desired_input[0])
-            for kind, size, D in displacements:
-                if not ((kind == "translation" and size <= max_mm) or (kind == "mixed" and mixed)):
-                    continue
-                T_w_c = T_w_cs @ D
-                current_rgb, depth = renderer.render(T_w_c)
-                truth = relative_pose(T_w_c, T_w_cs)
-                xi_true = np.concatenate([truth[:3, 3], matrix_to_axis_angle(truth[None, :3, :3])[0]])
-                x = est._input(current_rgb, "current")
-                maps = est._match(x, d2, d3)
-                _, rho, conf = maps
-                own = average_rows(rigid_xi_numpy(*maps, **solver), symmetric)
-                cur = refiner.prepare(x[0])
-                H, W = cur.grey.shape
-                z = cv2.resize(depth, (W, H), interpolation=cv2.INTER_NEAREST)
-                hit = z > 0
-                rho_true = np.where(hit, 1.0 / np.maximum(z, 1e-6), 0.0).astype(np.float32)
-                est_xi = {
-                    "own": own,
-                    "refined": refiner.refine(cur, des, rho[0, 0], conf[0, 0], own, focal),
-                    "from_truth": refiner.refine(cur, des, rho[0, 0], conf[0, 0], xi_true, focal),
-                    "rendered_depth": refiner.refine(cur, des, rho_true, hit.astype(np.float32), own, focal),
-                }
-                rho_up = cv2.resize(rho[0, 0], (W, H), interpolation=cv2.INTER_LINEAR)
-                t = xi_true[:3]
-                rows.append({"scene": scene, "view": view, "kind": kind, "size_mm": float(size),
-                             **{k: float(np.linalg.norm(v[:3] - t) / np.linalg.norm(t)) for k, v in est_xi.items()},
-                             **{f"{k}_rot_deg": float(np.degrees(np.linalg.norm(v[3:] - xi_true[3:])))
-                                for k, v in est_xi.items()},
-                             "rho_scale": float(np.median(rho_up[hit] / rho_true[hit])) if hit.any() else float("nan")})
+            yield scene, view, renderer, T_w_cs, displacements, desired
             bar.update()
         del renderer, info
     bar.close()
-    return rows
 
 
 def table(rows: list[dict]) -> str:
