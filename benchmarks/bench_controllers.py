@@ -71,14 +71,12 @@ def make_controller(name: str, ckpt: str | None = None):
         return CNNController(ckpt=ckpt, photometric={"iterations": 0})
     if name == "cnn_int8_plain":
         return CNNController(ckpt=ckpt, backend="onnx_int8", photometric={"iterations": 0})
-    for prefix, backend in (("cnn_every", "onnx"), ("cnn_int8_every", "onnx_int8")):
-        if name.startswith(prefix) and name[len(prefix):].isdigit():
-            # near the goal the network every N-th iteration, the refinement alone between (controller.tracking)
-            return CNNController(ckpt=ckpt, backend=backend, tracking={"network_every": int(name[len(prefix):])})
-    for prefix, backend in (("cnn_within", "onnx"), ("cnn_int8_within", "onnx_int8")):
-        if name.startswith(prefix) and name[len(prefix):].isdigit():
-            # tracked steps only within N mm of the goal (controller.tracking.within_mm)
-            return CNNController(ckpt=ckpt, backend=backend, tracking={"within_mm": float(name[len(prefix):])})
+    # controller.tracking: near the goal the network every N-th iteration (everyN), tracked steps only
+    # within N mm of the goal (withinN)
+    for word, setting, kind in (("every", "network_every", int), ("within", "within_mm", float)):
+        for prefix, backend in ((f"cnn_{word}", "onnx"), (f"cnn_int8_{word}", "onnx_int8")):
+            if name.startswith(prefix) and name[len(prefix):].isdigit():
+                return CNNController(ckpt=ckpt, backend=backend, tracking={setting: kind(name[len(prefix):])})
     if name in CLASSICAL_CONTROLLERS:
         return CLASSICAL_CONTROLLERS[name]()
     raise SystemExit(f"unknown controller {name!r}: expected oracle, cnn, cnn_int8, cnn_plain, cnn_int8_plain, "

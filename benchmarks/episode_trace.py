@@ -94,15 +94,6 @@ def trace_episode(scene: str | int, index: int, tier: str = "medium", seed: int 
     return rows, result
 
 
-def info_name(args) -> str:
-    """The traced scene as the probes and the benchmark name it."""
-    if args.scene is not None:
-        return args.scene
-    from vs_lightning.sim.training_scenes import BLANK_PREFIX, SCENE_PREFIX
-
-    return f"{BLANK_PREFIX if args.blank else SCENE_PREFIX}{args.training_scene}"
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     where = ap.add_mutually_exclusive_group(required=True)
@@ -140,7 +131,7 @@ def main(argv=None) -> int:
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"{info_name(args)} {args.tier} seed {args.seed} episode {args.index}, lighting {args.lighting}: "
+    print(f"{result.scene} {args.tier} seed {args.seed} episode {args.index}, lighting {args.lighting}: "
           f"{'success' if result.success else 'failure'}"
           + (f" ({result.failure})" if result.failure else "")
           + f", final {result.final_translation_mm:.1f} mm / {result.final_rotation_deg:.2f}° after {result.iterations} iterations")
