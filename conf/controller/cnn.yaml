@@ -47,10 +47,11 @@ tracking:
   within_deg: 2.0       # ... in both
   predict: false        # true: a tracked step starts from the last estimate moved by the commanded twist
 # the estimated translation's scale fitted on the loop's own commanded steps and divided out
-# (vs_lightning.servo.motion_scale: t̂_prev − R_M t̂ = s·t_M per step; docs/model.md round 15)
+# (vs_lightning.servo.motion_scale: t̂_prev − R_M t̂ = s·t_M per step; docs/model.md round 15: not
+# adopted, the probes gained nothing)
 motion_scale:
   enabled: false
   memory: 0.9           # the previous steps' weight after one more iteration
   min_step_mm: 0.5      # shorter steps carry no evidence (near the goal the noise is larger)
-  min_evidence_mm: 10.0 # √(Σ weighted step²) needed before the scale is used (1 until then)
+  min_evidence_mm: 10.0 # √|Σ step·(step before)| needed before the scale is used (1 until then)
   bounds: [0.3, 3.0]

@@ -21,8 +21,9 @@ noise is in both sides: plain least squares (``Σ⟨d, t_M⟩ / Σ‖t_M‖²``)
 the step *before* (``z``, commanded from an older estimate: an instrumental variable, uncorrelated
 with ``t̂_prev``'s noise) — ``s = Σ⟨d, z⟩ / Σ⟨t_M, z⟩`` over the steps so far, older steps
 forgotten by ``memory`` per iteration, steps shorter than ``min_step_mm`` left out — answers 1
-until ``|Σ⟨t_M, z⟩|`` reaches ``min_evidence_mm``², and clips the result to ``bounds``. :class:`ScaledPose` divides the feature's translation by it, so both the servo law and
-the stop rule see a translation in metres of this scene.
+until ``|Σ⟨t_M, z⟩|`` reaches ``min_evidence_mm``², and clips the result to ``bounds``.
+:class:`ScaledPose` divides the feature's translation by it, so both the servo law and the stop
+rule see a translation in metres of this scene.
 
 Needs only the commanded twists (odometry of a robot that executes them: the free flyer; a
 quadrotor drops the roll and pitch rates, which changes ``R_M`` by that much).
@@ -42,12 +43,14 @@ __all__ = ["MotionScale", "ScaledPose"]
 
 @dataclass
 class MotionScale:
-    """Least-squares scale of the estimated translation from the commanded steps (module docstring).
+    """The estimated translation's scale from the commanded steps, an instrumental-variable fit
+    (module docstring).
 
     ``enabled``: off (the default) answers 1 always. ``memory``: the weight of the previous steps'
     evidence after one more iteration (0 < memory ≤ 1; 1: never forgets). ``min_step_mm``: steps
-    shorter than this carry no evidence. ``min_evidence_mm``: the root of the weighted sum of
-    squared step lengths needed before the scale is used. ``bounds``: ``(low, high)`` clip."""
+    (and their instruments) shorter than this carry no evidence. ``min_evidence_mm``: ``√|Σ⟨t_M, z⟩|``
+    (the forgotten-weighted sum of each step times the step before) needed before the scale is
+    used. ``bounds``: ``(low, high)`` clip."""
     enabled: bool = False
     memory: float = 0.9
     min_step_mm: float = 0.5
