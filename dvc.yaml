@@ -213,6 +213,7 @@ stages:
       - src/vs_lightning/servo/contraction.py
       - src/vs_lightning/servo/controllers.py
       - src/vs_lightning/servo/motion_scale.py
+      - src/vs_lightning/servo/keyframe_depth.py
       - src/vs_lightning/servo/features.py
       - src/vs_lightning/servo/task.py
     outs:

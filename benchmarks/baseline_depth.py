@@ -1,26 +1,27 @@
-"""Depth from the loop's own baseline: would a metric inverse depth of *this* scene fix the tails?
+"""Depth from the loop's own baseline, on the contraction diagnostic's views: which way of measuring it?
 
 The refinement's translation is only as right as the inverse depth it is given (its scale, view by
-view: ``benchmarks/depth_limit.py``). The servo loop knows something a single image pair does not:
-its own metric motion between frames. This measures, on the contraction diagnostic's translated
-views (its seed space, never the benchmark's episodes), what a depth triangulated from two of the
-loop's frames would buy: frame A is the diagnostic's current view, frame B the view ``--baseline-mm``
-further from the goal along the same line (where the loop was a few iterations before). The
-network's flow A → B (its matcher, B in the desired image's place) with the known motion ``T_a_b``
-gives, per 1/4-grid cell, the inverse depth that explains it (``flow = ρ·a + b``: ``a`` the
-translation's, ``b`` the rotation's part of the cell's interaction matrix; least squares in ρ).
-Then the loop's refinement of A against the desired image runs three ways, from the network's
-estimate, with:
+view: ``benchmarks/depth_limit.py``). The servo loop knows what a single image pair does not: its
+own metric motion between frames (``vs_lightning.servo.keyframe_depth``). On the diagnostic's
+translated views (its seed space, never the benchmark's episodes) frame A is the current view and
+frame B a view ``--baseline-mm`` away — further from the goal on the same line (``--direction
+path``: where the loop was a few iterations before) or in a random direction (``random``: the
+diagnostic's keyframe mode, ``diagnose.py keyframe_mm=``, which knows nothing of the goal's). The
+loop's refinement of A against the desired image then runs with these inverse depths:
 
-- ``network``: the network's own inverse depth (what the servo loop uses);
-- ``baseline``: the triangulated one (clipped to 0.02–5 m⁻¹), the network's confidence;
+- ``network``: the network's own (the servo loop without keyframes);
+- ``triangulated``: the network's flow A → B (its matcher, B in the desired image's place) with
+  the known motion, per 1/4-grid cell (``flow = ρ·a + b``; clipped to 0.02–5 m⁻¹);
+- ``flow``: the loop's ``controller.keyframe_depth.method=flow`` (that triangulation as a ratio to
+  the network's, per cell, before the network's solve and the refinement);
+- ``photometric``: the loop's ``method=photometric`` (the network's depth scaled per image block
+  by the photometric cost of warping A into B), ``photometric_scale`` one scale for the image;
 - ``rendered``: the render's (an oracle).
 
-and prints the translation error ratio ``|t̂ − t| / |t|`` (median / p90) beside each depth's scale
-error ``median(ρ̂ / ρ)`` per view (|log| median). A measurement for choosing a design, not a
-controller: nothing in the servo loop triangulates yet (docs/model.md, round 15).
+It prints the translation error ratio ``|t̂ − t| / |t|`` (median / p90) per way, beside each
+depth's scale error per view (median ``|log ρ̂/ρ|``). docs/model.md, rounds 15–16.
 
-    python benchmarks/baseline_depth.py --ckpt shipped --size-mm 5 20 50 --baseline-mm 20
+    python benchmarks/baseline_depth.py --ckpt shipped --size-mm 5 10 20 50 --baseline-mm 30 --direction random
 """
 from __future__ import annotations
 
@@ -34,48 +35,37 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # depth_limit's diagnostic views
 
-WAYS = ("network", "baseline", "rendered")
-
-
-def triangulated_inverse_depth(flow, xi_ab, grid_uv, focal: float, cell) -> "np.ndarray":
-    """``(h, w)`` inverse depth (1/m) of image A's map cells from the flow A → B ``(2, h, w)`` (map
-    cells, the matcher's) and the known ``ξ_ab = (t, θu)`` of ``T_a_b`` (B's camera in A's):
-    per cell the least-squares ρ of ``flow = ρ·a + b`` (the point interaction matrix's translation
-    and rotation parts, normalised units)."""
-    import numpy as np
-
-    x, y = (np.asarray(grid_uv, np.float64) / focal).reshape(2, -1)
-    obs = np.asarray(flow, np.float64).reshape(2, -1).T * (np.array([cell[1], cell[0]], np.float64) / focal)
-    v, w = np.asarray(xi_ab[:3], np.float64), np.asarray(xi_ab[3:], np.float64)
-    a = np.stack([-v[0] + x * v[2], -v[1] + y * v[2]], axis=1)
-    b = np.stack([x * y * w[0] - (1 + x * x) * w[1] + y * w[2], (1 + y * y) * w[0] - x * y * w[1] - x * w[2]], axis=1)
-    rho = np.sum(a * (obs - b), axis=1) / np.maximum(np.sum(a * a, axis=1), 1e-12)
-    return rho.reshape(flow.shape[1:]).astype(np.float32)
+WAYS = ("network", "triangulated", "flow", "photometric", "photometric_scale", "rendered")
 
 
 def baseline_rows(ckpt: str, scenes, views: int, sizes_mm, baseline_mm: float, seed: int = 1,
-                  progress: bool = True) -> list[dict]:
+                  progress: bool = True, direction: str = "path") -> list[dict]:
     """One dict per (scene, view, size): each way's translation ratio and each depth's scale."""
     import cv2
     import numpy as np
     from depth_limit import diagnostic_views
 
     from vs_lightning.errors import VSLightningError
-    from vs_lightning.geometry import matrix_to_axis_angle, relative_pose, se3_exp
+    from vs_lightning.geometry import make_transform, matrix_to_axis_angle, relative_pose, se3_exp
     from vs_lightning.models.direct import DirectRefiner, average_rows
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, rigid_xi_numpy
     from vs_lightning.models.release import resolve_checkpoint
+    from vs_lightning.servo.keyframe_depth import Keyframe, KeyframeDepth, apply_ratio, triangulated_inverse_depth
 
     est = OnnxPoseEstimator.from_checkpoint(resolve_checkpoint(ckpt, announce=False)[0])
     if not est.split:
         raise VSLightningError(f"{ckpt}: not a rigid-flow network (no flow and inverse depth to triangulate with)")
-    refiner = DirectRefiner(iterations=5)
+    refiner = est.direct = DirectRefiner(iterations=5)
     solver = dict(est.meta["solver"])
     symmetric = solver.pop("symmetric")
     focal = float(solver["focal"])
+    loop = {m: KeyframeDepth(enabled=True, method=m, baseline_mm=baseline_mm) for m in ("flow", "photometric")}
 
     def xi_of(T):
         return np.concatenate([T[:3, 3], matrix_to_axis_angle(T[None, :3, :3])[0]])
+
+    def solved(maps):  # the network's rigid solve on (possibly rescaled) maps: the refinement's start
+        return average_rows(rigid_xi_numpy(*maps, **solver), symmetric)
 
     rows: list[dict] = []
     cam = SimpleNamespace(width=160, height=120, fovy_deg=60.0)
@@ -86,19 +76,22 @@ def baseline_rows(ckpt: str, scenes, views: int, sizes_mm, baseline_mm: float, s
                 continue
             T_w_a = T_w_cs @ D
             truth = xi_of(relative_pose(T_w_a, T_w_cs))
-            back = np.zeros(6)
-            back[:3] = -truth[:3] / np.linalg.norm(truth[:3]) * baseline_mm / 1000.0
-            T_w_b = T_w_a @ se3_exp(back)  # the loop's earlier frame, further out on the same line
+            if direction == "path":  # the loop's earlier frame, further out on the same line
+                u = -truth[:3] / np.linalg.norm(truth[:3])
+            else:  # a direction that knows nothing of the goal's
+                u = np.random.default_rng([seed, view, int(size), len(rows)]).normal(size=3)
+                u /= np.linalg.norm(u)
+            T_w_b = T_w_a @ make_transform(np.eye(3), u * baseline_mm / 1000.0)
             rgb_a, depth_a = renderer.render(T_w_a)
             rgb_b, _ = renderer.render(T_w_b)
-            x_a = est._input(rgb_a, "current")
+            x_a, x_b = est._input(rgb_a, "current"), est._input(rgb_b, "frame B")
+            T_a_b = relative_pose(T_w_a, T_w_b)
             est.set_desired(rgb_b)
-            flow_ab = est._match(x_a, *est._desired)[0][0]
-            rho_tri = triangulated_inverse_depth(flow_ab, xi_of(relative_pose(T_w_a, T_w_b)), solver["grid_uv"],
-                                                 focal, solver["cell"])
+            rho_tri, _ = triangulated_inverse_depth(est._match(x_a, *est._desired)[0][0], xi_of(T_a_b),
+                                                    solver["grid_uv"], focal, solver["cell"])
             est.set_desired(desired)
             maps = est._match(x_a, *est._desired)
-            own = average_rows(rigid_xi_numpy(*maps, **solver), symmetric)
+            own = solved(maps)
             rho_net, conf = maps[1][0, 0], maps[2][0, 0]
             a, d = refiner.prepare(x_a[0]), refiner.prepare(est._desired_input[0])
             H, W = a.grey.shape
@@ -107,14 +100,23 @@ def baseline_rows(ckpt: str, scenes, views: int, sizes_mm, baseline_mm: float, s
             rho_render = np.where(hit, 1.0 / np.maximum(z, 1e-6), 0.0).astype(np.float32)
             zq = cv2.resize(depth_a, rho_net.shape[::-1], interpolation=cv2.INTER_AREA)
             rho_q = np.where(zq > 0, 1.0 / np.maximum(zq, 1e-6), np.nan)
-            est_xi = {"network": refiner.refine(a, d, rho_net, conf, own, focal),
-                      "baseline": refiner.refine(a, d, np.clip(rho_tri, 0.02, 5.0), conf, own, focal),
-                      "rendered": refiner.refine(a, d, rho_render, hit.astype(np.float32), own, focal)}
+            rescaled = {"network": maps}
+            for method, kd in loop.items():  # the servo loop's own code, frame B as its keyframe
+                kd.reset()
+                got = kd.ratio(maps, x_a, est, Keyframe(kd.image_of(x_b, est), T_a_b))
+                rescaled[method] = maps if got is None else apply_ratio(maps, *got)
+                if method == "photometric":
+                    rescaled["photometric_scale"] = maps if got is None else apply_ratio(
+                        maps, np.full_like(got[0], got[1]), got[1])
+            est_xi = {w_: refiner.refine(a, d, m_[1][0, 0], conf, solved(m_), focal) for w_, m_ in rescaled.items()}
+            est_xi["triangulated"] = refiner.refine(a, d, np.clip(rho_tri, 0.02, 5.0), conf, own, focal)
+            est_xi["rendered"] = refiner.refine(a, d, rho_render, hit.astype(np.float32), own, focal)
             t = truth[:3]
             rows.append({"scene": scene, "view": view, "size_mm": float(size), "baseline_mm": float(baseline_mm),
-                         **{k: float(np.linalg.norm(v[:3] - t) / np.linalg.norm(t)) for k, v in est_xi.items()},
-                         "network_scale": float(np.nanmedian(rho_net / rho_q)),
-                         "baseline_scale": float(np.nanmedian(rho_tri / rho_q))})
+                         **{k: float(np.linalg.norm(est_xi[k][:3] - t) / np.linalg.norm(t)) for k in WAYS},
+                         **{f"{k}_depth_scale": float(np.nanmedian(r_ / rho_q)) for k, r_ in
+                            (("network", rho_net), ("triangulated", rho_tri),
+                             ("photometric", rescaled["photometric"][1][0, 0]))}})
     return rows
 
 
@@ -123,12 +125,12 @@ def table(rows: list[dict]) -> str:
     import numpy as np
 
     lines = ["| size | pairs | " + " | ".join(f"{w} depth (median / p90)" for w in WAYS)
-             + " | scale error, network / baseline (median \\|log ρ̂/ρ\\|) |", "|---|---|" + "---|" * (len(WAYS) + 1)]
+             + " | scale error, network / triangulated / photometric (median \\|log ρ̂/ρ\\|) |", "|---|---|" + "---|" * (len(WAYS) + 1)]
     for size in sorted({r["size_mm"] for r in rows}):
         sel = [r for r in rows if r["size_mm"] == size]
         cells = [f"{np.median([r[w] for r in sel]):.2f} / {np.percentile([r[w] for r in sel], 90):.2f}" for w in WAYS]
         scale = [f"{np.nanmedian([abs(np.log(r[k])) for r in sel if r[k] > 0]):.2f}"
-                 for k in ("network_scale", "baseline_scale")]
+                 for k in ("network_depth_scale", "triangulated_depth_scale", "photometric_depth_scale")]
         lines.append(f"| {size:g} mm | {len(sel)} | " + " | ".join(cells) + f" | {' / '.join(scale)} |")
     return "\n".join(lines)
 
@@ -141,6 +143,8 @@ def main(argv=None) -> int:
     ap.add_argument("--size-mm", type=float, nargs="+", default=[5.0, 20.0, 50.0],
                     help="the diagnostic's translation sizes to measure (of 5, 10, 20, 50, 100, 200)")
     ap.add_argument("--baseline-mm", type=float, default=20.0, help="frame B's distance behind A (default: %(default)s)")
+    ap.add_argument("--direction", choices=("path", "random"), default="path",
+                    help="frame B: further out on the line to the goal (path, the loop's) or in a random direction")
     ap.add_argument("--seed", type=int, default=1, help="the diagnostic's seed (default: %(default)s)")
     ap.add_argument("--out", type=Path, default=REPO / "outputs" / "baseline_depth" / "baseline_depth.json")
     args = ap.parse_args(argv)
@@ -157,7 +161,7 @@ def main(argv=None) -> int:
         if not args.baseline_mm > 0:
             raise VSLightningError(f"--baseline-mm {args.baseline_mm:g}: expected a distance > 0")
         rows = baseline_rows(args.ckpt, args.scenes, args.views, [float(s) for s in args.size_mm], args.baseline_mm,
-                             args.seed)
+                             args.seed, direction=args.direction)
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

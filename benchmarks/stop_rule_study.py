@@ -99,6 +99,9 @@ def main(argv=None) -> int:
     ap.add_argument("--motion-scale", type=float, nargs="?", const=-1.0, default=None, metavar="MEMORY",
                     help="the CNN controller's controller.motion_scale on (the translation's scale fitted on the "
                     "loop's own steps); MEMORY: its memory (default: conf/controller/cnn.yaml's)")
+    ap.add_argument("--set", action="append", default=[], metavar="GROUP.FIELD=VALUE",
+                    help="any other setting of conf/controller/cnn.yaml's groups (photometric, tracking, "
+                    "motion_scale, keyframe_depth), e.g. --set keyframe_depth.enabled=true; repeatable")
     ap.add_argument("--out", default=str(ROOT / "outputs" / "stop_rule_study"))
     args = ap.parse_args(argv)
     if not 0 <= args.weak_scenes <= args.scenes:
@@ -129,6 +132,14 @@ def main(argv=None) -> int:
         motion_scale["enabled"] = True
         if args.motion_scale >= 0:
             motion_scale["memory"] = args.motion_scale
+    groups = {"photometric": photometric, "tracking": tracking, "motion_scale": motion_scale,
+              "keyframe_depth": dict(ccfg.get("keyframe_depth") or {})}
+    for item in args.set:
+        key, eq, value = item.partition("=")
+        group, dot, field = key.partition(".")
+        if not (eq and dot and field) or group not in groups:
+            ap.error(f"--set {item}: expected GROUP.FIELD=VALUE with GROUP one of {', '.join(groups)}")
+        groups[group][field] = yaml.safe_load(value)
     # stop test off: no size is strictly below 0
     from vs_lightning.errors import VSLightningError
     from vs_lightning.servo.episodes import episode_lighting
@@ -137,7 +148,8 @@ def main(argv=None) -> int:
         episode_lighting(args.lighting, 0)  # checked before the network loads
         ctrl = CNNController(ckpt=args.ckpt, gain=gain, backend=args.backend, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
                              max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]),
-                             photometric=photometric, tracking=tracking, motion_scale=motion_scale)
+                             photometric=photometric, tracking=tracking, motion_scale=motion_scale,
+                             keyframe_depth=groups["keyframe_depth"])
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

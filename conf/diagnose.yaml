@@ -44,6 +44,11 @@ photometric:
   border_px: 2
   window_px: 2.0        # mode=flow: the Lucas–Kanade window
   each_row: false       # true: refine both image orders, then average (twice the cost)
+# > 0: the servo loop's keyframe depth (controller.keyframe_depth; needs backend=onnx or onnx_int8):
+# every translated, mixed and goal pair also gets a frame this far from the current camera, in a
+# random direction (its own seed), with its pose as the loop's odometry would know it; 0: single pairs
+keyframe_mm: 0
+keyframe_method: photometric   # photometric | flow (controller.keyframe_depth.method)
 threads: 1              # torch.set_num_threads
 out_dir: ${paths.log_dir}/runs/diagnose/${now:%Y-%m-%d_%H-%M-%S}
 progress: true
@@ -76,6 +81,8 @@ hydra:
         lighting=same             same | dim | bright | moved | tinted | mixed (current views relit)
         camera.width=160 camera.height=120   device=cpu  threads=1
         backend=torch             torch | onnx | onnx_int8 (the servo loop's graphs, float or int8)
+        photometric.iterations=0  the direct refinement (5: the servo loop's estimator)
+        keyframe_mm=0             > 0: a keyframe this far away per pair (the loop's keyframe depth)
         out_dir=DIR               default outputs/runs/diagnose/TIME
         progress=true  debug=false
 

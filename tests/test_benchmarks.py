@@ -226,30 +226,23 @@ def test_bench_controllers_names_set_the_cnn_controllers_tracking():
         bench_controllers.make_controller("cnn_within", "shipped")
 
 
-def test_baseline_depth_triangulates_the_scene_from_the_loops_own_motion(tmp_path, capsys):
-    # the triangulation recovers a known inverse depth from the flow it implies, and the script runs
-    # on a real diagnostic view (the shipped network, real renders) with every way measured
+def test_baseline_depth_measures_every_way_on_a_real_diagnostic_view(tmp_path, capsys):
+    # the script runs on a real diagnostic view (the shipped network, real renders) with every way
+    # measured, both directions of frame B; the triangulation itself: tests/test_keyframe_depth.py
     import json
 
     import numpy as np
 
     import baseline_depth
 
-    grid = np.stack(np.meshgrid(np.arange(4) * 8.0 - 12.0, np.arange(3) * 8.0 - 8.0), 0)  # (2, h, w) pixels
-    focal, cell = 100.0, (8.0, 8.0)
-    rho = np.full((3, 4), 0.5)
-    xi = np.array([0.01, -0.02, 0.005, 0.001, -0.002, 0.0005])
-    x, y = grid / focal
-    v, w = xi[:3], xi[3:]
-    flow = np.stack([rho * (-v[0] + x * v[2]) + x * y * w[0] - (1 + x * x) * w[1] + y * w[2],
-                     rho * (-v[1] + y * v[2]) + (1 + y * y) * w[0] - x * y * w[1] - x * w[2]]) * focal / 8.0
-    assert np.allclose(baseline_depth.triangulated_inverse_depth(flow, xi, grid, focal, cell), 0.5, atol=1e-6)
-
     out = tmp_path / "bd.json"
     assert baseline_depth.main(["--scenes", "office", "--views", "1", "--size-mm", "20", "--out", str(out)]) == 0
     assert "| 20 mm | 1 |" in capsys.readouterr().out
     (row,) = json.loads(out.read_text())["rows"]
-    assert all(np.isfinite(row[w]) and row[w] >= 0 for w in baseline_depth.WAYS) and row["baseline_scale"] > 0
+    assert all(np.isfinite(row[w]) and row[w] >= 0 for w in baseline_depth.WAYS) and row["triangulated_depth_scale"] > 0 and row["photometric_depth_scale"] > 0
+    assert baseline_depth.main(["--scenes", "office", "--views", "1", "--size-mm", "5", "--direction", "random",
+                                "--out", str(out)]) == 0
+    assert "| 5 mm | 1 |" in capsys.readouterr().out
     assert baseline_depth.main(["--size-mm", "7", "--out", str(out)]) == 2
     assert baseline_depth.main(["--baseline-mm", "0", "--out", str(out)]) == 2
     assert "expected a distance > 0" in capsys.readouterr().err

@@ -222,6 +222,9 @@ class OnnxPoseEstimator:
         self.last_maps: TrackedMaps | None = None
         #: photometric refinement of the solve (:mod:`vs_lightning.models.direct`); off by default
         self.direct = DirectRefiner()
+        #: the servo loop's keyframes (:class:`~vs_lightning.servo.keyframe_depth.KeyframeDepth`):
+        #: single predictions' inverse depths from the loop's own baseline; None: off
+        self.keyframes = None
 
     @classmethod
     def from_checkpoint(cls, ckpt: str | os.PathLike, threads: int = 1, cache: str | os.PathLike | None = None
@@ -268,6 +271,8 @@ class OnnxPoseEstimator:
         self._desired_rgb = desired_rgb
         self._desired_input, self._desired_prepared = x, None
         self.last_maps = None
+        if self.keyframes is not None:
+            self.keyframes.reset()
 
     # ------------------------------------------------------------------ prediction
     def predict_pose_tensors(self, current: np.ndarray, desired: np.ndarray) -> np.ndarray:
@@ -337,7 +342,10 @@ class OnnxPoseEstimator:
             d2, d3 = self._desired
             if self.direct.iterations and self._desired_prepared is None:
                 self._desired_prepared = self.direct.prepare(self._desired_input[0])
-            pose = self._solve(self._match(x, d2, d3), x, self._desired_input, self._desired_prepared)
+            maps = self._match(x, d2, d3)
+            if self.keyframes is not None:
+                maps = self.keyframes.correct(maps, x, self)
+            pose = self._solve(maps, x, self._desired_input, self._desired_prepared)
         else:
             pose = self._pair.run(None, {"current": x, "desired": self._desired})[0]
         return pose[0].astype(np.float64)

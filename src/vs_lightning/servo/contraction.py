@@ -136,13 +136,16 @@ def check_settings(scenes, views_per_scene, seed, camera_width, camera_height) -
 
 
 def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", backend: str = "torch",
-                   photometric: dict | None = None):
+                   photometric: dict | None = None, keyframe_mm: float = 0.0, keyframe_method: str = "photometric"):
     """``"cnn"`` (the network of ``ckpt`` as a
     :class:`~vs_lightning.models.estimator.RelativePoseEstimator`: ``backend="torch"``, the eager
     :class:`~vs_lightning.models.estimator.PoseEstimator` on ``device``, one batch per view; or
     ``"onnx"``, the servo loop's :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator`),
     ``"oracle"`` (:class:`OracleEstimator`) or ``"zero"`` (:class:`NoMotionEstimator`).
-    ``photometric``: the direct refinement of each estimate (``controller.photometric``'s fields)."""
+    ``photometric``: the direct refinement of each estimate (``controller.photometric``'s fields).
+    ``keyframe_mm`` > 0: the loop's keyframe depth (:class:`~vs_lightning.servo.keyframe_depth.KeyframePairs`,
+    an ONNX backend and the rigid network), its keyframes at least this far away, measured by
+    ``keyframe_method`` (:data:`~vs_lightning.servo.keyframe_depth.METHODS`)."""
     if kind == "zero":
         return NoMotionEstimator()
     if kind == "oracle":
@@ -171,7 +174,17 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
 
             est = load_int8_estimator(path)
         est.direct = refiner
+        if keyframe_mm > 0:
+            from vs_lightning.servo.keyframe_depth import KeyframeDepth, KeyframePairs
+
+            if not est.split:
+                raise VSLightningError(f"keyframe_mm={keyframe_mm:g}: {ckpt} is not a rigid-flow network "
+                                       "(model=flownetc_rigid has the flow and inverse depth to triangulate with)")
+            return KeyframePairs(est, KeyframeDepth(enabled=True, method=str(keyframe_method),
+                                                    baseline_mm=float(keyframe_mm)))
         return est
+    if keyframe_mm > 0:
+        raise VSLightningError(f"keyframe_mm={keyframe_mm:g}: needs backend=onnx or onnx_int8 (the servo loop's graphs)")
     from vs_lightning.models.estimator import PoseEstimator
 
     est = PoseEstimator.from_checkpoint(str(path), device=device)
@@ -328,7 +341,8 @@ def _summary(agg: dict) -> dict[str, Any]:
 def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen", "outdoor", "office", "objects"),
                            views_per_scene: int = 6, seed: int = 1, camera_width: int = 160,
                            camera_height: int = 120, progress: bool = True, *, camera_fovy_deg: float = 60.0,
-                           name: str | None = None, lighting: str = "same") -> dict[str, Any]:
+                           name: str | None = None, lighting: str = "same", keyframe_mm: float = 0.0
+                           ) -> dict[str, Any]:
     """Error ratios of ``estimator`` per displacement size on held-out VSSD views.
 
     Args:
@@ -351,6 +365,13 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
             ``episode.lighting`` (:data:`~vs_lightning.servo.episodes.LIGHTING`): ``same``, ``dim``,
             ``bright``, ``moved``, ``tinted``, or ``mixed`` (view ``v`` of every scene gets
             ``MIXED[v % 4]``). The desired view is always rendered under the scene's own lights.
+        keyframe_mm: > 0: every translated, mixed and goal pair also gets a *keyframe* — the scene
+            seen from ``keyframe_mm`` away from the current camera in a random direction (its own
+            seed, independent of the goal's; under the current view's light) — handed to the
+            estimator's ``predict_batch(..., keyframes=[(rgb, T_c_k) or None])`` with its pose in
+            the current camera's frame: what the servo loop knows of a frame it kept by its
+            odometry (:mod:`vs_lightning.servo.keyframe_depth`). Pure rotations get none (a loop
+            turning in place has no baseline). 0: single pairs.
 
     Returns:
         A JSON-ready dict: ``translation`` keyed ``"5mm"`` … ``"200mm"`` (``ratio_median``,
@@ -399,19 +420,29 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
             light = episode_lighting(lighting, view)
             if light != "same":
                 renderer.set_lighting(**LIGHTING[light])
-            currents, truth = [], []
-            for _, _, D in disp:
+            currents, truth, keyframes = [], [], []
+            kf_rng = np.random.default_rng([SEED_SPACE, seed, zlib.crc32(scene.encode()), view, 1])
+            for kind, _, D in disp:
                 T_w_c = T_w_cs @ D
                 currents.append(renderer.render(T_w_c)[0])
                 truth.append(relative_pose(T_w_c, T_w_cs))  # = inv(D): the label of the pair
+                if keyframe_mm > 0 and kind != "rotation":
+                    T_c_k = make_transform(np.eye(3), _unit(kf_rng) * keyframe_mm / 1000.0)
+                    keyframes.append((renderer.render(T_w_c @ T_c_k)[0], T_c_k))
+                else:
+                    keyframes.append(None)
             if light != "same":
                 renderer.set_lighting()  # back to the scene's own lights for the next desired view
             secs["render"] += time.perf_counter() - t0
             truth = np.stack(truth)
             desireds = [desired] * len(currents)
             t0 = time.perf_counter()
-            est = (estimator.predict_batch(currents, desireds, truth=truth.copy()) if needs_truth
-                   else estimator.predict_batch(currents, desireds))
+            if needs_truth:
+                est = estimator.predict_batch(currents, desireds, truth=truth.copy())
+            elif keyframe_mm > 0:
+                est = estimator.predict_batch(currents, desireds, keyframes=keyframes)
+            else:
+                est = estimator.predict_batch(currents, desireds)
             secs["estimate"] += time.perf_counter() - t0
             est = np.asarray(est, dtype=np.float64)
             if est.shape != truth.shape:
@@ -433,6 +464,7 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
     t_range, r_range = TIERS[MIXED_TIER]
     result["meta"] = {
         "estimator": name, "scenes": scenes, "views_per_scene": views_per_scene, "seed": seed, "lighting": lighting,
+        "keyframe_mm": float(keyframe_mm),
         "seed_space": SEED_SPACE, "camera": {"width": cam.width, "height": cam.height, "fovy_deg": cam.fovy_deg},
         "translation_sizes_mm": list(TRANSLATION_SIZES_MM), "rotation_sizes_deg": list(ROTATION_SIZES_DEG),
         "mixed": {"tier": MIXED_TIER, "translation_m": list(t_range), "rotation_deg": list(r_range)},
@@ -650,8 +682,15 @@ def diagnose(cfg) -> dict[str, Any]:
     check_settings(scenes, cfg.views_per_scene, cfg.seed, cfg.camera.width, cfg.camera.height)
     t0 = time.perf_counter()
     backend = str(cfg.get("backend", "torch"))
+    keyframe_mm = cfg.get("keyframe_mm", 0.0)
+    if isinstance(keyframe_mm, bool) or not isinstance(keyframe_mm, (int, float)) or not keyframe_mm >= 0:
+        raise VSLightningError(f"keyframe_mm={keyframe_mm!r}: expected a distance in mm >= 0 (0: single pairs)")
+    if keyframe_mm > 0 and estimator_kind != "cnn":
+        raise VSLightningError(f"keyframe_mm={keyframe_mm:g}: estimator={estimator_kind} has no keyframe depth "
+                               "(estimator=cnn)")
     estimator = make_estimator(estimator_kind, cfg.get("ckpt"), str(cfg.get("device", "cpu")), backend,
-                               photometric=_plain(cfg.get("photometric")))
+                               photometric=_plain(cfg.get("photometric")), keyframe_mm=float(keyframe_mm),
+                               keyframe_method=str(cfg.get("keyframe_method", "photometric")))
     load_s = time.perf_counter() - t0
     if cfg.get("threads") and estimator_kind == "cnn" and backend == "torch":
         import torch  # after the checkpoint's checks: a missing file is reported without importing torch
@@ -661,11 +700,13 @@ def diagnose(cfg) -> dict[str, Any]:
                                     seed=int(cfg.seed), camera_width=int(cfg.camera.width),
                                     camera_height=int(cfg.camera.height), progress=bool(cfg.get("progress", True)),
                                     camera_fovy_deg=float(cfg.camera.get("fovy_deg", 60.0)), name=estimator_kind,
-                                    lighting=str(cfg.get("lighting", "same")))
+                                    lighting=str(cfg.get("lighting", "same")), keyframe_mm=float(keyframe_mm))
     result["meta"]["ckpt"] = str(cfg.ckpt) if estimator_kind == "cnn" else None
     if estimator_kind == "cnn":
         result["meta"]["backend"] = str(cfg.get("backend", "torch"))
         result["meta"]["photometric"] = _plain(cfg.get("photometric"))
+        if keyframe_mm > 0:
+            result["meta"]["keyframe_method"] = str(cfg.get("keyframe_method", "photometric"))
     result["meta"]["seconds"]["load_estimator"] = load_s
     paths = write_outputs(result, cfg.out_dir)
     print(format_tables(result))

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.servo.features import Feature, Observation, pose_measurement
+from vs_lightning.servo.keyframe_depth import KeyframeDepth
 from vs_lightning.servo.motion_scale import MotionScale, ScaledPose
 from vs_lightning.servo.task import ControlOutput, Measurement, ServoTask, StopTest
 
@@ -53,12 +54,22 @@ class Controller(ABC):
     def control(self, estimate: Any) -> ControlOutput:
         """Turn an estimate into a twist and a stop decision."""
 
+    def odometry(self, T_prev_c: np.ndarray) -> None:
+        """The camera's motion over the last iteration as the robot executed it: ``T_prev_c``
+        (4, 4), the new camera in the previous one's frame (OpenCV frames, metres) — the robot's
+        own odometry, told after each step; a controller that learns from its motion uses it."""
+
 
 class FeatureController(Controller):
     """A :class:`~vs_lightning.servo.features.Feature` driven by a :class:`~vs_lightning.servo.task.ServoTask`."""
 
     def __init__(self, feature: Feature, task: ServoTask):
         self.feature, self.task = feature, task
+
+    def odometry(self, T_prev_c: np.ndarray) -> None:
+        told = getattr(self.feature, "odometry", None)
+        if told is not None:  # a feature that measures with the loop's own baseline (servo/keyframe_depth.py)
+            told(T_prev_c)
 
     def reset(self, desired: Observation) -> None:
         self.feature.set_desired(desired)
@@ -135,6 +146,13 @@ class NetworkPose(Feature):
     def moved(self, twist) -> None:
         """The twist ``(6,)`` commanded after the last measurement (what ``predict`` moves it by)."""
         self._twist = twist
+
+    def odometry(self, T_prev_c) -> None:
+        """The robot's motion over the last iteration (:meth:`Controller.odometry`), for the
+        estimator's keyframes when it keeps them (``controller.keyframe_depth``)."""
+        keyframes = getattr(self.estimator, "keyframes", None)
+        if keyframes is not None:
+            keyframes.moved(T_prev_c)
 
     def _tracks(self) -> bool:
         import numpy as np
@@ -245,7 +263,12 @@ class CNNController(FeatureController):
 
     ``motion_scale``: :class:`~vs_lightning.servo.motion_scale.MotionScale`'s fields (None: off) —
     the estimated translation's scale fitted on the loop's own commanded steps and divided out
-    (:class:`~vs_lightning.servo.motion_scale.ScaledPose`)."""
+    (:class:`~vs_lightning.servo.motion_scale.ScaledPose`).
+
+    ``keyframe_depth``: :data:`~vs_lightning.servo.keyframe_depth.KEYFRAME_FIELDS` (None: off) —
+    the network's inverse depths rescaled, cell by cell, by a triangulation from a frame the loop
+    kept ``baseline_mm`` back along its path (:class:`~vs_lightning.servo.keyframe_depth.KeyframeDepth`;
+    the ONNX backends and the rigid network only; the motion is the robot's odometry)."""
 
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
@@ -254,13 +277,14 @@ class CNNController(FeatureController):
                  pipeline_ckpt: str | None = None, backend: str = "onnx", stop_translation_m: float = 0.002,
                  stop_rotation_deg: float = 0.2, stop_patience: int = 3, max_step_m: float = 0.05,
                  max_step_deg: float = 5.0, photometric: dict | None = None, tracking: dict | None = None,
-                 motion_scale: dict | None = None):
+                 motion_scale: dict | None = None, keyframe_depth: dict | None = None):
         from vs_lightning.models.direct import DirectRefiner
 
         refiner = DirectRefiner.from_settings(PHOTOMETRIC_DEFAULT if photometric is None else photometric,
                                               "controller.photometric")
         track = tracking_settings(tracking)
         scale = MotionScale.from_settings(motion_scale, "controller.motion_scale")
+        keyframes = KeyframeDepth.from_settings(keyframe_depth)
         task = pbvs_task("cnn", gain, stop_translation_m, stop_rotation_deg, stop_patience, max_step_m, max_step_deg)
         if backend not in BACKENDS:
             raise VSLightningError(f"controller.backend={backend!r}: expected one of {', '.join(BACKENDS)}")
@@ -305,5 +329,11 @@ class CNNController(FeatureController):
                       "each_row=false)", file=sys.stderr)
             track["network_every"] = 1
         self.tracking = track
+        self.keyframe_depth_applied = keyframes.enabled and backend != "torch" and self.estimator.split
+        if self.keyframe_depth_applied:
+            self.estimator.keyframes = keyframes
+        elif keyframes.enabled:
+            print("controller.keyframe_depth: not applied (it needs an ONNX backend and the rigid network, "
+                  "model=flownetc_rigid)", file=sys.stderr)
         feature = NetworkPose(self.estimator, **track)
         super().__init__(ScaledPose(feature, scale) if scale.enabled else feature, task)

@@ -91,6 +91,7 @@ class LiveConfig:
                                                       "tracking": {"network_every": 5, "within_mm": 50.0,
                                                                    "within_deg": 2.0, "predict": False},
                                                       "motion_scale": {"enabled": False},
+                                                      "keyframe_depth": {"enabled": False},
                                                       "pipeline_ckpt": "outputs/train/checkpoints/best.ckpt"})
     rate_hz: float = 10.0  # 0: as fast as frames come (simulation)
     max_linear_mps: float = 0.5
@@ -334,6 +335,7 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
              controller=None, stop: threading.Event | None = None) -> dict:
     """Run the loop (module docstring); returns a summary. ``source``, ``sink`` and ``controller``
     override the configured ones (tests, notebooks); ``stop`` ends the loop from another thread."""
+    from vs_lightning.geometry import se3_exp
     from vs_lightning.servo.controllers import CNNController
     from vs_lightning.servo.features import Observation
     from vs_lightning.servo.robots import LEVEL_CAMERA, make_robot
@@ -403,6 +405,10 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
             twist = robot.project(LEVEL_CAMERA, twist) + 0.0  # + 0.0: no −0 in the log
             twist = saturate(twist, cfg.max_linear_mps, cfg.max_angular_dps)  # m/s and deg/s
             sink.send(twist, {"frame": frame, "t": now, "converged": converged, "reason": why})
+            # the live loop measures no odometry: the motion it commanded is the one the robot is told
+            told = getattr(ctrl, "odometry", None)
+            if told is not None:
+                told(se3_exp(twist * dt))
             if sim_driven_here:
                 source.command(twist, dt)
             log.writerow([frame, f"{now:.4f}", int(got is not None), *(f"{v:.6g}" if v != "" else "" for v in est_row),

@@ -201,7 +201,10 @@ def run_episode(renderer, info, episode, controller: Controller, robot, max_iter
             if step.converged:
                 converged = True
                 break
-            T = robot.step(T, step.twist)
+            T_prev, T = T, robot.step(T, step.twist)
+            told = getattr(controller, "odometry", None)  # the robot's own measure of its motion
+            if told is not None:
+                told(relative_pose(T_prev, T))
             if np.any(T[:3, 3] < info.scene_min) or np.any(T[:3, 3] > info.scene_max):
                 failure = "left the scene bounds"
                 break

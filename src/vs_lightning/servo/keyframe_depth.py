@@ -1,0 +1,380 @@
+"""Depth from the loop's own baseline: the network's inverse depth rescaled by a triangulation.
+
+The refinement's translation is only as right as the inverse depth it is given, and a single
+image's depth has a scale that is off by 0.5–0.66 on a few views (docs/model.md, round 15). The
+servo loop knows what a single pair does not: its own metric motion between frames (the twists
+the robot executed — its odometry). So it keeps an earlier frame, the *keyframe*, at least
+``baseline_mm`` back along its path; the network's matcher on (current, keyframe) with the known
+motion gives each 1/4-grid cell's inverse depth (``flow = ρ·a + b``,
+:func:`triangulated_inverse_depth`), and the network's inverse depths of the current and the
+desired image are multiplied by the ratio of the two (:func:`keyframe_ratio`,
+:func:`apply_ratio`) before the network's rigid solve and the refinement use them. The
+contraction diagnostic's view of the same (``benchmarks/baseline_depth.py``) measured it first.
+
+Frames: ``T_o_c`` is the current camera in the episode's odometry frame (its first camera),
+``T_c_k`` the keyframe's camera in the current one's (OpenCV frames, metres).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vs_lightning.errors import VSLightningError
+
+__all__ = ["triangulated_inverse_depth", "depth_scale", "keyframe_ratio", "apply_ratio", "corrected_maps",
+           "photometric_ratio", "KEYFRAME_FIELDS", "METHODS", "KeyframeDepth", "Keyframe", "KeyframePairs"]
+
+
+def triangulated_inverse_depth(flow, xi_ab, grid_uv, focal: float, cell) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse depth of image A's map cells from the flow A → B and the known motion.
+
+    Args:
+        flow: ``(2, h, w)`` the matcher's flow A → B, in map cells ``(x, y)``.
+        xi_ab: ``(6,)`` ``(t, θu)`` of ``T_a_b`` (camera B in camera A's frame; metres, radians).
+        grid_uv: ``(2, h, w)`` the cells' centres, input pixels relative to the principal point.
+        focal: the network's focal length (input pixels).
+        cell: ``(cell_v, cell_u)`` input pixels per map cell.
+
+    Returns:
+        ``rho (h, w)`` float32 1/m — per cell the least-squares ρ of ``flow = ρ·a + b`` (``a``, ``b``
+        the translation's and the rotation's parts of the point's interaction matrix, normalised
+        units) — and ``sensitivity (h, w)`` float32: ``|a|·focal``, the flow in input pixels one
+        unit of inverse depth makes (small near the epipole, where ρ is not observed).
+    """
+    x, y = (np.asarray(grid_uv, np.float64) / focal).reshape(2, -1)
+    obs = np.asarray(flow, np.float64).reshape(2, -1).T * (np.array([cell[1], cell[0]], np.float64) / focal)
+    v, w = np.asarray(xi_ab[:3], np.float64), np.asarray(xi_ab[3:], np.float64)
+    a = np.stack([-v[0] + x * v[2], -v[1] + y * v[2]], axis=1)
+    b = np.stack([x * y * w[0] - (1 + x * x) * w[1] + y * w[2], (1 + y * y) * w[0] - x * y * w[1] - x * w[2]], axis=1)
+    aa = np.sum(a * a, axis=1)
+    rho = np.sum(a * (obs - b), axis=1) / np.maximum(aa, 1e-12)
+    shape = np.shape(flow)[1:]
+    return rho.reshape(shape).astype(np.float32), (np.sqrt(aa) * focal).reshape(shape).astype(np.float32)
+
+
+def depth_scale(rho_tri: np.ndarray, rho_net: np.ndarray, confidence: np.ndarray, sensitivity: np.ndarray,
+                min_sensitivity_px: float = 0.5) -> float | None:
+    """The per-view scale ``s`` with ``s·rho_net ≈ rho_tri``: the median of ``log(rho_tri / rho_net)``
+    weighted by the network's confidence × the triangulation's sensitivity², over cells that are
+    observed (``sensitivity ≥ min_sensitivity_px``) with both depths positive. All maps ``(h, w)``.
+    None: fewer than 10 such cells (no scale to tell)."""
+    ok = (rho_tri > 0) & (rho_net > 0) & (confidence > 0) & (sensitivity >= min_sensitivity_px)
+    if int(ok.sum()) < 10:
+        return None
+    r = np.log(rho_tri[ok] / rho_net[ok]).astype(np.float64)
+    w = (confidence[ok] * sensitivity[ok] ** 2).astype(np.float64)
+    order = np.argsort(r)
+    c = np.cumsum(w[order])
+    return float(np.exp(r[order][np.searchsorted(c, 0.5 * c[-1])]))
+
+
+def keyframe_ratio(flow_ck, xi_ck, inv_depth, confidence, solver: dict, min_sensitivity_px: float = 0.5,
+                   clip: float = 3.0) -> tuple[np.ndarray, float] | None:
+    """How far the network's inverse depth of the current image is from a triangulation, cell by cell.
+
+    Args:
+        flow_ck: ``(2, h, w)`` the matcher's flow current → keyframe (map cells).
+        xi_ck: ``(6,)`` ``(t, θu)`` of ``T_c_k``, the keyframe's camera in the current's (odometry).
+        inv_depth, confidence: ``(h, w)`` the network's maps of the current image.
+        solver: the network's solve settings (``grid_uv``, ``focal``, ``cell``).
+
+    Returns:
+        ``(ratio (h, w) float32, scale)``: ``triangulated / network`` where the cell is observed
+        (``sensitivity ≥ min_sensitivity_px``), elsewhere the view's scale (:func:`depth_scale`);
+        all held to ``[1/clip, clip]``. None where no scale can be told.
+    """
+    rho_tri, sens = triangulated_inverse_depth(flow_ck, xi_ck, solver["grid_uv"], float(solver["focal"]),
+                                               solver["cell"])
+    s = depth_scale(rho_tri, inv_depth, confidence, sens, min_sensitivity_px)
+    if s is None:
+        return None
+    s = float(np.clip(s, 1.0 / clip, clip))
+    ratio = np.full(np.shape(inv_depth), s, np.float32)
+    ok = (sens >= min_sensitivity_px) & (inv_depth > 0)
+    ratio[ok] = np.clip(rho_tri[ok] / inv_depth[ok], 1.0 / clip, clip)
+    return ratio, s
+
+
+def photometric_ratio(refiner, current, keyframe, inv_depth, confidence, xi_ck, focal: float,
+                      blocks: tuple[int, int] = (3, 4), clip: float = 3.0, steps: int = 17,
+                      min_pixels: int = 100) -> tuple[np.ndarray, float] | None:
+    """How far the network's inverse depth of the current image is from the keyframe's, by the images.
+
+    The current image's pixels (the refinement's: :meth:`~vs_lightning.models.direct.DirectRefiner.reference`)
+    are warped into the keyframe with the known motion and the inverse depth ``s·ρ``, for ``steps``
+    scales ``s`` log-spaced in ``[1/clip, clip]``; the robust photometric cost of each (the
+    refinement's Huber cost on the contrast-normalised images) is summed over the whole image and
+    over each of ``blocks`` ``(rows, columns)`` image blocks, and each sum's minimum (a parabola
+    through the best three, in log s) is that region's scale. Unlike a triangulation of the
+    matcher's flow it measures with the same photometric model as the refinement that uses it.
+
+    Args:
+        refiner: the :class:`~vs_lightning.models.direct.DirectRefiner` (its image preparation,
+            pixel selection and Huber threshold).
+        current, keyframe: :class:`~vs_lightning.models.direct.PreparedImage` of the two images.
+        inv_depth, confidence: ``(h, w)`` the network's maps of the current image.
+        xi_ck: ``(6,)`` ``(t, θu)`` of ``T_c_k``, the keyframe's camera in the current's (odometry).
+        focal: the network's focal length (input pixels).
+
+    Returns:
+        ``(ratio (h, w) float32, scale)``: each map cell's block scale (the whole image's where a
+        block has fewer than ``min_pixels`` pixels), and the whole image's. None: too few pixels, or
+        a cost that does not rise away from its minimum (the images cannot tell the depth).
+    """
+    import cv2
+
+    from vs_lightning.models.direct import _rotation
+
+    ref = refiner.reference(current, inv_depth, confidence, focal)
+    if ref is None:
+        return None
+    W, H = ref.size
+    cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
+    log_s = np.linspace(-np.log(clip), np.log(clip), int(steps))
+    t = np.asarray(xi_ck[:3], np.float32)
+    R = _rotation(np.asarray(xi_ck[3:], np.float64)).astype(np.float32)
+    # Rᵀ(x̄ − s·ρ·t) = Rᵀx̄ − s·Rᵀρt: two (N, 3) terms, then every scale by broadcasting
+    fixed, moving = ref.xyz @ R, (ref.inv_depth[:, None] * t[None]) @ R
+    sc = np.exp(log_s).astype(np.float32)[:, None]
+    X, Y = fixed[None, :, 0] - sc * moving[None, :, 0], fixed[None, :, 1] - sc * moving[None, :, 1]
+    z = np.maximum(fixed[None, :, 2] - sc * moving[None, :, 2], 1e-3)
+    us, vs = X / z * focal + cx, Y / z * focal + cy
+    inside = (us >= 0) & (us <= W - 1) & (vs >= 0) & (vs <= H - 1)
+    r = cv2.remap(keyframe.grey, us.astype(np.float32), vs.astype(np.float32), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE) - ref.value[None]
+    ar, hub = np.abs(r), float(refiner.huber)
+    cost = np.where(ar <= hub, 0.5 * r * r, hub * (ar - 0.5 * hub)) * ref.weight[None]
+    seen = inside.all(axis=0)  # pixels every scale keeps in view: the sums compare like with like
+    u0, v0 = ref.xyz[:, 0] * focal + cx, ref.xyz[:, 1] * focal + cy
+    rows, cols = blocks
+    block = (np.minimum((v0 * rows / H).astype(int), rows - 1) * cols
+             + np.minimum((u0 * cols / W).astype(int), cols - 1))
+    onehot = np.eye(rows * cols, dtype=np.float32)[block] * seen[:, None]
+    per_block = cost @ onehot  # (steps, blocks)
+    counts = onehot.sum(axis=0)
+
+    def minimum(c) -> float | None:
+        k = int(np.argmin(c))
+        if c[k] >= 0.98 * min(c[0], c[-1]):  # flat: no depth the images prefer
+            return None
+        if 0 < k < len(c) - 1:  # a parabola through the best three
+            den = c[k - 1] - 2 * c[k] + c[k + 1]
+            off = 0.5 * (c[k - 1] - c[k + 1]) / den if den > 0 else 0.0
+            return float(np.exp(log_s[k] + np.clip(off, -1, 1) * (log_s[1] - log_s[0])))
+        return float(np.exp(log_s[k]))
+
+    if int(seen.sum()) < min_pixels:
+        return None
+    scale = minimum(per_block.sum(axis=1))
+    if scale is None:
+        return None
+    each = [minimum(per_block[:, b]) if counts[b] >= min_pixels else None for b in range(rows * cols)]
+    grid = np.array([scale if e is None else e for e in each], np.float32).reshape(rows, cols)
+    h, w = np.shape(inv_depth)
+    at_v = np.minimum((np.arange(h) + 0.5) * rows / h, rows - 1).astype(int)
+    at_u = np.minimum((np.arange(w) + 0.5) * cols / w, cols - 1).astype(int)
+    return grid[at_v][:, at_u], scale
+
+
+def apply_ratio(maps, ratio: np.ndarray, scale: float):
+    """The matcher's maps ``(flow, inv_depth, confidence)`` (each ``(B, ·, h, w)``: row 0 current →
+    desired, from a symmetric network row 1 desired → current) with the inverse depths times
+    :func:`keyframe_ratio`'s ``ratio`` ``(h, w)``: row 0 cell by cell; row 1 (the desired image's
+    cells) at the point of the current image row 1's flow puts each (``scale`` outside it)."""
+    import cv2
+
+    flow, rho, conf = maps
+    rho = np.array(rho, copy=True)
+    rho[0, 0] = rho[0, 0] * ratio
+    if rho.shape[0] > 1:
+        h, w = ratio.shape
+        jy, jx = np.mgrid[0:h, 0:w].astype(np.float32)
+        at = cv2.remap(np.ascontiguousarray(ratio, np.float32), jx + np.asarray(flow[1, 0], np.float32),
+                       jy + np.asarray(flow[1, 1], np.float32), cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_CONSTANT, borderValue=float(scale))
+        rho[1, 0] = rho[1, 0] * at
+    return flow, rho, conf
+
+
+def corrected_maps(maps, flow_ck, xi_ck, solver: dict, min_sensitivity_px: float = 0.5, clip: float = 3.0):
+    """``(maps, scale)``: :func:`apply_ratio` of :func:`keyframe_ratio` on row 0's maps; ``(maps,
+    None)`` unchanged where no scale can be told."""
+    got = keyframe_ratio(flow_ck, xi_ck, maps[1][0, 0], maps[2][0, 0], solver, min_sensitivity_px, clip)
+    if got is None:
+        return maps, None
+    return apply_ratio(maps, *got), got[1]
+
+
+@dataclass(eq=False)  # frames are compared by identity
+class Keyframe:
+    """A frame the loop kept: what the method compares with — ``image``, the network input's
+    encoder outputs (``flow``) or its :class:`~vs_lightning.models.direct.PreparedImage`
+    (``photometric``) — and ``T_o_c`` (4, 4), its camera in the episode's odometry frame."""
+    image: object
+    T_o_c: np.ndarray
+
+
+#: ``controller.keyframe_depth`` (conf/controller/cnn.yaml): off by default
+KEYFRAME_FIELDS = {"enabled": False, "method": "photometric", "baseline_mm": 30.0, "spacing_mm": 5.0,
+                   "refresh_mm": 5.0, "blocks": [3, 4], "min_sensitivity_px": 0.5, "clip": 3.0}
+#: how the keyframe measures the depth: ``photometric`` (:func:`photometric_ratio`, per image block)
+#: or ``flow`` (the matcher's flow triangulated, per cell: :func:`keyframe_ratio`)
+METHODS = ("photometric", "flow")
+
+
+@dataclass
+class KeyframeDepth:
+    """The loop's keyframes and the inverse depths they give (see the module docstring).
+
+    ``method``: :data:`METHODS`. ``baseline_mm``: a kept frame is a keyframe once the camera is at
+    least this far from it (by odometry). ``spacing_mm``: a network run's frame is kept when the
+    camera is this far from the last kept one. ``refresh_mm``: the depth is measured again when
+    the camera moved this far since the last measurement, or the keyframe changed; between, the
+    last ratio map is reused (a few millimetres shift the cells by a small fraction of one).
+    ``blocks`` ``(rows, columns)``: the photometric method's image blocks, each with its own scale.
+    ``min_sensitivity_px``: the flow method's (:func:`keyframe_ratio`). ``clip``: the ratio to the
+    network's depth is held to ``[1/clip, clip]``.
+    """
+    enabled: bool = False
+    method: str = "photometric"
+    baseline_mm: float = 30.0
+    spacing_mm: float = 5.0
+    refresh_mm: float = 5.0
+    blocks: tuple = (3, 4)
+    min_sensitivity_px: float = 0.5
+    clip: float = 3.0
+
+    def __post_init__(self) -> None:
+        where = "controller.keyframe_depth"
+        if not isinstance(self.enabled, bool):
+            raise VSLightningError(f"{where}.enabled={self.enabled!r}: expected true or false")
+        if self.method not in METHODS:
+            raise VSLightningError(f"{where}.method={self.method!r}: expected one of {', '.join(METHODS)}")
+        for name in ("baseline_mm", "spacing_mm", "refresh_mm", "min_sensitivity_px"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                raise VSLightningError(f"{where}.{name}={v!r}: expected a number > 0")
+        if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not self.clip > 1:
+            raise VSLightningError(f"{where}.clip={self.clip!r}: expected a factor > 1")
+        b = list(self.blocks) if isinstance(self.blocks, (list, tuple)) else None
+        if b is None or len(b) != 2 or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in b):
+            raise VSLightningError(f"{where}.blocks={self.blocks!r}: expected [rows, columns], whole numbers >= 1")
+        self.blocks = (b[0], b[1])
+        self.reset()
+
+    @classmethod
+    def from_settings(cls, settings) -> "KeyframeDepth":
+        """The keyframes of a ``controller.keyframe_depth`` mapping (None: off); a bad key is one
+        clear error naming the setting."""
+        fields = dict(KEYFRAME_FIELDS, **dict(settings or {}))
+        unknown = sorted(set(fields) - set(KEYFRAME_FIELDS))
+        if unknown:
+            raise VSLightningError(f"controller.keyframe_depth: unknown setting(s) {', '.join(unknown)}; "
+                                   f"expected {', '.join(KEYFRAME_FIELDS)}")
+        return cls(**fields)
+
+    def reset(self) -> None:
+        """A new episode: no frames, the odometry frame at the current camera."""
+        self.frames: list[Keyframe] = []
+        self.T_o_c = np.eye(4)
+        self._ratio = None  # (keyframe, T_o_c at the measurement, ratio, scale)
+        #: this episode's depth measurements against a keyframe, kept frames, and the last scale
+        self.measurements, self.kept, self.scale = 0, 0, None
+
+    def moved(self, T_prev_c) -> None:
+        """The camera moved: ``T_prev_c`` (4, 4), the new camera in the previous one's frame (the
+        robot's odometry over one iteration)."""
+        self.T_o_c = self.T_o_c @ np.asarray(T_prev_c, np.float64)
+
+    def _mm_from(self, T_o_k) -> float:
+        return 1000.0 * float(np.linalg.norm(T_o_k[:3, 3] - self.T_o_c[:3, 3]))
+
+    def keyframe(self) -> Keyframe | None:
+        """The most recent kept frame at least ``baseline_mm`` from the camera (None: none yet)."""
+        for k in reversed(self.frames):
+            if self._mm_from(k.T_o_c) >= self.baseline_mm:
+                return k
+        return None
+
+    def image_of(self, x, estimator):
+        """What a keyframe keeps of the network input ``x`` ``(1, 3, H, W)`` (:class:`Keyframe`)."""
+        return estimator._encoder.run(None, {"image": x}) if self.method == "flow" else estimator.direct.prepare(x[0])
+
+    def ratio(self, maps, x, estimator, key: Keyframe):
+        """:func:`photometric_ratio` or :func:`keyframe_ratio` of the current input ``x`` against
+        ``key`` (None: nothing to tell)."""
+        from vs_lightning.geometry import invert_transform, matrix_to_axis_angle
+
+        T_c_k = invert_transform(self.T_o_c) @ key.T_o_c
+        xi = np.concatenate([T_c_k[:3, 3], matrix_to_axis_angle(T_c_k[None, :3, :3])[0]])
+        self.measurements += 1
+        solver = estimator.meta["solver"]
+        if self.method == "flow":
+            flow_ck = estimator._match(x, *key.image)[0][0]
+            return keyframe_ratio(flow_ck, xi, maps[1][0, 0], maps[2][0, 0], solver, self.min_sensitivity_px,
+                                  self.clip)
+        return photometric_ratio(estimator.direct, estimator.direct.prepare(x[0]), key.image, maps[1][0, 0],
+                                 maps[2][0, 0], xi, float(solver["focal"]), self.blocks, self.clip)
+
+    def correct(self, maps, x, estimator):
+        """The matcher's maps of (current, desired) with the keyframe's inverse depths (as they
+        are where there is no keyframe yet); ``x`` ``(1, 3, H, W)`` the current network input,
+        ``estimator`` the :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator` (its
+        encoder, matcher, refiner and solve settings). Keeps the frame when it is ``spacing_mm``
+        from the last kept one."""
+        key = self.keyframe()
+        if key is not None:
+            last = self._ratio
+            if last is None or last[0] is not key or self._mm_from(last[1]) >= self.refresh_mm:
+                got = self.ratio(maps, x, estimator, key)
+                self._ratio = None if got is None else (key, self.T_o_c.copy(), *got)
+            if self._ratio is not None:
+                self.scale = self._ratio[3]
+                maps = apply_ratio(maps, self._ratio[2], self._ratio[3])
+        if not self.frames or self._mm_from(self.frames[-1].T_o_c) >= self.spacing_mm:
+            if key is not None:  # frames before the keyframe are further from every later camera
+                self.frames = self.frames[self.frames.index(key):]
+            self.frames.append(Keyframe(self.image_of(x, estimator), self.T_o_c.copy()))
+            self.kept += 1
+        return maps
+
+
+class KeyframePairs:
+    """A :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator` with keyframe depth, one
+    pair at a time with its own keyframe: the contraction diagnostic's view of the loop's
+    estimator (``diagnose.py keyframe_mm=20``). ``predict_batch(currents, desireds, keyframes=)``:
+    ``keyframes[i]`` is ``(rgb, T_c_k)`` — a uint8 (H, W, 3) image of pair ``i``'s scene from a
+    camera at ``T_c_k`` (4, 4) in the current camera's frame, as the loop's odometry knows it —
+    or None (the pair is estimated as a single pair)."""
+
+    def __init__(self, estimator, keyframes: KeyframeDepth):
+        self.estimator, self.keyframes = estimator, keyframes
+        self.name = getattr(estimator, "name", "cnn")
+        estimator.keyframes = keyframes
+
+    def __getattr__(self, name):
+        if name in ("estimator", "keyframes"):
+            raise AttributeError(name)
+        return getattr(self.estimator, name)
+
+    def predict(self, current_rgb, desired_rgb, keyframe=None) -> np.ndarray:
+        """``T_c_cs`` (4, 4) of one pair, with ``keyframe`` ``(rgb, T_c_k)`` or None."""
+        est = self.estimator
+        if desired_rgb is not est._desired_rgb:
+            est.set_desired(desired_rgb)  # resets the keyframes
+        self.keyframes.reset()
+        if keyframe is not None:
+            rgb, T_c_k = keyframe
+            image = self.keyframes.image_of(est._input(rgb, "keyframe"), est)
+            self.keyframes.frames = [Keyframe(image, np.asarray(T_c_k, np.float64))]  # the current camera: T_o_c = I
+        return est.predict(current_rgb)
+
+    def predict_batch(self, currents, desireds, keyframes=None) -> np.ndarray:
+        """``(N, 4, 4)`` float64 ``T_c_cs`` of N pairs (see the class docstring)."""
+        keyframes = [None] * len(currents) if keyframes is None else keyframes
+        if not len(currents) == len(desireds) == len(keyframes):
+            raise VSLightningError(f"predict_batch: {len(currents)} current images, {len(desireds)} desired images "
+                                   f"and {len(keyframes)} keyframes")
+        return np.stack([self.predict(c, d, k) for c, d, k in zip(currents, desireds, keyframes)]) \
+            if len(currents) else np.zeros((0, 4, 4))

@@ -1,0 +1,159 @@
+"""Depth from the loop's own baseline (vs_lightning.servo.keyframe_depth): the triangulation, the
+per-view scale, the keyframes the loop keeps by odometry, a real servo episode and the diagnostic's
+keyframe mode through its CLI."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vs_lightning.errors import VSLightningError
+from vs_lightning.geometry import make_transform, se3_exp
+from vs_lightning.servo.keyframe_depth import (KeyframeDepth, apply_ratio, depth_scale, keyframe_ratio,
+                                               photometric_ratio, triangulated_inverse_depth)
+
+ROOT = Path(__file__).resolve().parents[1]
+GRID = np.stack(np.meshgrid(np.arange(6) * 8.0 - 20.0, np.arange(4) * 8.0 - 12.0), 0)  # (2, h, w) pixels
+FOCAL, CELL = 100.0, (8.0, 8.0)
+SOLVER = {"grid_uv": GRID, "focal": FOCAL, "cell": CELL}
+
+
+def flow_of(rho, xi):
+    """The first-order flow (map cells) a camera motion ``xi`` makes of points at inverse depth ``rho``."""
+    x, y = GRID / FOCAL
+    v, w = xi[:3], xi[3:]
+    return np.stack([rho * (-v[0] + x * v[2]) + x * y * w[0] - (1 + x * x) * w[1] + y * w[2],
+                     rho * (-v[1] + y * v[2]) + (1 + y * y) * w[0] - x * y * w[1] - x * w[2]]) * FOCAL / CELL[0]
+
+
+def test_the_triangulation_recovers_the_inverse_depth_that_made_the_flow():
+    rho = np.linspace(0.2, 1.5, 24).reshape(4, 6)
+    xi = np.array([0.01, -0.02, 0.005, 0.001, -0.002, 0.0005])
+    got, sens = triangulated_inverse_depth(flow_of(rho, xi), xi, GRID, FOCAL, CELL)
+    assert got.shape == (4, 6) and np.allclose(got, rho, atol=1e-5)
+    # sensitivity: the pixels one unit of inverse depth moves a cell by — along z it vanishes at the epipole
+    _, sens_z = triangulated_inverse_depth(np.zeros((2, 4, 6)), np.array([0, 0, 0.02, 0, 0, 0.0]), GRID, FOCAL, CELL)
+    r = np.hypot(*GRID)
+    assert np.allclose(sens_z, 0.02 * r, atol=1e-5) and sens.min() > 0
+
+
+def test_the_views_scale_is_a_robust_weighted_median():
+    rng = np.random.default_rng(0)
+    net = rng.uniform(0.3, 1.0, (4, 6)).astype(np.float32)
+    tri = (2.0 * net * np.exp(rng.normal(0, 0.05, net.shape))).astype(np.float32)
+    tri[0, :3] = 50.0  # wrong matches
+    conf, sens = np.ones_like(net), np.full_like(net, 2.0)
+    assert depth_scale(tri, net, conf, sens) == pytest.approx(2.0, rel=0.08)
+    sens[:, :5] = 0.1  # only 4 observed cells: no scale to tell
+    assert depth_scale(tri, net, conf, sens) is None
+
+
+def test_the_ratio_rescales_the_current_cells_and_the_desired_ones_where_the_flow_puts_them():
+    rho_true = np.full((4, 6), 0.8)
+    xi_ck = np.array([0.03, 0.0, 0.0, 0.0, 0.0, 0.0])  # a sideways baseline: every cell observed
+    net = np.full((4, 6), 0.4, np.float32)  # the network's depth: twice too far
+    ratio, scale = keyframe_ratio(flow_of(rho_true, xi_ck), xi_ck, net, np.ones_like(net), SOLVER)
+    assert scale == pytest.approx(2.0, rel=1e-4) and np.allclose(ratio, 2.0, atol=1e-4)
+    # row 1 (the desired image's cells) reads the ratio where its flow lands in the current image
+    ratio = np.tile(np.arange(1, 7, dtype=np.float32), (4, 1))  # 1 … 6 along x
+    flow = np.zeros((2, 2, 4, 6), np.float32)
+    flow[1, 0] = 1.0  # each desired cell is one cell to the right in the current image
+    rho = np.ones((2, 1, 4, 6), np.float32)
+    _, out, _ = apply_ratio((flow, rho, np.ones_like(rho)), ratio, 9.0)
+    assert np.allclose(out[0, 0], ratio) and np.allclose(out[1, 0, :, :5], ratio[:, 1:])
+    assert np.allclose(out[1, 0, :, 5], 9.0)  # off the image: the view's scale
+    assert np.allclose(rho, 1.0)  # the matcher's maps are not written to
+
+
+def test_the_photometric_ratio_finds_the_depth_scale_of_a_real_render():
+    # a real SAPIEN render of a held-out scene and the view 30 mm to its right, the render's own
+    # inverse depth halved / kept / doubled: each block's scale undoes it; no motion tells nothing
+    import cv2
+
+    from types import SimpleNamespace
+
+    from vs_lightning.geometry import matrix_to_axis_angle, relative_pose
+    from vs_lightning.models.direct import DirectRefiner
+    from vs_lightning.servo.contraction import view_rng
+    from vs_lightning.servo.episodes import sample_desired
+    from vs_lightning.sim.scenes import build_scene, builtin_kind
+
+    renderer, info = build_scene(builtin_kind("office"), "office", SimpleNamespace(width=160, height=120, fovy_deg=60.0))
+    T_a, _ = sample_desired(info, renderer, view_rng(1, "office", 0))
+    T_b = T_a @ make_transform(np.eye(3), np.array([0.03, 0.0, 0.0]))
+    (a, depth), (b, _) = renderer.render(T_a), renderer.render(T_b)
+    refiner = DirectRefiner(iterations=5)
+    pa, pb = (refiner.prepare(im.transpose(2, 0, 1).astype(np.float32) / 255.0) for im in (a, b))
+    z = cv2.resize(depth, (40, 30), interpolation=cv2.INTER_AREA)
+    rho = np.where(z > 0, 1.0 / np.maximum(z, 1e-6), 0.0).astype(np.float32)
+    T = relative_pose(T_a, T_b)
+    xi = np.concatenate([T[:3, 3], matrix_to_axis_angle(T[None, :3, :3])[0]])
+    focal = 60.0 / np.tan(np.radians(30.0))  # the camera's, in pixels (fovy 60° over 120 rows)
+    for k in (0.5, 1.0, 2.0):
+        ratio, scale = photometric_ratio(refiner, pa, pb, rho * k, np.ones_like(rho), xi, focal)
+        assert ratio.shape == (30, 40) and scale == pytest.approx(1.0 / k, rel=0.15)
+        assert np.all(np.abs(np.log(ratio * k)) < np.log(1.35))
+    assert photometric_ratio(refiner, pa, pa, rho, np.ones_like(rho), np.zeros(6), focal) is None
+
+
+def test_keyframes_are_kept_and_chosen_by_odometry():
+    kd = KeyframeDepth(enabled=True, baseline_mm=20.0, spacing_mm=5.0)
+    assert kd.keyframe() is None
+    step = make_transform(np.eye(3), np.array([0.0, 0.0, 0.004]))  # 4 mm forward per iteration
+    for _ in range(6):
+        kd.frames.append(type("K", (), {})())  # stand-ins: only their poses are read here
+        kd.frames[-1].T_o_c = kd.T_o_c.copy()
+        kd.moved(step)
+    # the camera is 24 mm from the first frame, 20 from the second: the second is the keyframe
+    assert np.isclose(kd.T_o_c[2, 3], 0.024) and kd.keyframe() is kd.frames[1]
+    kd.moved(se3_exp(np.array([0.0, 0, 0, 0.01, 0, 0])))  # a rotation adds no baseline
+    assert kd.keyframe() is kd.frames[1]
+    kd.reset()
+    assert kd.frames == [] and np.allclose(kd.T_o_c, np.eye(4)) and kd.scale is None
+
+
+@pytest.mark.parametrize("bad, match", [({"baseline_mm": 0}, "baseline_mm=0"), ({"clip": 1.0}, "clip=1.0"),
+                                        ({"enabled": "yes"}, "enabled='yes'"), ({"baseline": 20}, "unknown"),
+                                        ({"method": "stereo"}, "method='stereo'"), ({"blocks": [3]}, "blocks=")])
+def test_bad_settings_are_one_line_errors_naming_the_setting(bad, match):
+    with pytest.raises(VSLightningError, match=match):
+        KeyframeDepth.from_settings(bad)
+
+
+def test_the_cnn_controller_with_keyframe_depth_servos_a_training_family_episode():
+    # a real servo episode: the shipped network in a training-family scene, the runner telling the
+    # controller its motion; keyframes are kept and measured against (both methods), and the loop converges
+    from vs_lightning.servo.controllers import CNNController
+    from vs_lightning.servo.onpolicy import rollouts
+
+    for method in ("photometric", "flow"):
+        ctrl = CNNController(ckpt="shipped", keyframe_depth={"enabled": True, "method": method})
+        kd = ctrl.estimator.keyframes
+        assert ctrl.keyframe_depth_applied and kd is not None and kd.method == method
+        (run,) = rollouts(ctrl, n_scenes=1, episodes_per_scene=1, max_iterations=30)
+        t = run.result.traces["t_err_mm"]
+        assert kd.kept >= 2 and kd.measurements >= 1 and kd.scale is not None and 1 / 3 <= kd.scale <= 3
+        assert t[-1] < 0.2 * t[0]
+    assert CNNController(ckpt="shipped").estimator.keyframes is None  # off by default
+
+
+def test_the_diagnostics_keyframe_mode_through_its_cli(tmp_path):
+    out = tmp_path / "diag"
+    run = [sys.executable, str(ROOT / "diagnose.py"), "ckpt=shipped", "backend=onnx", "photometric.iterations=5",
+           "scenes=[office]", "views_per_scene=1", "progress=false"]
+    p = subprocess.run([*run, "keyframe_mm=30", f"out_dir={out}"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    data = json.loads((out / "contraction.json").read_text())
+    assert data["meta"]["keyframe_mm"] == 30.0 and data["translation"]["5mm"]["n"] == 1
+    assert all(np.isfinite(data["translation"][k]["ratio_median"]) for k in data["translation"])
+    assert (out / "samples.csv").read_text().count("\noffice,0,same,translation,") == 6
+    for bad, match in (("keyframe_mm=-1", "expected a distance in mm >= 0"),
+                       ("backend=torch keyframe_mm=20", "needs backend=onnx")):
+        p = subprocess.run([*run, *bad.split(), f"out_dir={tmp_path}/bad"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=120)
+        lines = p.stderr.strip().splitlines()
+        assert p.returncode == 2 and len(lines) == 1 and match in lines[0], p.stderr
