@@ -145,7 +145,8 @@ stages:
     # for servo success); the benchmark's scenes and camera, its own seeds
     # the same light, the current views under other lights than the desired one (dim, bright,
     # moved, tinted in turn), and the servo loop's estimator (the network's estimate refined on the
-    # images, controller.photometric): three one-thread runs, two at a time (vs_lightning/side_by_side.py)
+    # images, controller.photometric), and that with the loop's keyframe (controller.keyframe_depth):
+    # four one-thread runs, two at a time (vs_lightning/side_by_side.py)
     cmd: >-
         python -m vs_lightning.side_by_side --jobs ${evaluate.jobs} --logs outputs/logs/diagnose
         "python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose progress=false
@@ -158,12 +159,18 @@ stages:
         'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
         views_per_scene=${diagnose.views_per_scene} seed=${diagnose.seed}
         photometric.iterations=${diagnose.photometric_iterations}"
+        "python diagnose.py ckpt=outputs/train/checkpoints/best.ckpt out_dir=outputs/diagnose/keyframe progress=false
+        'scenes=${evaluate.scenes}' camera.width=${evaluate.camera_width} camera.height=${evaluate.camera_height}
+        views_per_scene=${diagnose.views_per_scene} seed=${diagnose.seed} backend=onnx
+        photometric.iterations=${diagnose.photometric_iterations} keyframe_mm=${diagnose.keyframe_mm}"
     deps:
       - outputs/train/checkpoints/best.ckpt
       - diagnose.py
       - src/vs_lightning/side_by_side.py
       - conf/diagnose.yaml
       - src/vs_lightning/servo/contraction.py
+      - src/vs_lightning/servo/keyframe_depth.py
+      - src/vs_lightning/servo/onnx_int8.py
       - src/vs_lightning/servo/episodes.py
       - src/vs_lightning/servo/evaluate.py
       - src/vs_lightning/sim
@@ -186,6 +193,8 @@ stages:
       - outputs/diagnose/lighting:
           cache: false
       - outputs/diagnose/refined:
+          cache: false
+      - outputs/diagnose/keyframe:
           cache: false
     metrics:
       - outputs/diagnose/contraction.json:

@@ -26,6 +26,9 @@ diagnose:                  # python diagnose.py (estimator contraction; scenes a
   # the servo loop's estimator, reported beside the network's own: conf/controller/cnn.yaml's
   # controller.photometric.iterations (keep the two equal)
   photometric_iterations: 5
+  # ... and with the loop's keyframe this far away (diagnose.py keyframe_mm): conf/controller/cnn.yaml's
+  # controller.keyframe_depth.baseline_mm (keep the two equal)
+  keyframe_mm: 30
 evaluate:                  # python evaluate.py scene=all controller=all
   tier: medium
   episodes: 6              # per scene, identical for every controller

@@ -46,7 +46,7 @@ def baseline_rows(ckpt: str, scenes, views: int, sizes_mm, baseline_mm: float, s
     from depth_limit import diagnostic_views
 
     from vs_lightning.errors import VSLightningError
-    from vs_lightning.geometry import make_transform, matrix_to_axis_angle, relative_pose, se3_exp
+    from vs_lightning.geometry import make_transform, matrix_to_axis_angle, relative_pose
     from vs_lightning.models.direct import DirectRefiner, average_rows
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, rigid_xi_numpy
     from vs_lightning.models.release import resolve_checkpoint

@@ -10,7 +10,8 @@ both with the default direct refinement (``controller.photometric``); ``cnn_plai
 ``cnn_every2``; ``cnn_int8_everyN`` with int8 convolutions) runs the network every N-th iteration near
 the goal and the refinement alone between (``controller.tracking.network_every=N``);
 ``cnn_withinN`` (``cnn_int8_withinN``) has those tracked steps only within N mm of the goal
-(``controller.tracking.within_mm=N``).
+(``controller.tracking.within_mm=N``); ``cnn_keyframe`` / ``cnn_keyframe_flow`` / ``cnn_no_keyframe``
+with ``controller.keyframe_depth`` on (photometric, flow) or off.
 ``reset`` (per-episode setup: keypoints of the desired view, interaction matrices, ...) is timed
 on its own, outside the loop.
 
@@ -77,10 +78,15 @@ def make_controller(name: str, ckpt: str | None = None):
         for prefix, backend in ((f"cnn_{word}", "onnx"), (f"cnn_int8_{word}", "onnx_int8")):
             if name.startswith(prefix) and name[len(prefix):].isdigit():
                 return CNNController(ckpt=ckpt, backend=backend, tracking={setting: kind(name[len(prefix):])})
+    keyframes = {"cnn_keyframe": {"enabled": True}, "cnn_keyframe_flow": {"enabled": True, "method": "flow"},
+                 "cnn_no_keyframe": {"enabled": False}}  # controller.keyframe_depth
+    if name in keyframes:
+        return CNNController(ckpt=ckpt, keyframe_depth=keyframes[name])
     if name in CLASSICAL_CONTROLLERS:
         return CLASSICAL_CONTROLLERS[name]()
     raise SystemExit(f"unknown controller {name!r}: expected oracle, cnn, cnn_int8, cnn_plain, cnn_int8_plain, "
-                     f"cnn_everyN, cnn_int8_everyN, cnn_withinN, cnn_int8_withinN or one of {sorted(CLASSICAL_CONTROLLERS)}")
+                     f"cnn_everyN, cnn_int8_everyN, cnn_withinN, cnn_int8_withinN, cnn_keyframe, cnn_keyframe_flow, "
+                     f"cnn_no_keyframe or one of {sorted(CLASSICAL_CONTROLLERS)}")
 
 
 def measure(name: str, renderer, info, episodes, ckpt: str | None, max_iterations: int) -> dict:

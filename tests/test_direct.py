@@ -151,7 +151,7 @@ def test_both_backends_refine_alike_and_the_goal_stays_the_goal(capsys):
     np.testing.assert_allclose(eager.predict_pose(shifted, img), refined, atol=2e-5)
     ctrl = CNNController(ckpt="shipped", backend="torch", photometric={"iterations": 5})
     assert ctrl.photometric_applied and ctrl.estimator.direct.iterations == 5
-    assert "not applied" not in capsys.readouterr().err
+    assert "controller.photometric: not applied" not in capsys.readouterr().err
     assert CNNController(ckpt="shipped", photometric={"iterations": 5}).photometric_applied
     with pytest.raises(VSLightningError, match=r"controller\.photometric: max_pixels must be a whole number"):
         CNNController(ckpt="shipped", photometric={"iterations": 5, "max_pixels": 10})

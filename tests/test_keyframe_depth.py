@@ -138,7 +138,8 @@ def test_the_cnn_controller_with_keyframe_depth_servos_a_training_family_episode
         t = run.result.traces["t_err_mm"]
         assert kd.kept >= 2 and kd.measurements >= 1 and kd.scale is not None and 1 / 3 <= kd.scale <= 3
         assert t[-1] < 0.2 * t[0]
-    assert CNNController(ckpt="shipped").estimator.keyframes is None  # off by default
+    assert CNNController(ckpt="shipped", keyframe_depth={"enabled": False}).estimator.keyframes is None
+    assert CNNController(ckpt="shipped").estimator.keyframes.method == "photometric"  # on by default
 
 
 def test_the_diagnostics_keyframe_mode_through_its_cli(tmp_path):
@@ -157,3 +158,31 @@ def test_the_diagnostics_keyframe_mode_through_its_cli(tmp_path):
                            timeout=120)
         lines = p.stderr.strip().splitlines()
         assert p.returncode == 2 and len(lines) == 1 and match in lines[0], p.stderr
+
+
+def test_the_config_the_python_defaults_and_the_pipelines_diagnostic_agree():
+    """conf/controller/cnn.yaml's keyframe_depth is KEYFRAME_FIELDS, and the pipeline's diagnostic
+    of the loop's estimator (params.yaml diagnose.keyframe_mm) uses the controller's baseline."""
+    import yaml
+
+    from vs_lightning.servo.keyframe_depth import KEYFRAME_FIELDS
+
+    cnn = yaml.safe_load((ROOT / "conf" / "controller" / "cnn.yaml").read_text())
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    assert cnn["keyframe_depth"] == KEYFRAME_FIELDS
+    assert params["diagnose"]["keyframe_mm"] == cnn["keyframe_depth"]["baseline_mm"]
+    kd = KeyframeDepth.from_settings(None)
+    assert all(getattr(kd, k) == (tuple(v) if isinstance(v, list) else v) for k, v in KEYFRAME_FIELDS.items())
+
+
+def test_the_cnn_config_instantiates_with_its_keyframes():
+    # Hydra hands the settings over as DictConfig / ListConfig (blocks), as evaluate.py does
+    from hydra import compose, initialize_config_dir
+
+    from vs_lightning.servo.evaluate import make_controller
+
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
+        cfg = compose(config_name="evaluate", overrides=["controller=cnn", "controller.ckpt=shipped"])
+    ctrl = make_controller(cfg.controller)
+    kd = ctrl.estimator.keyframes
+    assert ctrl.keyframe_depth_applied and kd.blocks == (3, 4) and kd.method == "photometric"

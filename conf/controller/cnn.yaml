@@ -55,14 +55,19 @@ motion_scale:
   min_step_mm: 0.5      # shorter steps carry no evidence (near the goal the noise is larger)
   min_evidence_mm: 10.0 # √|Σ step·(step before)| needed before the scale is used (1 until then)
   bounds: [0.3, 3.0]
-# the network's inverse depths rescaled, cell by cell, by a triangulation from a frame the loop kept
-# baseline_mm back along its path, with the robot's odometry for the motion (one matcher run per
-# refresh_mm of motion, one encoder run per kept frame; vs_lightning.servo.keyframe_depth;
-# benchmarks/baseline_depth.py on the diagnostic's views; docs/model.md round 16)
+# the network's inverse depths (of the current and the desired image) rescaled by a frame the loop
+# kept baseline_mm back along its path, the motion between the two from the robot's odometry
+# (vs_lightning.servo.keyframe_depth; docs/model.md round 16). Chosen on the diagnostic's views
+# (benchmarks/baseline_depth.py, diagnose.py keyframe_mm=20|30|40, both methods) and confirmed on the
+# training-family probes (benchmarks/selection_probes.py --set keyframe_depth.enabled=true: 183 / 165
+# of 184 runs against 179 / 158 without), never the benchmark's episodes
 keyframe_depth:
-  enabled: false
-  baseline_mm: 20.0         # a kept frame is used once the camera is this far from it
+  enabled: true
+  method: photometric       # photometric: per image block, the scale whose warp into the keyframe matches best;
+                            # flow: the matcher's flow to the keyframe triangulated, per cell (one matcher run)
+  baseline_mm: 30.0         # a kept frame is used once the camera is this far from it
   spacing_mm: 5.0           # a network run's frame is kept this far from the last kept one
-  refresh_mm: 5.0           # the triangulation is redone after this much motion (or a new keyframe)
-  min_sensitivity_px: 0.5   # cells whose flow moves less than this per 1/m of inverse depth: the view's scale
+  refresh_mm: 5.0           # the depth is measured again after this much motion (or a new keyframe)
+  blocks: [3, 4]            # photometric: image blocks (rows, columns), each with its own scale
+  min_sensitivity_px: 0.5   # flow: cells whose flow moves less than this per 1/m: the view's scale
   clip: 3.0                 # the ratio to the network's depth held to [1/clip, clip]

@@ -245,6 +245,19 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
                   "and confidence; docs/model.md, round 12). A ratio above 1 here is mostly an overestimate of "
                   "the motion's size in a good direction, which the loop's gain absorbs.", "",
                   format_tables(refined)]
+    keyed = _contraction(diag_dir / "keyframe") if diag_dir is not None else None
+    if keyed is not None:
+        from vs_lightning.servo.contraction import format_tables
+
+        mm = float(keyed.get("meta", {}).get("keyframe_mm") or 0)
+        iterations = (keyed.get("meta", {}).get("photometric") or {}).get("iterations")
+        lines += ["", "### ... with the loop's keyframe (its own baseline)", "",
+                  f"`python diagnose.py backend=onnx photometric.iterations={iterations} keyframe_mm={mm:g}` "
+                  "(`controller.keyframe_depth`, the CNN controller's default: each translated, mixed and goal "
+                  f"pair also gets a frame {mm:g} mm from the current camera in a random direction, with its pose "
+                  "as the loop's odometry knows it; the network's inverse depths rescaled per image block by the "
+                  "photometric cost of warping into it; docs/model.md, round 16). Pure rotations get none.", "",
+                  format_tables(keyed)]
     if train_metrics:
         experiment = _experiment(train_dir)
         lines += ["", f"## Training ({experiment})", "", "```", json.dumps(train_metrics, indent=2), "```"]

@@ -25,6 +25,8 @@ from vs_lightning.servo.motion_scale import MotionScale, ScaledPose
 from vs_lightning.servo.task import ControlOutput, Measurement, ServoTask, StopTest
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from vs_lightning.models.estimator import RelativePoseEstimator
 
 __all__ = ["Observation", "ControlOutput", "Controller", "FeatureController", "pbvs_task", "OracleController",

@@ -1,29 +1,37 @@
-"""Depth from the loop's own baseline: the network's inverse depth rescaled by a triangulation.
+"""Depth from the loop's own baseline: the network's inverse depths rescaled by a frame it kept.
 
 The refinement's translation is only as right as the inverse depth it is given, and a single
 image's depth has a scale that is off by 0.5–0.66 on a few views (docs/model.md, round 15). The
-servo loop knows what a single pair does not: its own metric motion between frames (the twists
-the robot executed — its odometry). So it keeps an earlier frame, the *keyframe*, at least
-``baseline_mm`` back along its path; the network's matcher on (current, keyframe) with the known
-motion gives each 1/4-grid cell's inverse depth (``flow = ρ·a + b``,
-:func:`triangulated_inverse_depth`), and the network's inverse depths of the current and the
-desired image are multiplied by the ratio of the two (:func:`keyframe_ratio`,
-:func:`apply_ratio`) before the network's rigid solve and the refinement use them. The
-contraction diagnostic's view of the same (``benchmarks/baseline_depth.py``) measured it first.
+servo loop knows what a single pair does not: its own metric motion between frames (the robot's
+odometry, :meth:`~vs_lightning.servo.controllers.Controller.odometry`). So it keeps earlier
+frames and uses the latest at least ``baseline_mm`` away, the *keyframe*, to measure how far the
+network's inverse depth of the current image is off — a ratio map — in one of two ways:
+
+- ``photometric`` (the default, :func:`photometric_ratio`): the current image's pixels warped into
+  the keyframe with the known motion and the network's depth times a scale, the scale of each
+  image block the one whose photometric cost is lowest — the refinement's own model and cost;
+- ``flow`` (:func:`keyframe_ratio`): the network's matcher on (current, keyframe) and the known
+  motion triangulate each 1/4-grid cell (``flow = ρ·a + b``, :func:`triangulated_inverse_depth`).
+
+The network's inverse depths of the current and the desired image are multiplied by that ratio
+(:func:`apply_ratio`) before the network's rigid solve and the refinement use them
+(:class:`KeyframeDepth`, called by the ONNX estimator's ``predict_pose``). The contraction
+diagnostic's view of the same: ``benchmarks/baseline_depth.py`` and ``diagnose.py keyframe_mm=``
+(:class:`KeyframePairs`).
 
 Frames: ``T_o_c`` is the current camera in the episode's odometry frame (its first camera),
 ``T_c_k`` the keyframe's camera in the current one's (OpenCV frames, metres).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
 
-__all__ = ["triangulated_inverse_depth", "depth_scale", "keyframe_ratio", "apply_ratio", "corrected_maps",
-           "photometric_ratio", "KEYFRAME_FIELDS", "METHODS", "KeyframeDepth", "Keyframe", "KeyframePairs"]
+__all__ = ["triangulated_inverse_depth", "depth_scale", "keyframe_ratio", "apply_ratio", "photometric_ratio",
+           "KEYFRAME_FIELDS", "METHODS", "KeyframeDepth", "Keyframe", "KeyframePairs"]
 
 
 def triangulated_inverse_depth(flow, xi_ab, grid_uv, focal: float, cell) -> tuple[np.ndarray, np.ndarray]:
@@ -197,15 +205,6 @@ def apply_ratio(maps, ratio: np.ndarray, scale: float):
     return flow, rho, conf
 
 
-def corrected_maps(maps, flow_ck, xi_ck, solver: dict, min_sensitivity_px: float = 0.5, clip: float = 3.0):
-    """``(maps, scale)``: :func:`apply_ratio` of :func:`keyframe_ratio` on row 0's maps; ``(maps,
-    None)`` unchanged where no scale can be told."""
-    got = keyframe_ratio(flow_ck, xi_ck, maps[1][0, 0], maps[2][0, 0], solver, min_sensitivity_px, clip)
-    if got is None:
-        return maps, None
-    return apply_ratio(maps, *got), got[1]
-
-
 @dataclass(eq=False)  # frames are compared by identity
 class Keyframe:
     """A frame the loop kept: what the method compares with — ``image``, the network input's
@@ -215,8 +214,8 @@ class Keyframe:
     T_o_c: np.ndarray
 
 
-#: ``controller.keyframe_depth`` (conf/controller/cnn.yaml): off by default
-KEYFRAME_FIELDS = {"enabled": False, "method": "photometric", "baseline_mm": 30.0, "spacing_mm": 5.0,
+#: ``controller.keyframe_depth`` (conf/controller/cnn.yaml's defaults; docs/model.md round 16)
+KEYFRAME_FIELDS = {"enabled": True, "method": "photometric", "baseline_mm": 30.0, "spacing_mm": 5.0,
                    "refresh_mm": 5.0, "blocks": [3, 4], "min_sensitivity_px": 0.5, "clip": 3.0}
 #: how the keyframe measures the depth: ``photometric`` (:func:`photometric_ratio`, per image block)
 #: or ``flow`` (the matcher's flow triangulated, per cell: :func:`keyframe_ratio`)
@@ -236,7 +235,7 @@ class KeyframeDepth:
     ``min_sensitivity_px``: the flow method's (:func:`keyframe_ratio`). ``clip``: the ratio to the
     network's depth is held to ``[1/clip, clip]``.
     """
-    enabled: bool = False
+    enabled: bool = True
     method: str = "photometric"
     baseline_mm: float = 30.0
     spacing_mm: float = 5.0
@@ -257,7 +256,10 @@ class KeyframeDepth:
                 raise VSLightningError(f"{where}.{name}={v!r}: expected a number > 0")
         if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not self.clip > 1:
             raise VSLightningError(f"{where}.clip={self.clip!r}: expected a factor > 1")
-        b = list(self.blocks) if isinstance(self.blocks, (list, tuple)) else None
+        try:  # a list, a tuple or Hydra's ListConfig
+            b = None if isinstance(self.blocks, str) else list(self.blocks)
+        except TypeError:
+            b = None
         if b is None or len(b) != 2 or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in b):
             raise VSLightningError(f"{where}.blocks={self.blocks!r}: expected [rows, columns], whole numbers >= 1")
         self.blocks = (b[0], b[1])

@@ -91,7 +91,8 @@ class LiveConfig:
                                                       "tracking": {"network_every": 5, "within_mm": 50.0,
                                                                    "within_deg": 2.0, "predict": False},
                                                       "motion_scale": {"enabled": False},
-                                                      "keyframe_depth": {"enabled": False},
+                                                      "keyframe_depth": {"enabled": True, "method": "photometric",
+                                                                         "baseline_mm": 30.0},
                                                       "pipeline_ckpt": "outputs/train/checkpoints/best.ckpt"})
     rate_hz: float = 10.0  # 0: as fast as frames come (simulation)
     max_linear_mps: float = 0.5
