@@ -56,8 +56,10 @@ def test_the_ratio_rescales_the_current_cells_and_the_desired_ones_where_the_flo
     rho_true = np.full((4, 6), 0.8)
     xi_ck = np.array([0.03, 0.0, 0.0, 0.0, 0.0, 0.0])  # a sideways baseline: every cell observed
     net = np.full((4, 6), 0.4, np.float32)  # the network's depth: twice too far
-    ratio, scale = keyframe_ratio(flow_of(rho_true, xi_ck), xi_ck, net, np.ones_like(net), SOLVER)
-    assert scale == pytest.approx(2.0, rel=1e-4) and np.allclose(ratio, 2.0, atol=1e-4)
+    flow = flow_of(rho_true, xi_ck)
+    flow[:, 1, 2] *= -1.0  # one wrong match: a depth behind the camera
+    ratio, scale = keyframe_ratio(flow, xi_ck, net, np.ones_like(net), SOLVER)
+    assert scale == pytest.approx(2.0, rel=1e-4) and np.allclose(ratio, 2.0, atol=1e-4)  # that cell: the view's
     # row 1 (the desired image's cells) reads the ratio where its flow lands in the current image
     ratio = np.tile(np.arange(1, 7, dtype=np.float32), (4, 1))  # 1 … 6 along x
     flow = np.zeros((2, 2, 4, 6), np.float32)
@@ -97,19 +99,22 @@ def test_the_photometric_ratio_finds_the_depth_scale_of_a_real_render():
         ratio, scale = photometric_ratio(refiner, pa, pb, rho * k, np.ones_like(rho), xi, focal)
         assert ratio.shape == (30, 40) and scale == pytest.approx(1.0 / k, rel=0.15)
         assert np.all(np.abs(np.log(ratio * k)) < np.log(1.35))
+    # a depth off by more than the clip (3): held to it, not given up
+    _, scale = photometric_ratio(refiner, pa, pb, rho * 0.2, np.ones_like(rho), xi, focal)
+    assert scale == pytest.approx(3.0, rel=0.01)
     assert photometric_ratio(refiner, pa, pa, rho, np.ones_like(rho), np.zeros(6), focal) is None
 
 
 def test_keyframes_are_kept_and_chosen_by_odometry():
     kd = KeyframeDepth(enabled=True, baseline_mm=20.0, spacing_mm=5.0)
     assert kd.keyframe() is None
-    step = make_transform(np.eye(3), np.array([0.0, 0.0, 0.004]))  # 4 mm forward per iteration
+    step = make_transform(np.eye(3), np.array([0.0, 0.0, 0.0042]))  # 4.2 mm forward per iteration
     for _ in range(6):
         kd.frames.append(type("K", (), {})())  # stand-ins: only their poses are read here
         kd.frames[-1].T_o_c = kd.T_o_c.copy()
         kd.moved(step)
-    # the camera is 24 mm from the first frame, 20 from the second: the second is the keyframe
-    assert np.isclose(kd.T_o_c[2, 3], 0.024) and kd.keyframe() is kd.frames[1]
+    # the camera is 25.2 mm from the first frame, 21 from the second, 16.8 from the third: the second
+    assert np.isclose(kd.T_o_c[2, 3], 0.0252) and kd.keyframe() is kd.frames[1]
     kd.moved(se3_exp(np.array([0.0, 0, 0, 0.01, 0, 0])))  # a rotation adds no baseline
     assert kd.keyframe() is kd.frames[1]
     kd.reset()
@@ -136,7 +141,7 @@ def test_the_cnn_controller_with_keyframe_depth_servos_a_training_family_episode
         assert ctrl.keyframe_depth_applied and kd is not None and kd.method == method
         (run,) = rollouts(ctrl, n_scenes=1, episodes_per_scene=1, max_iterations=30)
         t = run.result.traces["t_err_mm"]
-        assert kd.kept >= 2 and kd.measurements >= 1 and kd.scale is not None and 1 / 3 <= kd.scale <= 3
+        assert kd.kept >= 2 and kd.measurements >= 1 and kd.scale is not None and kd.scale != 1.0
         assert t[-1] < 0.2 * t[0]
     assert CNNController(ckpt="shipped", keyframe_depth={"enabled": False}).estimator.keyframes is None
     assert CNNController(ckpt="shipped").estimator.keyframes.method == "photometric"  # on by default
@@ -150,6 +155,8 @@ def test_the_diagnostics_keyframe_mode_through_its_cli(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     data = json.loads((out / "contraction.json").read_text())
     assert data["meta"]["keyframe_mm"] == 30.0 and data["translation"]["5mm"]["n"] == 1
+    # every translated, mixed and goal pair had its keyframe (a frame placed at exactly keyframe_mm is one)
+    assert data["meta"]["keyframe_pairs"] == 8 and data["meta"]["keyframe_pairs_rescaled"] >= 6
     assert all(np.isfinite(data["translation"][k]["ratio_median"]) for k in data["translation"])
     assert (out / "samples.csv").read_text().count("\noffice,0,same,translation,") == 6
     for bad, match in (("keyframe_mm=-1", "expected a distance in mm >= 0"),

@@ -465,6 +465,8 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
     result["meta"] = {
         "estimator": name, "scenes": scenes, "views_per_scene": views_per_scene, "seed": seed, "lighting": lighting,
         "keyframe_mm": float(keyframe_mm),
+        **({"keyframe_pairs": int(estimator.with_keyframe), "keyframe_pairs_rescaled": int(estimator.rescaled)}
+           if hasattr(estimator, "with_keyframe") else {}),
         "seed_space": SEED_SPACE, "camera": {"width": cam.width, "height": cam.height, "fovy_deg": cam.fovy_deg},
         "translation_sizes_mm": list(TRANSLATION_SIZES_MM), "rotation_sizes_deg": list(ROTATION_SIZES_DEG),
         "mixed": {"tier": MIXED_TIER, "translation_m": list(t_range), "rotation_deg": list(r_range)},

@@ -267,10 +267,11 @@ class CNNController(FeatureController):
     the estimated translation's scale fitted on the loop's own commanded steps and divided out
     (:class:`~vs_lightning.servo.motion_scale.ScaledPose`).
 
-    ``keyframe_depth``: :data:`~vs_lightning.servo.keyframe_depth.KEYFRAME_FIELDS` (None: off) —
-    the network's inverse depths rescaled, cell by cell, by a triangulation from a frame the loop
-    kept ``baseline_mm`` back along its path (:class:`~vs_lightning.servo.keyframe_depth.KeyframeDepth`;
-    the ONNX backends and the rigid network only; the motion is the robot's odometry)."""
+    ``keyframe_depth``: :data:`~vs_lightning.servo.keyframe_depth.KEYFRAME_FIELDS` (None: those
+    defaults, on; ``{"enabled": False}``: off) — the network's inverse depths rescaled by a frame
+    the loop kept ``baseline_mm`` back along its path, measured photometrically per image block (or by
+    the matcher's flow, per cell) (:class:`~vs_lightning.servo.keyframe_depth.KeyframeDepth`; the ONNX
+    backends and the rigid network only; the motion is the robot's odometry)."""
 
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})

@@ -99,7 +99,7 @@ def keyframe_ratio(flow_ck, xi_ck, inv_depth, confidence, solver: dict, min_sens
         return None
     s = float(np.clip(s, 1.0 / clip, clip))
     ratio = np.full(np.shape(inv_depth), s, np.float32)
-    ok = (sens >= min_sensitivity_px) & (inv_depth > 0)
+    ok = (sens >= min_sensitivity_px) & (inv_depth > 0) & (rho_tri > 0)  # a non-positive depth: a wrong match
     ratio[ok] = np.clip(rho_tri[ok] / inv_depth[ok], 1.0 / clip, clip)
     return ratio, s
 
@@ -164,9 +164,13 @@ def photometric_ratio(refiner, current, keyframe, inv_depth, confidence, xi_ck, 
 
     def minimum(c) -> float | None:
         k = int(np.argmin(c))
-        if c[k] >= 0.98 * min(c[0], c[-1]):  # flat: no depth the images prefer
+        inner = 0 < k < len(c) - 1
+        # flat — no depth the images prefer — unless the cost rises 2 % away from its minimum: to both
+        # ends from inside, to the other end from an end (the depth off by the clip or more: clipped)
+        rise = min(c[0], c[-1]) if inner else (c[-1] if k == 0 else c[0])
+        if c[k] >= 0.98 * rise:
             return None
-        if 0 < k < len(c) - 1:  # a parabola through the best three
+        if inner:  # a parabola through the best three
             den = c[k - 1] - 2 * c[k] + c[k + 1]
             off = 0.5 * (c[k - 1] - c[k + 1]) / den if den > 0 else 0.0
             return float(np.exp(log_s[k] + np.clip(off, -1, 1) * (log_s[1] - log_s[0])))
@@ -267,8 +271,8 @@ class KeyframeDepth:
 
     @classmethod
     def from_settings(cls, settings) -> "KeyframeDepth":
-        """The keyframes of a ``controller.keyframe_depth`` mapping (None: off); a bad key is one
-        clear error naming the setting."""
+        """The keyframes of a ``controller.keyframe_depth`` mapping (None: :data:`KEYFRAME_FIELDS`,
+        the defaults: on); a bad key is one clear error naming the setting."""
         fields = dict(KEYFRAME_FIELDS, **dict(settings or {}))
         unknown = sorted(set(fields) - set(KEYFRAME_FIELDS))
         if unknown:
@@ -293,9 +297,10 @@ class KeyframeDepth:
         return 1000.0 * float(np.linalg.norm(T_o_k[:3, 3] - self.T_o_c[:3, 3]))
 
     def keyframe(self) -> Keyframe | None:
-        """The most recent kept frame at least ``baseline_mm`` from the camera (None: none yet)."""
+        """The most recent kept frame at least ``baseline_mm`` from the camera (None: none yet; a
+        micrometre's tolerance: a keyframe placed at exactly that distance is one)."""
         for k in reversed(self.frames):
-            if self._mm_from(k.T_o_c) >= self.baseline_mm:
+            if self._mm_from(k.T_o_c) >= self.baseline_mm - 1e-3:
                 return k
         return None
 
@@ -354,6 +359,8 @@ class KeyframePairs:
         self.estimator, self.keyframes = estimator, keyframes
         self.name = getattr(estimator, "name", "cnn")
         estimator.keyframes = keyframes
+        #: pairs given a keyframe, and of them those whose depth it rescaled (the rest: flat images)
+        self.with_keyframe, self.rescaled = 0, 0
 
     def __getattr__(self, name):
         if name in ("estimator", "keyframes"):
@@ -370,7 +377,10 @@ class KeyframePairs:
             rgb, T_c_k = keyframe
             image = self.keyframes.image_of(est._input(rgb, "keyframe"), est)
             self.keyframes.frames = [Keyframe(image, np.asarray(T_c_k, np.float64))]  # the current camera: T_o_c = I
-        return est.predict(current_rgb)
+            self.with_keyframe += 1
+        T = est.predict(current_rgb)
+        self.rescaled += self.keyframes._ratio is not None
+        return T
 
     def predict_batch(self, currents, desireds, keyframes=None) -> np.ndarray:
         """``(N, 4, 4)`` float64 ``T_c_cs`` of N pairs (see the class docstring)."""
