@@ -99,9 +99,8 @@ def test_the_photometric_ratio_finds_the_depth_scale_of_a_real_render():
         ratio, scale = photometric_ratio(refiner, pa, pb, rho * k, np.ones_like(rho), xi, focal)
         assert ratio.shape == (30, 40) and scale == pytest.approx(1.0 / k, rel=0.15)
         assert np.all(np.abs(np.log(ratio * k)) < np.log(1.35))
-    # a depth off by more than the clip (3): held to it, not given up
-    _, scale = photometric_ratio(refiner, pa, pb, rho * 0.2, np.ones_like(rho), xi, focal)
-    assert scale == pytest.approx(3.0, rel=0.01)
+    # a depth off by more than the clip (3): no located minimum, not a measurement (left alone)
+    assert photometric_ratio(refiner, pa, pb, rho * 0.2, np.ones_like(rho), xi, focal) is None
     assert photometric_ratio(refiner, pa, pa, rho, np.ones_like(rho), np.zeros(6), focal) is None
 
 

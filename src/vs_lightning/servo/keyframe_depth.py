@@ -127,8 +127,10 @@ def photometric_ratio(refiner, current, keyframe, inv_depth, confidence, xi_ck, 
 
     Returns:
         ``(ratio (h, w) float32, scale)``: each map cell's block scale (the whole image's where a
-        block has fewer than ``min_pixels`` pixels), and the whole image's. None: too few pixels, or
-        a cost that does not rise away from its minimum (the images cannot tell the depth).
+        block has fewer than ``min_pixels`` pixels or no located minimum), and the whole image's.
+        None: too few pixels, or a whole-image cost without a located minimum inside ``[1/clip,
+        clip]`` — flat, or still falling at an end (the images cannot tell the depth, or it is off by
+        more than the clip): the network's depth is left as it is.
     """
     import cv2
 
@@ -164,17 +166,14 @@ def photometric_ratio(refiner, current, keyframe, inv_depth, confidence, xi_ck, 
 
     def minimum(c) -> float | None:
         k = int(np.argmin(c))
-        inner = 0 < k < len(c) - 1
-        # flat — no depth the images prefer — unless the cost rises 2 % away from its minimum: to both
-        # ends from inside, to the other end from an end (the depth off by the clip or more: clipped)
-        rise = min(c[0], c[-1]) if inner else (c[-1] if k == 0 else c[0])
-        if c[k] >= 0.98 * rise:
+        # a minimum at an end of the range is not located (a cost still falling at the clip: blank or
+        # repeated texture, or a depth off by more than the clip) and one that the cost does not rise
+        # 2 % away from towards both ends is flat: neither is a measurement, the network's depth stays
+        if not 0 < k < len(c) - 1 or c[k] >= 0.98 * min(c[0], c[-1]):
             return None
-        if inner:  # a parabola through the best three
-            den = c[k - 1] - 2 * c[k] + c[k + 1]
-            off = 0.5 * (c[k - 1] - c[k + 1]) / den if den > 0 else 0.0
-            return float(np.exp(log_s[k] + np.clip(off, -1, 1) * (log_s[1] - log_s[0])))
-        return float(np.exp(log_s[k]))
+        den = c[k - 1] - 2 * c[k] + c[k + 1]  # a parabola through the best three
+        off = 0.5 * (c[k - 1] - c[k + 1]) / den if den > 0 else 0.0
+        return float(np.exp(log_s[k] + np.clip(off, -1, 1) * (log_s[1] - log_s[0])))
 
     if int(seen.sum()) < min_pixels:
         return None
