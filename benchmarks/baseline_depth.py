@@ -103,7 +103,7 @@ def baseline_rows(ckpt: str, scenes, views: int, sizes_mm, baseline_mm: float, s
             rescaled = {"network": maps}
             for method, kd in loop.items():  # the servo loop's own code, frame B as its keyframe
                 kd.reset()
-                got = kd.ratio(maps, x_a, est, Keyframe(kd.image_of(x_b, est), T_a_b))
+                got = kd.ratio(maps, x_a, est, Keyframe(kd.image_of(x_b, est), T_a_b), a)
                 rescaled[method] = maps if got is None else apply_ratio(maps, *got)
                 if method == "photometric":
                     rescaled["photometric_scale"] = maps if got is None else apply_ratio(

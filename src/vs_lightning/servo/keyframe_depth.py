@@ -50,11 +50,13 @@ def triangulated_inverse_depth(flow, xi_ab, grid_uv, focal: float, cell) -> tupl
         units) — and ``sensitivity (h, w)`` float32: ``|a|·focal``, the flow in input pixels one
         unit of inverse depth makes (small near the epipole, where ρ is not observed).
     """
+    from vs_lightning.camera import point_interaction_matrix
+
     x, y = (np.asarray(grid_uv, np.float64) / focal).reshape(2, -1)
     obs = np.asarray(flow, np.float64).reshape(2, -1).T * (np.array([cell[1], cell[0]], np.float64) / focal)
-    v, w = np.asarray(xi_ab[:3], np.float64), np.asarray(xi_ab[3:], np.float64)
-    a = np.stack([-v[0] + x * v[2], -v[1] + y * v[2]], axis=1)
-    b = np.stack([x * y * w[0] - (1 + x * x) * w[1] + y * w[2], (1 + y * y) * w[0] - x * y * w[1] - x * w[2]], axis=1)
+    xi = np.asarray(xi_ab, np.float64)
+    L = point_interaction_matrix(x, y, np.ones_like(x))  # (N, 2, 6) at ρ = 1: the translation part scales with ρ
+    a, b = L[..., :3] @ xi[:3], L[..., 3:] @ xi[3:]
     aa = np.sum(a * a, axis=1)
     rho = np.sum(a * (obs - b), axis=1) / np.maximum(aa, 1e-12)
     shape = np.shape(flow)[1:]
@@ -303,13 +305,16 @@ class KeyframeDepth:
                 return k
         return None
 
-    def image_of(self, x, estimator):
-        """What a keyframe keeps of the network input ``x`` ``(1, 3, H, W)`` (:class:`Keyframe`)."""
-        return estimator._encoder.run(None, {"image": x}) if self.method == "flow" else estimator.direct.prepare(x[0])
+    def image_of(self, x, estimator, prepared=None):
+        """What a keyframe keeps of the network input ``x`` ``(1, 3, H, W)`` (:class:`Keyframe`;
+        ``prepared``: its :meth:`~vs_lightning.models.direct.DirectRefiner.prepare`, if made already)."""
+        if self.method == "flow":
+            return estimator._encoder.run(None, {"image": x})
+        return prepared if prepared is not None else estimator.direct.prepare(x[0])
 
-    def ratio(self, maps, x, estimator, key: Keyframe):
+    def ratio(self, maps, x, estimator, key: Keyframe, prepared=None):
         """:func:`photometric_ratio` or :func:`keyframe_ratio` of the current input ``x`` against
-        ``key`` (None: nothing to tell)."""
+        ``key`` (None: nothing to tell); ``prepared`` as :meth:`image_of`'s."""
         from vs_lightning.geometry import invert_transform, matrix_to_axis_angle
 
         T_c_k = invert_transform(self.T_o_c) @ key.T_o_c
@@ -320,28 +325,33 @@ class KeyframeDepth:
             flow_ck = estimator._match(x, *key.image)[0][0]
             return keyframe_ratio(flow_ck, xi, maps[1][0, 0], maps[2][0, 0], solver, self.min_sensitivity_px,
                                   self.clip)
-        return photometric_ratio(estimator.direct, estimator.direct.prepare(x[0]), key.image, maps[1][0, 0],
+        current = prepared if prepared is not None else estimator.direct.prepare(x[0])
+        return photometric_ratio(estimator.direct, current, key.image, maps[1][0, 0],
                                  maps[2][0, 0], xi, float(solver["focal"]), self.blocks, self.clip)
 
-    def correct(self, maps, x, estimator):
+    def correct(self, maps, x, estimator, prepared=None):
         """The matcher's maps of (current, desired) with the keyframe's inverse depths (as they
         are where there is no keyframe yet); ``x`` ``(1, 3, H, W)`` the current network input,
         ``estimator`` the :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator` (its
-        encoder, matcher, refiner and solve settings). Keeps the frame when it is ``spacing_mm``
-        from the last kept one."""
+        encoder, matcher, refiner and solve settings), ``prepared`` as :meth:`image_of`'s. Keeps the
+        frame when it is ``spacing_mm`` from the last kept one."""
         key = self.keyframe()
-        if key is not None:
-            last = self._ratio
-            if last is None or last[0] is not key or self._mm_from(last[1]) >= self.refresh_mm:
-                got = self.ratio(maps, x, estimator, key)
-                self._ratio = None if got is None else (key, self.T_o_c.copy(), *got)
-            if self._ratio is not None:
-                self.scale = self._ratio[3]
-                maps = apply_ratio(maps, self._ratio[2], self._ratio[3])
-        if not self.frames or self._mm_from(self.frames[-1].T_o_c) >= self.spacing_mm:
+        last = self._ratio
+        measure = key is not None and (last is None or last[0] is not key
+                                       or self._mm_from(last[1]) >= self.refresh_mm)
+        keep = not self.frames or self._mm_from(self.frames[-1].T_o_c) >= self.spacing_mm
+        if prepared is None and self.method == "photometric" and (measure or keep):
+            prepared = estimator.direct.prepare(x[0])  # once, for the measurement and the keeping
+        if measure:
+            got = self.ratio(maps, x, estimator, key, prepared)
+            self._ratio = None if got is None else (key, self.T_o_c.copy(), *got)
+        if key is not None and self._ratio is not None:
+            self.scale = self._ratio[3]
+            maps = apply_ratio(maps, self._ratio[2], self._ratio[3])
+        if keep:
             if key is not None:  # frames before the keyframe are further from every later camera
                 self.frames = self.frames[self.frames.index(key):]
-            self.frames.append(Keyframe(self.image_of(x, estimator), self.T_o_c.copy()))
+            self.frames.append(Keyframe(self.image_of(x, estimator, prepared), self.T_o_c.copy()))
             self.kept += 1
         return maps
 
