@@ -11,7 +11,8 @@ both with the default direct refinement (``controller.photometric``); ``cnn_plai
 the goal and the refinement alone between (``controller.tracking.network_every=N``);
 ``cnn_withinN`` (``cnn_int8_withinN``) has those tracked steps only within N mm of the goal
 (``controller.tracking.within_mm=N``); ``cnn_keyframe`` / ``cnn_keyframe_flow`` / ``cnn_no_keyframe``
-with ``controller.keyframe_depth`` on (photometric, flow) or off.
+with ``controller.keyframe_depth`` on (photometric, flow) or off; ``cnn:GROUP.FIELD=VALUE,...`` any
+other settings (e.g. ``cnn:photometric.max_pixels=8000,keyframe_depth.clip=4``).
 ``reset`` (per-episode setup: keypoints of the desired view, interaction matrices, ...) is timed
 on its own, outside the loop.
 
@@ -84,9 +85,36 @@ def make_controller(name: str, ckpt: str | None = None):
         return CNNController(ckpt=ckpt, keyframe_depth=keyframes[name])
     if name in CLASSICAL_CONTROLLERS:
         return CLASSICAL_CONTROLLERS[name]()
+    if name.startswith("cnn:"):  # cnn:GROUP.FIELD=VALUE[,GROUP.FIELD=VALUE...]: any controller setting
+        return CNNController(ckpt=ckpt, **controller_settings(name[len("cnn:"):]))
     raise SystemExit(f"unknown controller {name!r}: expected oracle, cnn, cnn_int8, cnn_plain, cnn_int8_plain, "
                      f"cnn_everyN, cnn_int8_everyN, cnn_withinN, cnn_int8_withinN, cnn_keyframe, cnn_keyframe_flow, "
-                     f"cnn_no_keyframe or one of {sorted(CLASSICAL_CONTROLLERS)}")
+                     f"cnn_no_keyframe, cnn:GROUP.FIELD=VALUE,... or one of {sorted(CLASSICAL_CONTROLLERS)}")
+
+
+#: the CNN controller's setting groups ``cnn:GROUP.FIELD=VALUE`` may change (conf/controller/cnn.yaml)
+SETTING_GROUPS = ("photometric", "tracking", "motion_scale", "keyframe_depth")
+
+
+def controller_settings(text: str) -> dict:
+    """``"photometric.max_pixels=8000,keyframe_depth.clip=4"`` → ``{"photometric": {"max_pixels": 8000},
+    "keyframe_depth": {"clip": 4}}`` (values read as YAML); a clear ``SystemExit`` otherwise."""
+    import yaml
+
+    from vs_lightning.servo.controllers import PHOTOMETRIC_DEFAULT
+
+    # photometric: a whole DirectRefiner's fields (a partial one would switch the refinement off);
+    # the other groups fill their own defaults in
+    groups: dict = {}
+    for item in filter(None, text.split(",")):
+        key, eq, value = item.partition("=")
+        group, dot, field = key.partition(".")
+        if not (eq and dot and field) or group not in SETTING_GROUPS:
+            raise SystemExit(f"controller cnn:{text}: {item!r}: expected GROUP.FIELD=VALUE with GROUP one of "
+                             f"{', '.join(SETTING_GROUPS)}")
+        groups.setdefault(group, dict(PHOTOMETRIC_DEFAULT) if group == "photometric" else {})[field] = \
+            yaml.safe_load(value)
+    return groups
 
 
 def measure(name: str, renderer, info, episodes, ckpt: str | None, max_iterations: int) -> dict:

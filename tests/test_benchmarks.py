@@ -224,6 +224,12 @@ def test_bench_controllers_names_set_the_cnn_controllers_tracking():
     assert within.tracking["within_m"] == pytest.approx(0.05) and within.backend == "onnx"
     with pytest.raises(SystemExit, match="cnn_withinN"):
         bench_controllers.make_controller("cnn_within", "shipped")
+    # cnn:GROUP.FIELD=VALUE,...: any other setting of the controller
+    ctrl = bench_controllers.make_controller("cnn:photometric.max_pixels=3000,keyframe_depth.clip=2.5", "shipped")
+    assert ctrl.estimator.direct.max_pixels == 3000 and ctrl.estimator.keyframes.clip == 2.5
+    assert ctrl.photometric_applied and ctrl.estimator.direct.iterations == 5  # the rest: the defaults
+    with pytest.raises(SystemExit, match="GROUP one of photometric"):
+        bench_controllers.make_controller("cnn:robot.mass=2", "shipped")
 
 
 def test_baseline_depth_measures_every_way_on_a_real_diagnostic_view(tmp_path, capsys):

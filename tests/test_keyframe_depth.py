@@ -99,9 +99,33 @@ def test_the_photometric_ratio_finds_the_depth_scale_of_a_real_render():
         ratio, scale = photometric_ratio(refiner, pa, pb, rho * k, np.ones_like(rho), xi, focal)
         assert ratio.shape == (30, 40) and scale == pytest.approx(1.0 / k, rel=0.15)
         assert np.all(np.abs(np.log(ratio * k)) < np.log(1.35))
-    # a depth off by more than the clip (3): no located minimum, not a measurement (left alone)
+    # a depth off by more than the clip (4): no located minimum, not a measurement (left alone)
     assert photometric_ratio(refiner, pa, pb, rho * 0.2, np.ones_like(rho), xi, focal) is None
     assert photometric_ratio(refiner, pa, pa, rho, np.ones_like(rho), np.zeros(6), focal) is None
+
+
+def test_the_scales_keep_their_spacing_and_the_measurement_its_own_pixel_budget(monkeypatch):
+    import vs_lightning.servo.keyframe_depth as kd_module
+    from types import SimpleNamespace
+
+    from vs_lightning.models.direct import DirectRefiner
+    from vs_lightning.servo.keyframe_depth import Keyframe, scale_steps
+
+    # odd (s = 1, the network's own depth, is tried) at a factor ≈ 1.147 apart, whatever the clip
+    assert [scale_steps(c) for c in (3.0, 4.0, 2.0)] == [17, 21, 11]
+    for clip in (3.0, 4.0, 5.0):
+        spacing = 2 * np.log(clip) / (scale_steps(clip) - 1)
+        assert abs(spacing - np.log(3.0) / 8) < 0.02
+    seen = []
+    monkeypatch.setattr(kd_module, "photometric_ratio", lambda refiner, *a: seen.append((refiner, a[-1])))
+    estimator = SimpleNamespace(direct=DirectRefiner(iterations=5, max_pixels=4000), meta={"solver": {"focal": 80.0}})
+    maps = (None, np.ones((1, 1, 3, 4)), np.ones((1, 1, 3, 4)))
+    key = Keyframe(None, make_transform(np.eye(3), np.array([0.03, 0.0, 0.0])))
+    for budget, used in ((6000, 6000), (None, 4000)):
+        kd = KeyframeDepth(max_pixels=budget, clip=4.0)
+        kd.ratio(maps, None, estimator, key, prepared=object())
+        assert seen[-1][0].max_pixels == used and seen[-1][0].iterations == 5 and seen[-1][1] == 4.0
+    assert estimator.direct.max_pixels == 4000  # the refinement's own budget is not touched
 
 
 def test_keyframes_are_kept_and_chosen_by_odometry():
@@ -122,7 +146,8 @@ def test_keyframes_are_kept_and_chosen_by_odometry():
 
 @pytest.mark.parametrize("bad, match", [({"baseline_mm": 0}, "baseline_mm=0"), ({"clip": 1.0}, "clip=1.0"),
                                         ({"enabled": "yes"}, "enabled='yes'"), ({"baseline": 20}, "unknown"),
-                                        ({"method": "stereo"}, "method='stereo'"), ({"blocks": [3]}, "blocks=")])
+                                        ({"method": "stereo"}, "method='stereo'"), ({"blocks": [3]}, "blocks="),
+                                        ({"max_pixels": 10}, "max_pixels=10"), ({"max_pixels": 4e3}, "max_pixels=4000.0")])
 def test_bad_settings_are_one_line_errors_naming_the_setting(bad, match):
     with pytest.raises(VSLightningError, match=match):
         KeyframeDepth.from_settings(bad)

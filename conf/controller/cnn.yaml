@@ -60,7 +60,10 @@ motion_scale:
 # (vs_lightning.servo.keyframe_depth; docs/model.md round 16). Chosen on the diagnostic's views
 # (benchmarks/baseline_depth.py, diagnose.py keyframe_mm=20|30|40, both methods) and confirmed on the
 # training-family probes (benchmarks/selection_probes.py --set keyframe_depth.enabled=true: 183 / 165
-# of 184 runs against 179 / 158 without), never the benchmark's episodes
+# of 184 runs against 179 / 158 without), never the benchmark's episodes. Round 17 (docs/model.md):
+# clip 4 (3 left the views whose depth is off by ≈ 3× unmeasured) and the measurement's own 6,000
+# pixels — the diagnostic's p90 at 5 mm 1.05 → 0.66; the probes tied (181 / 164 of 184 against
+# 183 / 165; 2 × 40 fresh runs 79 / 69 against 77 / 70)
 keyframe_depth:
   enabled: true
   method: photometric       # photometric: per image block, the scale whose warp into the keyframe matches best;
@@ -70,4 +73,5 @@ keyframe_depth:
   refresh_mm: 5.0           # the depth is measured again after this much motion (or a new keyframe)
   blocks: [3, 4]            # photometric: image blocks (rows, columns), each with its own scale
   min_sensitivity_px: 0.5   # flow: cells whose flow moves less than this per 1/m: the view's scale
-  clip: 3.0                 # the ratio to the network's depth held to [1/clip, clip]
+  clip: 4.0                 # the ratio to the network's depth held to [1/clip, clip]
+  max_pixels: 6000          # photometric: the measurement's pixels (strongest gradients; null: the refinement's)

@@ -24,6 +24,7 @@ Frames: ``T_o_c`` is the current camera in the episode's odometry frame (its fir
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,7 +81,7 @@ def depth_scale(rho_tri: np.ndarray, rho_net: np.ndarray, confidence: np.ndarray
 
 
 def keyframe_ratio(flow_ck, xi_ck, inv_depth, confidence, solver: dict, min_sensitivity_px: float = 0.5,
-                   clip: float = 3.0) -> tuple[np.ndarray, float] | None:
+                   clip: float = 4.0) -> tuple[np.ndarray, float] | None:
     """How far the network's inverse depth of the current image is from a triangulation, cell by cell.
 
     Args:
@@ -106,14 +107,22 @@ def keyframe_ratio(flow_ck, xi_ck, inv_depth, confidence, solver: dict, min_sens
     return ratio, s
 
 
+def scale_steps(clip: float) -> int:
+    """How many scales :func:`photometric_ratio` tries in ``[1/clip, clip]``: an odd number (``s = 1``,
+    the network's own depth, is one of them) at a spacing of ``ln 3 / 8`` (a factor 1.147) — 17 for
+    a clip of 3, 21 for 4."""
+    return 1 + 2 * max(1, int(round(8 * np.log(float(clip)) / np.log(3.0))))
+
+
 def photometric_ratio(refiner, current, keyframe, inv_depth, confidence, xi_ck, focal: float,
-                      blocks: tuple[int, int] = (3, 4), clip: float = 3.0, steps: int = 17,
+                      blocks: tuple[int, int] = (3, 4), clip: float = 4.0, steps: int | None = None,
                       min_pixels: int = 100) -> tuple[np.ndarray, float] | None:
     """How far the network's inverse depth of the current image is from the keyframe's, by the images.
 
     The current image's pixels (the refinement's: :meth:`~vs_lightning.models.direct.DirectRefiner.reference`)
     are warped into the keyframe with the known motion and the inverse depth ``s·ρ``, for ``steps``
-    scales ``s`` log-spaced in ``[1/clip, clip]``; the robust photometric cost of each (the
+    scales ``s`` log-spaced in ``[1/clip, clip]`` (None: :func:`scale_steps`, the spacing of 17 in
+    ``[1/3, 3]`` — ×1.147 — for any clip); the robust photometric cost of each (the
     refinement's Huber cost on the contrast-normalised images) is summed over the whole image and
     over each of ``blocks`` ``(rows, columns)`` image blocks, and each sum's minimum (a parabola
     through the best three, in log s) is that region's scale. Unlike a triangulation of the
@@ -143,7 +152,7 @@ def photometric_ratio(refiner, current, keyframe, inv_depth, confidence, xi_ck, 
         return None
     W, H = ref.size
     cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
-    log_s = np.linspace(-np.log(clip), np.log(clip), int(steps))
+    log_s = np.linspace(-np.log(clip), np.log(clip), scale_steps(clip) if steps is None else int(steps))
     t = np.asarray(xi_ck[:3], np.float32)
     R = _rotation(np.asarray(xi_ck[3:], np.float64)).astype(np.float32)
     # Rᵀ(x̄ − s·ρ·t) = Rᵀx̄ − s·Rᵀρt: two (N, 3) terms, then every scale by broadcasting
@@ -221,7 +230,8 @@ class Keyframe:
 
 #: ``controller.keyframe_depth`` (conf/controller/cnn.yaml's defaults; docs/model.md round 16)
 KEYFRAME_FIELDS = {"enabled": True, "method": "photometric", "baseline_mm": 30.0, "spacing_mm": 5.0,
-                   "refresh_mm": 5.0, "blocks": [3, 4], "min_sensitivity_px": 0.5, "clip": 3.0}
+                   "refresh_mm": 5.0, "blocks": [3, 4], "min_sensitivity_px": 0.5, "clip": 4.0,
+                   "max_pixels": 6000}
 #: how the keyframe measures the depth: ``photometric`` (:func:`photometric_ratio`, per image block)
 #: or ``flow`` (the matcher's flow triangulated, per cell: :func:`keyframe_ratio`)
 METHODS = ("photometric", "flow")
@@ -238,7 +248,8 @@ class KeyframeDepth:
     last ratio map is reused (a few millimetres shift the cells by a small fraction of one).
     ``blocks`` ``(rows, columns)``: the photometric method's image blocks, each with its own scale.
     ``min_sensitivity_px``: the flow method's (:func:`keyframe_ratio`). ``clip``: the ratio to the
-    network's depth is held to ``[1/clip, clip]``.
+    network's depth is held to ``[1/clip, clip]``. ``max_pixels``: the photometric method's pixel
+    budget (the strongest gradients; None: the refinement's, ``controller.photometric.max_pixels``).
     """
     enabled: bool = True
     method: str = "photometric"
@@ -247,7 +258,8 @@ class KeyframeDepth:
     refresh_mm: float = 5.0
     blocks: tuple = (3, 4)
     min_sensitivity_px: float = 0.5
-    clip: float = 3.0
+    clip: float = 4.0
+    max_pixels: int | None = 6000
 
     def __post_init__(self) -> None:
         where = "controller.keyframe_depth"
@@ -261,6 +273,10 @@ class KeyframeDepth:
                 raise VSLightningError(f"{where}.{name}={v!r}: expected a number > 0")
         if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not self.clip > 1:
             raise VSLightningError(f"{where}.clip={self.clip!r}: expected a factor > 1")
+        px = self.max_pixels
+        if px is not None and (isinstance(px, bool) or not isinstance(px, int) or px < 50):
+            raise VSLightningError(f"{where}.max_pixels={px!r}: expected a whole number >= 50 or null "
+                                   "(the refinement's)")
         try:  # a list, a tuple or Hydra's ListConfig
             b = None if isinstance(self.blocks, str) else list(self.blocks)
         except TypeError:
@@ -326,7 +342,10 @@ class KeyframeDepth:
             return keyframe_ratio(flow_ck, xi, maps[1][0, 0], maps[2][0, 0], solver, self.min_sensitivity_px,
                                   self.clip)
         current = prepared if prepared is not None else estimator.direct.prepare(x[0])
-        return photometric_ratio(estimator.direct, current, key.image, maps[1][0, 0],
+        refiner = estimator.direct
+        if self.max_pixels is not None and self.max_pixels != refiner.max_pixels:
+            refiner = dataclasses.replace(refiner, max_pixels=self.max_pixels)  # its own pixel budget
+        return photometric_ratio(refiner, current, key.image, maps[1][0, 0],
                                  maps[2][0, 0], xi, float(solver["focal"]), self.blocks, self.clip)
 
     def correct(self, maps, x, estimator, prepared=None):
