@@ -69,6 +69,8 @@ def test_the_ratio_rescales_the_current_cells_and_the_desired_ones_where_the_flo
     assert np.allclose(out[0, 0], ratio) and np.allclose(out[1, 0, :, :5], ratio[:, 1:])
     assert np.allclose(out[1, 0, :, 5], 9.0)  # off the image: the view's scale
     assert np.allclose(rho, 1.0)  # the matcher's maps are not written to
+    _, out, _ = apply_ratio((flow, rho, np.ones_like(rho)), ratio, 9.0, desired=False)
+    assert np.allclose(out[0, 0], ratio) and np.allclose(out[1, 0], 1.0)  # the desired image's: the network's
 
 
 def test_the_photometric_ratio_finds_the_depth_scale_of_a_real_render():
@@ -147,7 +149,8 @@ def test_keyframes_are_kept_and_chosen_by_odometry():
 @pytest.mark.parametrize("bad, match", [({"baseline_mm": 0}, "baseline_mm=0"), ({"clip": 1.0}, "clip=1.0"),
                                         ({"enabled": "yes"}, "enabled='yes'"), ({"baseline": 20}, "unknown"),
                                         ({"method": "stereo"}, "method='stereo'"), ({"blocks": [3]}, "blocks="),
-                                        ({"max_pixels": 10}, "max_pixels=10"), ({"max_pixels": 4e3}, "max_pixels=4000.0")])
+                                        ({"max_pixels": 10}, "max_pixels=10"), ({"max_pixels": 4e3}, "max_pixels=4000.0"),
+                                        ({"desired": "no"}, "desired='no'")])
 def test_bad_settings_are_one_line_errors_naming_the_setting(bad, match):
     with pytest.raises(VSLightningError, match=match):
         KeyframeDepth.from_settings(bad)

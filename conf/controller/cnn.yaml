@@ -75,3 +75,4 @@ keyframe_depth:
   min_sensitivity_px: 0.5   # flow: cells whose flow moves less than this per 1/m: the view's scale
   clip: 4.0                 # the ratio to the network's depth held to [1/clip, clip]
   max_pixels: 6000          # photometric: the measurement's pixels (strongest gradients; null: the refinement's)
+  desired: true             # the desired image's inverse depth rescaled too (where its flow lands in the current image)

@@ -199,17 +199,18 @@ def photometric_ratio(refiner, current, keyframe, inv_depth, confidence, xi_ck, 
     return grid[at_v][:, at_u], scale
 
 
-def apply_ratio(maps, ratio: np.ndarray, scale: float):
+def apply_ratio(maps, ratio: np.ndarray, scale: float, desired: bool = True):
     """The matcher's maps ``(flow, inv_depth, confidence)`` (each ``(B, ·, h, w)``: row 0 current →
     desired, from a symmetric network row 1 desired → current) with the inverse depths times
-    :func:`keyframe_ratio`'s ``ratio`` ``(h, w)``: row 0 cell by cell; row 1 (the desired image's
-    cells) at the point of the current image row 1's flow puts each (``scale`` outside it)."""
+    :func:`keyframe_ratio`'s ``ratio`` ``(h, w)``: row 0 cell by cell; with ``desired``, row 1 (the
+    desired image's cells) at the point of the current image row 1's flow puts each (``scale``
+    outside it); without, row 1 keeps the network's depth."""
     import cv2
 
     flow, rho, conf = maps
     rho = np.array(rho, copy=True)
     rho[0, 0] = rho[0, 0] * ratio
-    if rho.shape[0] > 1:
+    if desired and rho.shape[0] > 1:
         h, w = ratio.shape
         jy, jx = np.mgrid[0:h, 0:w].astype(np.float32)
         at = cv2.remap(np.ascontiguousarray(ratio, np.float32), jx + np.asarray(flow[1, 0], np.float32),
@@ -231,7 +232,7 @@ class Keyframe:
 #: ``controller.keyframe_depth`` (conf/controller/cnn.yaml's defaults; docs/model.md round 16)
 KEYFRAME_FIELDS = {"enabled": True, "method": "photometric", "baseline_mm": 30.0, "spacing_mm": 5.0,
                    "refresh_mm": 5.0, "blocks": [3, 4], "min_sensitivity_px": 0.5, "clip": 4.0,
-                   "max_pixels": 6000}
+                   "max_pixels": 6000, "desired": True}
 #: how the keyframe measures the depth: ``photometric`` (:func:`photometric_ratio`, per image block)
 #: or ``flow`` (the matcher's flow triangulated, per cell: :func:`keyframe_ratio`)
 METHODS = ("photometric", "flow")
@@ -250,6 +251,7 @@ class KeyframeDepth:
     ``min_sensitivity_px``: the flow method's (:func:`keyframe_ratio`). ``clip``: the ratio to the
     network's depth is held to ``[1/clip, clip]``. ``max_pixels``: the photometric method's pixel
     budget (the strongest gradients; None: the refinement's, ``controller.photometric.max_pixels``).
+    ``desired``: the desired image's inverse depth is rescaled too, through the flow (:func:`apply_ratio`).
     """
     enabled: bool = True
     method: str = "photometric"
@@ -260,11 +262,13 @@ class KeyframeDepth:
     min_sensitivity_px: float = 0.5
     clip: float = 4.0
     max_pixels: int | None = 6000
+    desired: bool = True
 
     def __post_init__(self) -> None:
         where = "controller.keyframe_depth"
-        if not isinstance(self.enabled, bool):
-            raise VSLightningError(f"{where}.enabled={self.enabled!r}: expected true or false")
+        for name in ("enabled", "desired"):
+            if not isinstance(getattr(self, name), bool):
+                raise VSLightningError(f"{where}.{name}={getattr(self, name)!r}: expected true or false")
         if self.method not in METHODS:
             raise VSLightningError(f"{where}.method={self.method!r}: expected one of {', '.join(METHODS)}")
         for name in ("baseline_mm", "spacing_mm", "refresh_mm", "min_sensitivity_px"):
@@ -366,7 +370,7 @@ class KeyframeDepth:
             self._ratio = None if got is None else (key, self.T_o_c.copy(), *got)
         if key is not None and self._ratio is not None:
             self.scale = self._ratio[3]
-            maps = apply_ratio(maps, self._ratio[2], self._ratio[3])
+            maps = apply_ratio(maps, self._ratio[2], self._ratio[3], self.desired)
         if keep:
             if key is not None:  # frames before the keyframe are further from every later camera
                 self.frames = self.frames[self.frames.index(key):]
