@@ -106,7 +106,9 @@ def controller_settings(text: str) -> dict:
     # photometric: a whole DirectRefiner's fields (a partial one would switch the refinement off);
     # the other groups fill their own defaults in
     groups: dict = {}
-    for item in filter(None, text.split(",")):
+    import re
+
+    for item in filter(None, re.split(r",(?=\w+\.\w+=)", text)):  # a comma before GROUP.FIELD= (lists keep theirs)
         key, eq, value = item.partition("=")
         group, dot, field = key.partition(".")
         if not (eq and dot and field) or group not in SETTING_GROUPS:

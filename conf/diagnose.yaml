@@ -49,6 +49,9 @@ photometric:
 # random direction (its own seed), with its pose as the loop's odometry would know it; 0: single pairs
 keyframe_mm: 0
 keyframe_method: photometric   # photometric | flow (controller.keyframe_depth.method)
+# any other controller.keyframe_depth setting for keyframe_mm > 0 (the rest: conf/controller/cnn.yaml's
+# defaults), e.g. '+keyframe_depth.clip=3' '+keyframe_depth.max_pixels=null' (round 16's measurement)
+keyframe_depth: {}
 threads: 1              # torch.set_num_threads
 out_dir: ${paths.log_dir}/runs/diagnose/${now:%Y-%m-%d_%H-%M-%S}
 progress: true

@@ -228,6 +228,8 @@ def test_bench_controllers_names_set_the_cnn_controllers_tracking():
     ctrl = bench_controllers.make_controller("cnn:photometric.max_pixels=3000,keyframe_depth.clip=2.5", "shipped")
     assert ctrl.estimator.direct.max_pixels == 3000 and ctrl.estimator.keyframes.clip == 2.5
     assert ctrl.photometric_applied and ctrl.estimator.direct.iterations == 5  # the rest: the defaults
+    assert bench_controllers.controller_settings("keyframe_depth.blocks=[2,3],photometric.huber=0.4") == \
+        {"keyframe_depth": {"blocks": [2, 3]}, "photometric": {"iterations": 5, "huber": 0.4}}  # a list keeps its commas
     with pytest.raises(SystemExit, match="GROUP one of photometric"):
         bench_controllers.make_controller("cnn:robot.mass=2", "shipped")
 

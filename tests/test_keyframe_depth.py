@@ -97,7 +97,7 @@ def test_the_photometric_ratio_finds_the_depth_scale_of_a_real_render():
     T = relative_pose(T_a, T_b)
     xi = np.concatenate([T[:3, 3], matrix_to_axis_angle(T[None, :3, :3])[0]])
     focal = 60.0 / np.tan(np.radians(30.0))  # the camera's, in pixels (fovy 60° over 120 rows)
-    for k in (0.5, 1.0, 2.0):
+    for k in (0.3, 0.5, 1.0, 2.0):  # 0.3: off by 3.3×, measured within the clip of 4 (not with 3)
         ratio, scale = photometric_ratio(refiner, pa, pb, rho * k, np.ones_like(rho), xi, focal)
         assert ratio.shape == (30, 40) and scale == pytest.approx(1.0 / k, rel=0.15)
         assert np.all(np.abs(np.log(ratio * k)) < np.log(1.35))
@@ -128,6 +128,25 @@ def test_the_scales_keep_their_spacing_and_the_measurement_its_own_pixel_budget(
         kd.ratio(maps, None, estimator, key, prepared=object())
         assert seen[-1][0].max_pixels == used and seen[-1][0].iterations == 5 and seen[-1][1] == 4.0
     assert estimator.direct.max_pixels == 4000  # the refinement's own budget is not touched
+    assert KeyframeDepth(max_pixels=6000.0).max_pixels == 6000  # YAML's 6000.0 is a whole number
+
+
+def test_the_desired_images_depth_is_rescaled_only_when_asked(monkeypatch):
+    # KeyframeDepth.correct with a measured ratio of 2: row 0 always, row 1 (the desired image's) only with desired
+    import vs_lightning.servo.keyframe_depth as kd_module
+    from types import SimpleNamespace
+
+    from vs_lightning.servo.keyframe_depth import Keyframe
+
+    monkeypatch.setattr(kd_module, "photometric_ratio", lambda *a, **k: (np.full((3, 4), 2.0, np.float32), 2.0))
+    estimator = SimpleNamespace(direct=SimpleNamespace(max_pixels=4000, prepare=lambda x: object()),
+                                meta={"solver": {"focal": 80.0}})
+    maps = (np.zeros((2, 2, 3, 4), np.float32), np.ones((2, 1, 3, 4), np.float32), np.ones((2, 1, 3, 4), np.float32))
+    for desired, row1 in ((True, 2.0), (False, 1.0)):
+        kd = KeyframeDepth(desired=desired, max_pixels=None)
+        kd.frames = [Keyframe(object(), make_transform(np.eye(3), np.array([0.03, 0.0, 0.0])))]
+        _, rho, _ = kd.correct(maps, np.zeros((1, 3, 8, 8), np.float32), estimator)
+        assert np.allclose(rho[0, 0], 2.0) and np.allclose(rho[1, 0], row1), desired
 
 
 def test_keyframes_are_kept_and_chosen_by_odometry():
@@ -149,7 +168,8 @@ def test_keyframes_are_kept_and_chosen_by_odometry():
 @pytest.mark.parametrize("bad, match", [({"baseline_mm": 0}, "baseline_mm=0"), ({"clip": 1.0}, "clip=1.0"),
                                         ({"enabled": "yes"}, "enabled='yes'"), ({"baseline": 20}, "unknown"),
                                         ({"method": "stereo"}, "method='stereo'"), ({"blocks": [3]}, "blocks="),
-                                        ({"max_pixels": 10}, "max_pixels=10"), ({"max_pixels": 4e3}, "max_pixels=4000.0"),
+                                        ({"max_pixels": 10}, "max_pixels=10"), ({"max_pixels": 4000.5}, "max_pixels=4000.5"),
+                                        ({"clip": float("inf")}, "clip=inf"),
                                         ({"desired": "no"}, "desired='no'")])
 def test_bad_settings_are_one_line_errors_naming_the_setting(bad, match):
     with pytest.raises(VSLightningError, match=match):
@@ -178,10 +198,13 @@ def test_the_diagnostics_keyframe_mode_through_its_cli(tmp_path):
     out = tmp_path / "diag"
     run = [sys.executable, str(ROOT / "diagnose.py"), "ckpt=shipped", "backend=onnx", "photometric.iterations=5",
            "scenes=[office]", "views_per_scene=1", "progress=false"]
-    p = subprocess.run([*run, "keyframe_mm=30", f"out_dir={out}"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    p = subprocess.run([*run, "keyframe_mm=30", "+keyframe_depth.clip=3", f"out_dir={out}"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
     data = json.loads((out / "contraction.json").read_text())
     assert data["meta"]["keyframe_mm"] == 30.0 and data["translation"]["5mm"]["n"] == 1
+    # any other keyframe setting through the CLI, and the run records every one it used
+    assert data["meta"]["keyframe_depth"]["clip"] == 3 and data["meta"]["keyframe_depth"]["max_pixels"] == 6000
     # every translated, mixed and goal pair had its keyframe (a frame placed at exactly keyframe_mm is one)
     assert data["meta"]["keyframe_pairs"] == 8 and data["meta"]["keyframe_pairs_rescaled"] >= 6
     assert all(np.isfinite(data["translation"][k]["ratio_median"]) for k in data["translation"])

@@ -136,7 +136,8 @@ def check_settings(scenes, views_per_scene, seed, camera_width, camera_height) -
 
 
 def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", backend: str = "torch",
-                   photometric: dict | None = None, keyframe_mm: float = 0.0, keyframe_method: str = "photometric"):
+                   photometric: dict | None = None, keyframe_mm: float = 0.0, keyframe_method: str = "photometric",
+                   keyframe_settings: dict | None = None):
     """``"cnn"`` (the network of ``ckpt`` as a
     :class:`~vs_lightning.models.estimator.RelativePoseEstimator`: ``backend="torch"``, the eager
     :class:`~vs_lightning.models.estimator.PoseEstimator` on ``device``, one batch per view; or
@@ -145,7 +146,8 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
     ``photometric``: the direct refinement of each estimate (``controller.photometric``'s fields).
     ``keyframe_mm`` > 0: the loop's keyframe depth (:class:`~vs_lightning.servo.keyframe_depth.KeyframePairs`,
     an ONNX backend and the rigid network), its keyframes at least this far away, measured by
-    ``keyframe_method`` (:data:`~vs_lightning.servo.keyframe_depth.METHODS`)."""
+    ``keyframe_method`` (:data:`~vs_lightning.servo.keyframe_depth.METHODS`), with any other
+    ``controller.keyframe_depth`` field from ``keyframe_settings`` (the rest: its defaults)."""
     if kind == "zero":
         return NoMotionEstimator()
     if kind == "oracle":
@@ -180,8 +182,9 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
             if not est.split:
                 raise VSLightningError(f"keyframe_mm={keyframe_mm:g}: {ckpt} is not a rigid-flow network "
                                        "(model=flownetc_rigid has the flow and inverse depth to triangulate with)")
-            return KeyframePairs(est, KeyframeDepth(enabled=True, method=str(keyframe_method),
-                                                    baseline_mm=float(keyframe_mm)))
+            settings = {**dict(keyframe_settings or {}), "enabled": True, "method": str(keyframe_method),
+                        "baseline_mm": float(keyframe_mm)}
+            return KeyframePairs(est, KeyframeDepth.from_settings(settings))
         return est
     if keyframe_mm > 0:
         raise VSLightningError(f"keyframe_mm={keyframe_mm:g}: needs backend=onnx or onnx_int8 (the servo loop's graphs)")
@@ -692,7 +695,8 @@ def diagnose(cfg) -> dict[str, Any]:
                                "(estimator=cnn)")
     estimator = make_estimator(estimator_kind, cfg.get("ckpt"), str(cfg.get("device", "cpu")), backend,
                                photometric=_plain(cfg.get("photometric")), keyframe_mm=float(keyframe_mm),
-                               keyframe_method=str(cfg.get("keyframe_method", "photometric")))
+                               keyframe_method=str(cfg.get("keyframe_method", "photometric")),
+                               keyframe_settings=_plain(cfg.get("keyframe_depth")))
     load_s = time.perf_counter() - t0
     if cfg.get("threads") and estimator_kind == "cnn" and backend == "torch":
         import torch  # after the checkpoint's checks: a missing file is reported without importing torch
@@ -709,6 +713,11 @@ def diagnose(cfg) -> dict[str, Any]:
         result["meta"]["photometric"] = _plain(cfg.get("photometric"))
         if keyframe_mm > 0:
             result["meta"]["keyframe_method"] = str(cfg.get("keyframe_method", "photometric"))
+            from vs_lightning.servo.keyframe_depth import KEYFRAME_FIELDS
+
+            kd = estimator.keyframes  # every keyframe setting the run used, defaults included
+            result["meta"]["keyframe_depth"] = {k: (list(v) if isinstance(v, tuple) else v)
+                                                for k, v in vars(kd).items() if k in KEYFRAME_FIELDS}
     result["meta"]["seconds"]["load_estimator"] = load_s
     paths = write_outputs(result, cfg.out_dir)
     print(format_tables(result))

@@ -110,7 +110,9 @@ def keyframe_ratio(flow_ck, xi_ck, inv_depth, confidence, solver: dict, min_sens
 def scale_steps(clip: float) -> int:
     """How many scales :func:`photometric_ratio` tries in ``[1/clip, clip]``: an odd number (``s = 1``,
     the network's own depth, is one of them) at a spacing of ``ln 3 / 8`` (a factor 1.147) — 17 for
-    a clip of 3, 21 for 4."""
+    a clip of 3, 21 for 4; at least 3 (below a clip of ≈ 1.23 the spacing is finer). A minimum at
+    an end or within 2 % of an end's cost is not located, so the range that is measured ends a step
+    or two inside the clip (≈ 3.3× for a clip of 4)."""
     return 1 + 2 * max(1, int(round(8 * np.log(float(clip)) / np.log(3.0))))
 
 
@@ -275,12 +277,13 @@ class KeyframeDepth:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
                 raise VSLightningError(f"{where}.{name}={v!r}: expected a number > 0")
-        if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not self.clip > 1:
-            raise VSLightningError(f"{where}.clip={self.clip!r}: expected a factor > 1")
+        if isinstance(self.clip, bool) or not isinstance(self.clip, (int, float)) or not 1 < self.clip < 1e3:
+            raise VSLightningError(f"{where}.clip={self.clip!r}: expected a factor > 1 (and < 1000)")
         px = self.max_pixels
-        if px is not None and (isinstance(px, bool) or not isinstance(px, int) or px < 50):
+        if px is not None and (isinstance(px, bool) or not isinstance(px, (int, float)) or px != int(px) or px < 50):
             raise VSLightningError(f"{where}.max_pixels={px!r}: expected a whole number >= 50 or null "
                                    "(the refinement's)")
+        self.max_pixels = None if px is None else int(px)
         try:  # a list, a tuple or Hydra's ListConfig
             b = None if isinstance(self.blocks, str) else list(self.blocks)
         except TypeError:
