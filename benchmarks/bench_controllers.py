@@ -99,6 +99,8 @@ SETTING_GROUPS = ("photometric", "tracking", "motion_scale", "keyframe_depth")
 def controller_settings(text: str) -> dict:
     """``"photometric.max_pixels=8000,keyframe_depth.clip=4"`` → ``{"photometric": {"max_pixels": 8000},
     "keyframe_depth": {"clip": 4}}`` (values read as YAML); a clear ``SystemExit`` otherwise."""
+    import re
+
     import yaml
 
     from vs_lightning.servo.controllers import PHOTOMETRIC_DEFAULT
@@ -106,8 +108,6 @@ def controller_settings(text: str) -> dict:
     # photometric: a whole DirectRefiner's fields (a partial one would switch the refinement off);
     # the other groups fill their own defaults in
     groups: dict = {}
-    import re
-
     for item in filter(None, re.split(r",(?=\w+\.\w+=)", text)):  # a comma before GROUP.FIELD= (lists keep theirs)
         key, eq, value = item.partition("=")
         group, dot, field = key.partition(".")

@@ -117,16 +117,16 @@ def scale_steps(clip: float) -> int:
 
 
 def photometric_ratio(refiner, current, keyframe, inv_depth, confidence, xi_ck, focal: float,
-                      blocks: tuple[int, int] = (3, 4), clip: float = 4.0, steps: int | None = None,
+                      blocks: tuple[int, int] = (3, 4), clip: float = 4.0,
                       min_pixels: int = 100) -> tuple[np.ndarray, float] | None:
     """How far the network's inverse depth of the current image is from the keyframe's, by the images.
 
     The current image's pixels (the refinement's: :meth:`~vs_lightning.models.direct.DirectRefiner.reference`)
-    are warped into the keyframe with the known motion and the inverse depth ``s·ρ``, for ``steps``
-    scales ``s`` log-spaced in ``[1/clip, clip]`` (None: :func:`scale_steps`, the spacing of 17 in
-    ``[1/3, 3]`` — ×1.147 — for any clip); the robust photometric cost of each (the
-    refinement's Huber cost on the contrast-normalised images) is summed over the whole image and
-    over each of ``blocks`` ``(rows, columns)`` image blocks, and each sum's minimum (a parabola
+    are warped into the keyframe with the known motion and the inverse depth ``s·ρ``, for
+    :func:`scale_steps` scales ``s`` log-spaced in ``[1/clip, clip]`` (×1.147 apart for any clip);
+    the robust photometric cost of each (the refinement's Huber cost on the contrast-normalised
+    images) is summed over the whole image and over each of ``blocks`` ``(rows, columns)`` image
+    blocks, and each sum's minimum (a parabola
     through the best three, in log s) is that region's scale. Unlike a triangulation of the
     matcher's flow it measures with the same photometric model as the refinement that uses it.
 
@@ -154,7 +154,7 @@ def photometric_ratio(refiner, current, keyframe, inv_depth, confidence, xi_ck, 
         return None
     W, H = ref.size
     cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
-    log_s = np.linspace(-np.log(clip), np.log(clip), scale_steps(clip) if steps is None else int(steps))
+    log_s = np.linspace(-np.log(clip), np.log(clip), scale_steps(clip))
     t = np.asarray(xi_ck[:3], np.float32)
     R = _rotation(np.asarray(xi_ck[3:], np.float64)).astype(np.float32)
     # Rᵀ(x̄ − s·ρ·t) = Rᵀx̄ − s·Rᵀρt: two (N, 3) terms, then every scale by broadcasting
