@@ -13,7 +13,7 @@ PYTEST_ARGS ?=
 TEST_WORKERS ?= 2
 XDIST = $(if $(filter 0,$(TEST_WORKERS)),-p no:xdist,-n $(TEST_WORKERS) --dist loadfile)
 
-.PHONY: help install dev test test-pipeline test-slow test-all lock clean-venv demo bench
+.PHONY: help install dev test test-pipeline test-slow test-all lock clean-venv demo benchmark-shipped bench
 
 help:
 	@echo "make install    create $(VENV)/ with pinned deps + the package (editable); CPU Vulkan for SAPIEN"
@@ -22,6 +22,7 @@ help:
 	@echo "make test-pipeline  the pipeline smoke test: every dvc stage at tiny sizes (≈ 2 min; slow-marked)"
 	@echo "make test-slow  run the slow tests too"
 	@echo "make demo       the main job: dvc repro (render data → train → servo benchmark → report)"
+	@echo "make benchmark-shipped  the demo's benchmark and diagnostic for the shipped model → outputs/shipped/report"
 	@echo "make bench      speed benchmarks → outputs/bench/bench.json and a table"
 	@echo "make lock       regenerate requirements.lock from the current venv"
 
@@ -93,6 +94,12 @@ demo: install
 	if [ $$status -ne 0 ]; then exit $$status; fi; \
 	echo; cat outputs/report/report.md; \
 	echo "make demo: pipeline wall time $$((end - start)) s"
+
+# The shipped model (src/vs_lightning/weights) on the pipeline's own episodes and views: its
+# evaluate and diagnose stages' commands with params.yaml's values, the CNN only (≈ 4-5 min on the
+# 2-core machine); resumes after a kill. Any checkpoint: python -m vs_lightning.benchmark_weights ckpt=PATH
+benchmark-shipped: install
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(PY) -m vs_lightning.benchmark_weights ckpt=shipped out_dir=outputs/shipped
 
 # BENCH_ARGS: e.g. "--only decode data" (the cold-loader sections) or "--quick"
 BENCH_ARGS ?=

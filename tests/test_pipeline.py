@@ -84,3 +84,28 @@ def test_pipeline_all_stages_tiny(tmp_path):
     (work / "params.yaml").write_text(yaml.safe_dump(params))
     p = _dvc(work, "status")
     assert "train" in p.stdout and "prepare" not in p.stdout, p.stdout
+
+
+@pytest.mark.slow
+def test_benchmark_weights_runs_the_pipelines_benchmark_for_the_shipped_model(tmp_path):
+    """`make benchmark-shipped`'s module at tiny sizes: the pipeline's evaluate and diagnose runs
+    with the shipped weights, then the report saying which weights it measured."""
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    for section, values in TINY.items():
+        params[section] = {**params.get(section, {}), **values}
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    out = tmp_path / "shipped"
+    p = subprocess.run([sys.executable, "-m", "vs_lightning.benchmark_weights", "ckpt=shipped", f"out_dir={out}",
+                        f"params={tmp_path / 'params.yaml'}"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, (p.stdout[-3000:], p.stderr[-3000:])
+    report_md = (out / "report/report.md").read_text()
+    assert "CNN weights: the shipped model" in report_md and "Training (" not in report_md
+    assert set(json.loads((out / "report/metrics.json").read_text())) == {"cnn"}
+    for run in ("medium", "lighting", "quadrotor", "easy", "hard", "paper_house"):
+        rows = (out / "evaluate" / run / "episodes.csv").read_text().splitlines()
+        assert len(rows) >= 2 and all(",cnn," in r for r in rows[1:]), run
+    for log in sorted((out / "logs" / "evaluate").glob("*.log")):  # the CNN says which weights it loaded
+        assert "using the shipped model" in log.read_text(), log
+    for sub in ("", "lighting", "refined", "keyframe"):
+        assert (out / "diagnose" / sub / "contraction.json").is_file(), sub
+    assert "### ... with the loop's keyframe" in report_md and "## Robots" in report_md

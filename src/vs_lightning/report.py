@@ -161,7 +161,9 @@ def _breadth_tables(eval_dir: Path, medium: dict, head_tier: str | None = None) 
     return lines
 
 
-def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path | None = None) -> dict:
+def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path | None = None, note: str = "") -> dict:
+    """Write ``out_dir``'s report of the runs in ``eval_dir`` (and ``diag_dir``); ``note``: a line
+    under the header (e.g. which weights the CNN rows are, when not the training's in ``train_dir``)."""
     medium, meta = _load(_metrics_file(eval_dir / "medium"))  # before anything is written
     paper = {}
     if (eval_dir / "paper_house").is_dir():
@@ -193,6 +195,7 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
     lines = ["# vs_lightning benchmark report", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; tier **{meta.get('tier')}**, "
              f"{meta.get('episodes_per_scene')} episodes per scene, seed {meta.get('seed')}, robot {meta.get('robot')}.", "",
+             *([note, ""] if note else []),
              *([training_status_line(train_metrics, _experiment(train_dir)), ""] if train_metrics else []),
              results_table(report)]
     lines += ["", "## Success / precise rate per scene", "", "| scene | " + " | ".join(report) + " |",
