@@ -19,7 +19,7 @@ help:
 	@echo "make install    create $(VENV)/ with pinned deps + the package (editable); CPU Vulkan for SAPIEN"
 	@echo "make dev        install + the development tools of pyproject's [dev] extra (ruff)"
 	@echo "make test       install if needed, then run the default (fast) test suite"
-	@echo "make test-pipeline  the pipeline smoke test: every dvc stage at tiny sizes (≈ 2 min; slow-marked)"
+	@echo "make test-pipeline  the pipeline smoke tests: every dvc stage, and benchmark_weights, at tiny sizes (≈ 4 min; slow-marked)"
 	@echo "make test-slow  run the slow tests too"
 	@echo "make demo       the main job: dvc repro (render data → train → servo benchmark → report)"
 	@echo "make benchmark-shipped  the demo's benchmark and diagnostic for the shipped model → outputs/shipped/report"

@@ -1,7 +1,9 @@
-"""Pipeline smoke test: every DVC stage at tiny sizes, then `dvc repro` again has nothing to do.
+"""Pipeline smoke tests: every DVC stage at tiny sizes, then `dvc repro` again has nothing to do;
+and `python -m vs_lightning.benchmark_weights` (the pipeline's benchmark for the shipped weights).
 
-About 110 s of its own (fifteen stage processes), a third of the default suite's budget: marked
-``slow`` and run by ``make test-pipeline``, which CI (``.ci/run``) runs after ``make test``."""
+About 110 s and 105 s of their own (fifteen and ten stage processes), together most of the default
+suite's budget: marked ``slow`` and run by ``make test-pipeline``, which CI (``.ci/run``) runs
+after ``make test``."""
 from __future__ import annotations
 
 import json
