@@ -236,3 +236,29 @@ def test_inverse_xi_inverts_the_transform():
     T_inv = pose_to_matrix(pose_of_xi(inverse_xi(xi))[None])[0]
     np.testing.assert_allclose(T @ T_inv, np.eye(4), atol=1e-12)
     np.testing.assert_allclose(inverse_xi(inverse_xi(xi)), xi, atol=1e-12)
+
+
+def test_the_cnn_controllers_python_defaults_are_its_configs():
+    """`CNNController(ckpt=...)` from Python (the benchmarks' scripts, a user's code) is the
+    controller `evaluate.py controller=cnn` runs: every setting of conf/controller/cnn.yaml is the
+    constructor's default (before 2026-12-22 gain and the stop rule were older values)."""
+    import inspect
+
+    import yaml
+
+    from vs_lightning.servo.controllers import CNNController
+    from vs_lightning.servo.motion_scale import MotionScale
+
+    root = Path(__file__).resolve().parents[1]
+    cnn = yaml.safe_load((root / "conf" / "controller" / "cnn.yaml").read_text())
+    params = inspect.signature(CNNController.__init__).parameters
+    groups = {"photometric", "tracking", "motion_scale", "keyframe_depth"}
+    for key, value in cnn.items():
+        if key in ("_target_", "name", "pipeline_ckpt") or key in groups:
+            continue  # the groups: their own tests (above, test_keyframe_depth.py); pipeline_ckpt: a path
+        assert key in params, key
+        assert params[key].default == value, (key, params[key].default, value)
+    scale = MotionScale.from_settings(None, "controller.motion_scale")
+    for key, value in cnn["motion_scale"].items():
+        got = getattr(scale, key)
+        assert (list(got) if isinstance(got, tuple) else got) == value, key

@@ -9,10 +9,10 @@ The runs are ``dvc.yaml``'s own ``evaluate`` and ``diagnose`` stage commands, fi
 three changes: the CNN's checkpoint is ``ckpt`` (``controller.cnn.ckpt=…`` and ``diagnose.py ckpt=…``),
 only ``controllers`` run (the CNN by default: the classical peers do not depend on the weights,
 the pipeline's report has their rows on the same episodes), and everything goes under ``out_dir``
-(``evaluate/``, ``diagnose/``, ``logs/``, ``report/``). They run ``jobs`` at a time (as the
-pipeline's). ``report/report.md`` is the pipeline's report on these runs; with a checkpoint of a
-training run that wrote ``metrics.json`` it states that training's status and steps, as the
-pipeline's does. A killed run resumes: each benchmark run keeps its finished episodes
+(``evaluate/``, ``diagnose/``, ``logs/``, ``report/``). They run ``jobs`` at a time (its own
+setting, default 2 like the pipeline's ``evaluate.jobs``, which is not read). ``report/report.md``
+is the pipeline's report on these runs; with a checkpoint of a training run that wrote
+``metrics.json`` it states that training's status and steps, as the pipeline's does. A killed run resumes: each benchmark run keeps its finished episodes
 (``episodes.csv``) and a second call runs only the missing ones; the diagnostic's four runs
 (≈ 2 min) run again. What it reads is checked before
 anything runs: ``dvc.yaml`` and ``params.yaml`` in the working directory (the project's root), the

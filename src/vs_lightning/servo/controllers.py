@@ -254,6 +254,9 @@ class CNNController(FeatureController):
     training-family scenes, cached; faster on one CPU thread, poses within rounding of the
     network's own error — docs/model.md measures both).
 
+    The defaults are ``conf/controller/cnn.yaml``'s (``evaluate.py controller=cnn``; a test keeps
+    them equal): gain 0.25, the stop rule "estimate < 1 mm and 0.3° for 8 iterations" (docs/model.md).
+
     ``photometric``: the direct refinement of each estimate on the two images
     (:class:`~vs_lightning.models.direct.DirectRefiner`'s fields; None: :data:`PHOTOMETRIC_DEFAULT`,
     ``{"iterations": 0}``: the network's own estimate). The rigid network only (every backend);
@@ -276,9 +279,9 @@ class CNNController(FeatureController):
     name = "cnn"
     needs = frozenset({NEEDS_IMAGES})
 
-    def __init__(self, ckpt: str | None = "auto", gain: float = 0.2, device: str = "cpu", threads: int | None = 1,
-                 pipeline_ckpt: str | None = None, backend: str = "onnx", stop_translation_m: float = 0.002,
-                 stop_rotation_deg: float = 0.2, stop_patience: int = 3, max_step_m: float = 0.05,
+    def __init__(self, ckpt: str | None = "auto", gain: float = 0.25, device: str = "cpu", threads: int | None = 1,
+                 pipeline_ckpt: str | None = None, backend: str = "onnx", stop_translation_m: float = 0.001,
+                 stop_rotation_deg: float = 0.3, stop_patience: int = 8, max_step_m: float = 0.05,
                  max_step_deg: float = 5.0, photometric: dict | None = None, tracking: dict | None = None,
                  motion_scale: dict | None = None, keyframe_depth: dict | None = None):
         from vs_lightning.models.direct import DirectRefiner
