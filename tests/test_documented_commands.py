@@ -135,18 +135,11 @@ def _spans(path: Path):
 
 def _pipeline_commands() -> list[tuple[str, str]]:
     """(where, command) of every stage command of dvc.yaml, ``${…}`` filled in from params.yaml."""
-    params = yaml.safe_load((REPO / "params.yaml").read_text())
-
-    def value(match):
-        node = params
-        for part in match.group(1).split("."):
-            node = node[part]
-        return str(node)
+    from vs_lightning.benchmark_weights import stage_commands
 
     out = []
-    for name, stage in yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"].items():
-        for cmd in stage["cmd"] if isinstance(stage["cmd"], list) else [stage["cmd"]]:
-            cmd = re.sub(r"\$\{([\w.]+)\}", value, cmd)
+    for name, commands in stage_commands(REPO).items():
+        for cmd in commands:
             out.append((f"dvc.yaml:{name}", cmd))
             if "vs_lightning.side_by_side" in cmd:  # and each command it runs, as its own
                 out += [(f"dvc.yaml:{name}", w) for w in shlex.split(cmd) if w.startswith("python ")]

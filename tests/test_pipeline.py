@@ -32,6 +32,14 @@ TINY = {
 }
 
 
+def _tiny_params() -> dict:
+    """The project's params with the tiny sizes over them: a knob added to params.yaml is here too."""
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    for section, values in TINY.items():
+        params[section] = {**params.get(section, {}), **values}
+    return params
+
+
 def _dvc(cwd: Path, *args: str, timeout: int = 900) -> subprocess.CompletedProcess:
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
@@ -48,11 +56,7 @@ def test_pipeline_all_stages_tiny(tmp_path):
         shutil.copy(ROOT / name, work / name)
     for name in ("conf", "src"):
         shutil.copytree(ROOT / name, work / name, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
-    # the project's params with the tiny sizes over them: a knob added to params.yaml is here too
-    params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    for section, values in TINY.items():
-        params[section] = {**params.get(section, {}), **values}
-    (work / "params.yaml").write_text(yaml.safe_dump(params))
+    (work / "params.yaml").write_text(yaml.safe_dump(_tiny_params()))
     assert _dvc(work, "init", "--no-scm", "-q").returncode == 0
     p = _dvc(work, "repro")
     assert p.returncode == 0, (p.stdout[-3000:], p.stderr[-3000:])
@@ -92,10 +96,7 @@ def test_pipeline_all_stages_tiny(tmp_path):
 def test_benchmark_weights_runs_the_pipelines_benchmark_for_the_shipped_model(tmp_path):
     """`make benchmark-shipped`'s module at tiny sizes: the pipeline's evaluate and diagnose runs
     with the shipped weights, then the report saying which weights it measured."""
-    params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    for section, values in TINY.items():
-        params[section] = {**params.get(section, {}), **values}
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(_tiny_params()))
     out = tmp_path / "shipped"
     p = subprocess.run([sys.executable, "-m", "vs_lightning.benchmark_weights", "ckpt=shipped", f"out_dir={out}",
                         f"params={tmp_path / 'params.yaml'}"], cwd=ROOT, capture_output=True, text=True, timeout=900)

@@ -12,11 +12,11 @@ the pipeline's report has their rows on the same episodes), and everything goes 
 (``evaluate/``, ``diagnose/``, ``logs/``, ``report/``). They run ``jobs`` at a time (its own
 setting, default 2 like the pipeline's ``evaluate.jobs``, which is not read). ``report/report.md``
 is the pipeline's report on these runs; with a checkpoint of a training run that wrote
-``metrics.json`` it states that training's status and steps, as the pipeline's does. A killed run resumes: each benchmark run keeps its finished episodes
-(``episodes.csv``) and a second call runs only the missing ones; the diagnostic's four runs
-(≈ 2 min) run again. What it reads is checked before
-anything runs: ``dvc.yaml`` and ``params.yaml`` in the working directory (the project's root), the
-checkpoint's file.
+``metrics.json`` it states that training's status and steps, as the pipeline's does. A killed run
+resumes: each benchmark run keeps its finished episodes (``episodes.csv``) and a second call runs
+only the missing ones; the diagnostic's four runs (≈ 2 min) run again. What it reads is checked
+before anything runs: ``dvc.yaml`` and ``params.yaml`` in the working directory (the project's
+root), the checkpoint's file.
 """
 from __future__ import annotations
 
@@ -31,44 +31,54 @@ from typing import Optional
 from vs_lightning.cli import MISSING, structured_app
 from vs_lightning.errors import VSLightningError
 
-__all__ = ["pipeline_commands", "weights_commands", "benchmark_weights", "main"]
+__all__ = ["stage_commands", "pipeline_commands", "weights_commands", "benchmark_weights", "main"]
 
 #: the pipeline stages whose commands are rerun, in order
 STAGES = ("evaluate", "diagnose")
-_PIPELINE_CKPT = "outputs/train/checkpoints/best.ckpt"
+
+
+def stage_commands(root: str | os.PathLike = ".", params_file: str | os.PathLike | None = None,
+                   only: tuple[str, ...] | None = None) -> dict[str, list[str]]:
+    """``{stage: [command, …]}``: the stage commands of ``root/dvc.yaml`` (``only`` these stages,
+    None: all) with ``${…}`` filled in from ``params_file`` (default ``root/params.yaml``), as DVC
+    runs them."""
+    import yaml
+
+    root = Path(root)
+    dvc_file = root / "dvc.yaml"
+    params_path = Path(params_file) if params_file else root / "params.yaml"
+    if not dvc_file.is_file():
+        raise VSLightningError(f"benchmark_weights: {dvc_file} not found: run it from the project's root "
+                               "(where dvc.yaml and params.yaml are)")
+    if not params_path.is_file():
+        raise VSLightningError(f"benchmark_weights: params file {params_path} not found")
+    params = yaml.safe_load(params_path.read_text()) or {}
+    stages = (yaml.safe_load(dvc_file.read_text()) or {}).get("stages", {})
+
+    def filled(stage: str, cmd: str) -> str:
+        def value(match: re.Match) -> str:
+            node = params
+            for part in match.group(1).split("."):
+                if not isinstance(node, dict) or part not in node:
+                    raise VSLightningError(f"benchmark_weights: {params_path} has no {match.group(1)!r} "
+                                           f"(dvc.yaml's {stage} stage uses it)")
+                node = node[part]
+            return "null" if node is None else str(node)
+
+        return re.sub(r"\$\{([\w.]+)\}", value, cmd)
+
+    missing = sorted(set(only or ()) - set(stages))
+    if missing:
+        raise VSLightningError(f"benchmark_weights: {dvc_file} has no stage {', '.join(map(repr, missing))}")
+    return {name: [filled(name, c) for c in (st["cmd"] if isinstance(st["cmd"], list) else [st["cmd"]])]
+            for name, st in stages.items() if only is None or name in only}
 
 
 def pipeline_commands(stage: str, root: str | os.PathLike = ".", params_file: str | os.PathLike | None = None
                       ) -> list[str]:
     """The shell commands that ``dvc.yaml``'s ``stage`` runs side by side (the quoted commands of
-    its ``python -m vs_lightning.side_by_side`` line), with ``${…}`` filled in from ``params_file``
-    (default ``root/params.yaml``)."""
-    import yaml
-
-    root = Path(root)
-    files = {"dvc.yaml": root / "dvc.yaml", "params.yaml": Path(params_file) if params_file else root / "params.yaml"}
-    for what, path in files.items():
-        if not path.is_file():
-            raise VSLightningError(f"benchmark_weights: {path} not found: run it from the project's root "
-                                   f"(where dvc.yaml and params.yaml are)" if what == "dvc.yaml" else
-                                   f"benchmark_weights: params file {path} not found")
-    params = yaml.safe_load(files["params.yaml"].read_text()) or {}
-    stages = (yaml.safe_load(files["dvc.yaml"].read_text()) or {}).get("stages", {})
-    if stage not in stages:
-        raise VSLightningError(f"benchmark_weights: {files['dvc.yaml']} has no stage {stage!r}")
-
-    def value(match: re.Match) -> str:
-        node = params
-        for part in match.group(1).split("."):
-            if not isinstance(node, dict) or part not in node:
-                raise VSLightningError(f"benchmark_weights: {files['params.yaml']} has no {match.group(1)!r} "
-                                       f"(dvc.yaml's {stage} stage uses it)")
-            node = node[part]
-        return "null" if node is None else str(node)
-
-    cmd = stages[stage]["cmd"]
-    cmd = " ".join(cmd) if isinstance(cmd, list) else cmd
-    words = shlex.split(re.sub(r"\$\{([\w.]+)\}", value, cmd))
+    its ``python -m vs_lightning.side_by_side`` line), filled in as :func:`stage_commands`."""
+    words = shlex.split(" ".join(stage_commands(root, params_file, only=(stage,))[stage]))
     if words[:3] != ["python", "-m", "vs_lightning.side_by_side"]:
         raise VSLightningError(f"benchmark_weights: dvc.yaml's {stage} stage is not a side_by_side run")
     inner, skip = [], False
@@ -122,7 +132,7 @@ def weights_commands(ckpt: str, out_dir: str | os.PathLike, controllers: str | N
 
 
 def _resolve_ckpt(ckpt: str) -> str:
-    if ckpt in ("shipped",):
+    if ckpt == "shipped":
         return ckpt
     if ckpt in (MISSING, "", "auto"):
         raise VSLightningError("benchmark_weights: ckpt=shipped or ckpt=PATH (a .ckpt file) required")
@@ -164,7 +174,7 @@ def benchmark_weights(ckpt: str, out_dir: str | os.PathLike = "outputs/shipped",
     train_dir = _training_dir(ckpt)
     what = ("the shipped model, `src/vs_lightning/weights/cpu_long.pt` (its `MODEL_CARD.md`)" if ckpt == "shipped"
             else f"`{ckpt}`")
-    build_report(out / "evaluate", train_dir or out / "no_training_run", out / "report", out / "diagnose",
+    build_report(out / "evaluate", train_dir, out / "report", out / "diagnose",
                  note=f"CNN weights: {what}; the pipeline's episodes and views (`python -m vs_lightning.benchmark_weights`).")
     return out / "report" / "report.md"
 
@@ -176,7 +186,7 @@ class BenchmarkWeightsConfig:
     ckpt: str = MISSING  # shipped (src/vs_lightning/weights) or a .ckpt file
     out_dir: str = "outputs/shipped"  # evaluate/, diagnose/, logs/, report/
     controllers: Optional[str] = "[cnn]"  # a list of conf/controller/all.yaml's names, or null: all of them
-    jobs: int = 2  # runs side by side (the pipeline's evaluate.jobs)
+    jobs: int = 2  # runs side by side (as the pipeline's evaluate.jobs: 2)
     params: str = "params.yaml"  # the pipeline's sizes (a copy with other values runs those)
 
 

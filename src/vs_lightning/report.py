@@ -161,9 +161,11 @@ def _breadth_tables(eval_dir: Path, medium: dict, head_tier: str | None = None) 
     return lines
 
 
-def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path | None = None, note: str = "") -> dict:
-    """Write ``out_dir``'s report of the runs in ``eval_dir`` (and ``diag_dir``); ``note``: a line
-    under the header (e.g. which weights the CNN rows are, when not the training's in ``train_dir``)."""
+def build_report(eval_dir: Path, train_dir: Path | None, out_dir: Path, diag_dir: Path | None = None,
+                 note: str = "") -> dict:
+    """Write ``out_dir``'s report of the runs in ``eval_dir`` (and ``diag_dir``); ``train_dir``: the
+    training run the CNN rows measure (None: none); ``note``: a line under the header (e.g. which
+    weights the CNN rows are, when not a training run's)."""
     medium, meta = _load(_metrics_file(eval_dir / "medium"))  # before anything is written
     paper = {}
     if (eval_dir / "paper_house").is_dir():
@@ -175,7 +177,7 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
             entry["paper_house"] = paper[name]["paper_house"]
         report[name] = entry
     train_metrics = {}
-    if (train_dir / "metrics.json").is_file():
+    if train_dir is not None and (train_dir / "metrics.json").is_file():
         train_metrics = json.loads((train_dir / "metrics.json").read_text())
     out_dir.mkdir(parents=True, exist_ok=True)
     if train_metrics and "cnn" in report:  # which network the CNN rows measure
@@ -279,8 +281,8 @@ def build_report(eval_dir: Path, train_dir: Path, out_dir: Path, diag_dir: Path 
     traj = sorted((med / "plots").glob("*_cnn_*.png")) or sorted((med / "plots").glob("*.png"))
     if traj:
         shutil.copyfile(traj[0], fig_dir / "trajectory.png")
-    curves = train_dir / "csv" / "metrics.csv"  # the training's CSVLogger (conf/logger/csv.yaml)
-    if curves.is_file():
+    curves = train_dir / "csv" / "metrics.csv" if train_dir is not None else None  # its CSVLogger (conf/logger/csv.yaml)
+    if curves is not None and curves.is_file():
         try:
             from vs_lightning.viz.plots import training_curves
 
