@@ -19,7 +19,8 @@
 #   the same + symmetric inference (both directions)     0.85 / 0.73 / 0.72, gain 0.32; 0.64 / 0.34
 # Relit frames (the pipeline renders with render.relight_fraction=0.3), 600-step probes, 2026-12-16:
 # under changed light the p90 ratios at 5 / 20 mm fell from 14.8 / 3.1 to 5.0 / 2.0, same-light
-# rows unchanged (docs/model.md has the full ablation). Time per step and per run: docs/performance.md.
+# rows unchanged (docs/history.md, rounds 1–2; the full tables: git show d1ffe65:docs/model.md).
+# Time per step and per run: docs/performance.md.
 # - max_minutes: a safety net (clean stop, last.ckpt, metrics.json status "time_limit"), not the
 #   schedule: 45 min lets the 1,200 steps finish on a machine about 3x slower than the 2-core one
 #   (docs/performance.md); a run that does hit it says so in its log, in metrics.json and in the
