@@ -15,6 +15,7 @@ except ImportError:  # pragma: no cover
     sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
 
 from vs_lightning.cli import checks_config_groups, exits_on_user_error  # noqa: E402
+from vs_lightning.servo.cnn import settings as _cnn_settings  # noqa: E402,F401 - stores controller/cnn_settings
 
 
 @checks_config_groups(Path(__file__).resolve().parent / "conf")  # scene=vssd/castle: `error: …`, exit 2

@@ -56,7 +56,8 @@ def _limit_threads(n: int, with_torch: bool) -> None:
 
 
 def make_controller(name: str, ckpt: str | None = None):
-    from vs_lightning.servo.controllers import CNNController, OracleController
+    from vs_lightning.servo.cnn import CNNController
+    from vs_lightning.servo.controllers import OracleController
     from vs_lightning.servo.flow_ibvs import FlowIBVSController
     from vs_lightning.servo.photometric import PhotometricController
     from vs_lightning.servo.pnp import PnPController
@@ -79,21 +80,19 @@ def make_controller(name: str, ckpt: str | None = None):
         for prefix, backend in ((f"cnn_{word}", "onnx"), (f"cnn_int8_{word}", "onnx_int8")):
             if name.startswith(prefix) and name[len(prefix):].isdigit():
                 return CNNController(ckpt=ckpt, backend=backend, tracking={setting: kind(name[len(prefix):])})
-    keyframes = {"cnn_keyframe": {"enabled": True}, "cnn_keyframe_flow": {"enabled": True, "method": "flow"},
-                 "cnn_no_keyframe": {"enabled": False}}  # controller.keyframe_depth
-    if name in keyframes:
-        return CNNController(ckpt=ckpt, keyframe_depth=keyframes[name])
+    if name == "cnn_no_keyframe":  # controller.keyframe_depth.enabled=false
+        return CNNController(ckpt=ckpt, keyframe_depth={"enabled": False})
     if name in CLASSICAL_CONTROLLERS:
         return CLASSICAL_CONTROLLERS[name]()
     if name.startswith("cnn:"):  # cnn:GROUP.FIELD=VALUE[,GROUP.FIELD=VALUE...]: any controller setting
         return CNNController(ckpt=ckpt, **controller_settings(name[len("cnn:"):]))
     raise SystemExit(f"unknown controller {name!r}: expected oracle, cnn, cnn_int8, cnn_plain, cnn_int8_plain, "
-                     f"cnn_everyN, cnn_int8_everyN, cnn_withinN, cnn_int8_withinN, cnn_keyframe, cnn_keyframe_flow, "
-                     f"cnn_no_keyframe, cnn:GROUP.FIELD=VALUE,... or one of {sorted(CLASSICAL_CONTROLLERS)}")
+                     f"cnn_everyN, cnn_int8_everyN, cnn_withinN, cnn_int8_withinN, cnn_no_keyframe, "
+                     f" cnn:GROUP.FIELD=VALUE,... or one of {sorted(CLASSICAL_CONTROLLERS)}")
 
 
-#: the CNN controller's setting groups ``cnn:GROUP.FIELD=VALUE`` may change (conf/controller/cnn.yaml)
-SETTING_GROUPS = ("photometric", "tracking", "motion_scale", "keyframe_depth")
+#: the CNN controller's setting groups ``cnn:GROUP.FIELD=VALUE`` may change (vs_lightning.servo.cnn.settings)
+SETTING_GROUPS = ("photometric", "tracking", "keyframe_depth")
 
 
 def controller_settings(text: str) -> dict:
@@ -103,19 +102,14 @@ def controller_settings(text: str) -> dict:
 
     import yaml
 
-    from vs_lightning.servo.controllers import PHOTOMETRIC_DEFAULT
-
-    # photometric: a whole DirectRefiner's fields (a partial one would switch the refinement off);
-    # the other groups fill their own defaults in
-    groups: dict = {}
+    groups: dict = {}  # each group's other fields keep their defaults
     for item in filter(None, re.split(r",(?=\w+\.\w+=)", text)):  # a comma before GROUP.FIELD= (lists keep theirs)
         key, eq, value = item.partition("=")
         group, dot, field = key.partition(".")
         if not (eq and dot and field) or group not in SETTING_GROUPS:
             raise SystemExit(f"controller cnn:{text}: {item!r}: expected GROUP.FIELD=VALUE with GROUP one of "
                              f"{', '.join(SETTING_GROUPS)}")
-        groups.setdefault(group, dict(PHOTOMETRIC_DEFAULT) if group == "photometric" else {})[field] = \
-            yaml.safe_load(value)
+        groups.setdefault(group, {})[field] = yaml.safe_load(value)
     return groups
 
 

@@ -63,16 +63,14 @@ LOOPS = ("loop", "lmixed", "blank", "moved", "hard")
 
 def stage_command(stage: str, ckpt: str, folder: Path, backend: str | None = None,
                   photometric: int | None = None, network_every: int | None = None,
-                  within_mm: float | None = None, motion_scale: float | None = None,
-                  predict: bool = False, settings: tuple[str, ...] = ()) -> list[str]:
+                  within_mm: float | None = None, settings: tuple[str, ...] = ()) -> list[str]:
     """The command line of ``stage`` on ``ckpt``, writing into ``folder``; ``backend``: the
     network's inference path (``onnx_int8``: int8 convolutions; default each program's own);
     ``photometric``: the direct refinement's iterations (default each program's own; the
     diagnostic then runs the servo graphs, ``backend=onnx`` unless another is given);
     ``network_every``: the loops' ``controller.tracking.network_every`` (the diagnostic's single
     pairs have no loop to track in); ``within_mm``: the loops' ``controller.tracking.within_mm``;
-    ``motion_scale``: the loops' ``controller.motion_scale`` on with this memory (< 0: its default);
-    ``predict``: the loops' ``controller.tracking.predict=true``; ``settings``: the loops' other
+    ``settings``: the loops' other
     controller settings, ``GROUP.FIELD=VALUE`` (``stop_rule_study.py --set``)."""
     program, args, _ = STAGES[stage]
     if program == "diagnose.py":
@@ -87,10 +85,6 @@ def stage_command(stage: str, ckpt: str, folder: Path, backend: str | None = Non
         extra += ["--network-every", str(network_every)]
     if within_mm is not None:
         extra += ["--tracking-within-mm", f"{within_mm:g}"]
-    if motion_scale is not None:
-        extra += ["--motion-scale"] + ([f"{motion_scale:g}"] if motion_scale >= 0 else [])
-    if predict:
-        extra += ["--tracking-predict"]
     for item in settings:
         extra += ["--set", item]
     return [sys.executable, str(ROOT / program), "--ckpt", ckpt, *args, *extra, "--out", str(folder)]
@@ -99,14 +93,13 @@ def stage_command(stage: str, ckpt: str, folder: Path, backend: str | None = Non
 def run_probes(ckpt: str, name: str, out: Path, stages: list[str], force: bool = False,
                dry_run: bool = False, backend: str | None = None, photometric: int | None = None,
                network_every: int | None = None, within_mm: float | None = None,
-               motion_scale: float | None = None, predict: bool = False, settings: tuple[str, ...] = ()) -> None:
+               settings: tuple[str, ...] = ()) -> None:
     """Run ``stages`` on ``ckpt`` into ``out/name/STAGE/`` (skipping those already done)."""
     base = out / name
     for stage in stages:
         folder = base / stage
         result = folder / STAGES[stage][2]
-        cmd = stage_command(stage, ckpt, folder, backend, photometric, network_every, within_mm, motion_scale,
-                            predict, tuple(settings))
+        cmd = stage_command(stage, ckpt, folder, backend, photometric, network_every, within_mm, tuple(settings))
         if result.is_file() and not force:
             print(f"[{name}] {stage}: done before ({result}); --force reruns it")
             continue
@@ -188,19 +181,13 @@ def main(argv: list[str] | None = None) -> int:
                     "default: each program's own)")
     ap.add_argument("--network-every", type=int, default=None, metavar="N",
                     help="the loops' controller.tracking.network_every (near the goal the network every N-th "
-                    "iteration only; default: conf/controller/cnn.yaml's)")
+                    "iteration only; default: the controller's)")
     ap.add_argument("--within-mm", type=float, default=None, metavar="MM",
                     help="the loops' controller.tracking.within_mm (tracked steps only this close to the goal; "
-                    "default: conf/controller/cnn.yaml's)")
-    ap.add_argument("--motion-scale", type=float, nargs="?", const=-1.0, default=None, metavar="MEMORY",
-                    help="the loops' controller.motion_scale on (the translation's scale from the loop's own "
-                    "steps), with this memory (default: conf/controller/cnn.yaml's)")
-    ap.add_argument("--predict", action="store_true",
-                    help="the loops' controller.tracking.predict=true (tracked steps start from the last estimate "
-                    "moved by the commanded twist)")
+                    "default: the controller's)")
     ap.add_argument("--set", action="append", default=[], metavar="GROUP.FIELD=VALUE",
                     help="any other setting of the loops' controller (stop_rule_study.py --set), e.g. "
-                    "--set keyframe_depth.enabled=true; repeatable")
+                    "--set keyframe_depth.enabled=false; repeatable")
     ap.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     ap.add_argument("--summary", nargs="+", metavar="NAME", help="only print the table of these runs under --out")
     args = ap.parse_args(argv)
@@ -219,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     name = args.name or (Path(ckpt).resolve().parents[1].name if ckpt.endswith(".ckpt") else Path(ckpt).stem)
     run_probes(ckpt, name, out, args.stages, force=args.force, dry_run=args.dry_run, backend=args.backend,
                photometric=args.photometric, network_every=args.network_every, within_mm=args.within_mm,
-               motion_scale=args.motion_scale, predict=args.predict, settings=tuple(args.set))
+               settings=tuple(args.set))
     if not args.dry_run:
         table = summary_table([out / name])
         (out / name / "summary.md").write_text(table + "\n")

@@ -81,27 +81,21 @@ def main(argv=None) -> int:
     ap.add_argument("--lighting", default="same", help="as evaluate.py's episode.lighting")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-iterations", type=int, default=150)
-    ap.add_argument("--gain", type=float, default=None, help="PBVS gain (default: conf/controller/cnn.yaml's)")
+    ap.add_argument("--gain", type=float, default=None, help="PBVS gain (default: the controller's)")
     ap.add_argument("--backend", default="onnx", help="the CNN controller's controller.backend: onnx (default), "
                     "onnx_int8 or torch")
     ap.add_argument("--photometric-iterations", type=int, default=None,
                     help="the CNN controller's controller.photometric.iterations (direct refinement; "
-                    "default: conf/controller/cnn.yaml's)")
+                    "default: the controller's)")
     ap.add_argument("--network-every", type=int, default=None,
                     help="the CNN controller's controller.tracking.network_every (near the goal the network "
-                    "every N-th iteration, the refinement alone between; default: conf/controller/cnn.yaml's)")
+                    "every N-th iteration, the refinement alone between; default: the controller's)")
     ap.add_argument("--tracking-within-mm", type=float, default=None,
                     help="the CNN controller's controller.tracking.within_mm (tracked steps only while the last "
-                    "estimate is this close to the goal; default: conf/controller/cnn.yaml's)")
-    ap.add_argument("--tracking-predict", action="store_true",
-                    help="the CNN controller's controller.tracking.predict=true (a tracked step starts from the "
-                    "last estimate moved by the commanded twist)")
-    ap.add_argument("--motion-scale", type=float, nargs="?", const=-1.0, default=None, metavar="MEMORY",
-                    help="the CNN controller's controller.motion_scale on (the translation's scale fitted on the "
-                    "loop's own steps); MEMORY: its memory (default: conf/controller/cnn.yaml's)")
+                    "estimate is this close to the goal; default: the controller's)")
     ap.add_argument("--set", action="append", default=[], metavar="GROUP.FIELD=VALUE",
-                    help="any other setting of conf/controller/cnn.yaml's groups (photometric, tracking, "
-                    "motion_scale, keyframe_depth), e.g. --set keyframe_depth.enabled=true; repeatable")
+                    help="any other setting of the controller's groups (photometric, tracking, "
+                    "keyframe_depth), e.g. --set keyframe_depth.enabled=false; repeatable")
     ap.add_argument("--out", default=str(ROOT / "outputs" / "stop_rule_study"))
     args = ap.parse_args(argv)
     if not 0 <= args.weak_scenes <= args.scenes:
@@ -112,28 +106,18 @@ def main(argv=None) -> int:
     import yaml
     from tqdm import tqdm
 
-    from vs_lightning.servo.controllers import CNNController
+    from vs_lightning.servo.cnn import CNNController, CNNSettings
     from vs_lightning.servo.onpolicy import rollouts
 
-    ccfg = yaml.safe_load((ROOT / "conf" / "controller" / "cnn.yaml").read_text())
-    gain = float(args.gain if args.gain is not None else ccfg["gain"])
-    photometric = dict(ccfg.get("photometric") or {})
+    defaults = CNNSettings()  # the controller's settings: the shipped rule below is its stop rule
+    gain = float(args.gain if args.gain is not None else defaults.gain)
+    groups: dict = {"photometric": {}, "tracking": {}, "keyframe_depth": {}}  # the rest: the defaults
     if args.photometric_iterations is not None:
-        photometric["iterations"] = args.photometric_iterations
-    tracking = dict(ccfg.get("tracking") or {})
+        groups["photometric"]["iterations"] = args.photometric_iterations
     if args.network_every is not None:
-        tracking["network_every"] = args.network_every
+        groups["tracking"]["network_every"] = args.network_every
     if args.tracking_within_mm is not None:
-        tracking["within_mm"] = args.tracking_within_mm
-    if args.tracking_predict:
-        tracking["predict"] = True
-    motion_scale = dict(ccfg.get("motion_scale") or {})
-    if args.motion_scale is not None:
-        motion_scale["enabled"] = True
-        if args.motion_scale >= 0:
-            motion_scale["memory"] = args.motion_scale
-    groups = {"photometric": photometric, "tracking": tracking, "motion_scale": motion_scale,
-              "keyframe_depth": dict(ccfg.get("keyframe_depth") or {})}
+        groups["tracking"]["within_mm"] = args.tracking_within_mm
     for item in args.set:
         key, eq, value = item.partition("=")
         group, dot, field = key.partition(".")
@@ -146,10 +130,8 @@ def main(argv=None) -> int:
 
     try:
         episode_lighting(args.lighting, 0)  # checked before the network loads
-        ctrl = CNNController(ckpt=args.ckpt, gain=gain, backend=args.backend, stop_translation_m=0.0, stop_rotation_deg=0.0, stop_patience=1,
-                             max_step_m=float(ccfg["max_step_m"]), max_step_deg=float(ccfg["max_step_deg"]),
-                             photometric=photometric, tracking=tracking, motion_scale=motion_scale,
-                             keyframe_depth=groups["keyframe_depth"])
+        ctrl = CNNController(ckpt=args.ckpt, gain=gain, backend=args.backend, stop_translation_m=0.0,
+                             stop_rotation_deg=0.0, stop_patience=1, **groups)
     except VSLightningError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -170,9 +152,9 @@ def main(argv=None) -> int:
     seconds = time.perf_counter() - t0
 
     rules = [{"name": "never stop (floor)", "t_mm": None, "r_deg": None, "patience": 0},
-             {"name": f"shipped: ‖t̂‖ < {1000 * ccfg['stop_translation_m']:g} mm, {ccfg['stop_rotation_deg']:g}°, "
-                      f"×{ccfg['stop_patience']}", "t_mm": 1000 * float(ccfg["stop_translation_m"]),
-              "r_deg": float(ccfg["stop_rotation_deg"]), "patience": int(ccfg["stop_patience"])}]
+             {"name": f"shipped: ‖t̂‖ < {1000 * defaults.stop_translation_m:g} mm, {defaults.stop_rotation_deg:g}°, "
+                      f"×{defaults.stop_patience}", "t_mm": 1000 * defaults.stop_translation_m,
+              "r_deg": defaults.stop_rotation_deg, "patience": defaults.stop_patience}]
     for t_mm in (1.0, 1.5, 2.0, 3.0, 4.0):
         for patience in (3, 5, 8):
             rules.append({"name": f"‖t̂‖ < {t_mm:g} mm, 0.3°, ×{patience}", "t_mm": t_mm, "r_deg": 0.3,

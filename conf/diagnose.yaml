@@ -10,6 +10,8 @@
 # An ad-hoc run writes below outputs/runs/diagnose/<time>; the DVC pipeline passes its own
 # out_dir (outputs/diagnose).
 defaults:
+  - /cnn/photometric@photometric        # the settings and defaults of controller.photometric ...
+  - /cnn/keyframe_depth@keyframe_depth  # ... and controller.keyframe_depth (vs_lightning.servo.cnn.settings)
   - _self_
   - paths: default
 
@@ -31,27 +33,16 @@ device: cpu
 # torch: the eager network (device above); onnx: the servo loop's ONNX graphs; onnx_int8: those with
 # int8 convolutions (controller.backend=onnx_int8; calibrated once per checkpoint, docs/model.md)
 backend: torch
-# the direct (photometric) refinement of each estimate, as controller.photometric (conf/controller/cnn.yaml,
-# where the servo loop has it on): 0 = the network's own estimate; `photometric.iterations=5`
-# measures the servo loop's estimator
+# the direct (photometric) refinement of each estimate: controller.photometric's settings and
+# defaults (vs_lightning.models.direct.DirectRefiner), off here (0: the network's own estimate);
+# `photometric.iterations=5` measures the servo loop's estimator
 photometric:
   iterations: 0
-  mode: pose            # pose: ξ itself on the images; flow: the flow cell by cell, then the network's solve
-  sigma_px: 3.0         # the local contrast normalisation's window (a change of light is not a motion)
-  huber: 0.5
-  min_gradient: 0.5     # pixels below this fraction of the mean gradient are left out
-  max_pixels: 4000      # of the rest, the strongest gradients
-  border_px: 2
-  window_px: 2.0        # mode=flow: the Lucas–Kanade window
-  each_row: false       # true: refine both image orders, then average (twice the cost)
-# > 0: the servo loop's keyframe depth (controller.keyframe_depth; needs backend=onnx or onnx_int8):
-# every translated, mixed and goal pair also gets a frame this far from the current camera, in a
-# random direction (its own seed), with its pose as the loop's odometry would know it; 0: single pairs
+# > 0: the servo loop's keyframe depth too (controller.keyframe_depth): every translated, mixed and
+# goal pair also gets a frame this far from the current camera, in a random direction (its own
+# seed), with its pose as the loop's odometry would know it; 0: single pairs
 keyframe_mm: 0
-keyframe_method: photometric   # photometric | flow (controller.keyframe_depth.method)
-# any other controller.keyframe_depth setting for keyframe_mm > 0 (the rest: conf/controller/cnn.yaml's
-# defaults), e.g. '+keyframe_depth.clip=3' '+keyframe_depth.max_pixels=null' (round 16's measurement)
-keyframe_depth: {}
+# keyframe_depth.*: controller.keyframe_depth's other settings, for keyframe_mm > 0 (e.g. keyframe_depth.clip=3)
 threads: 1              # torch.set_num_threads
 out_dir: ${paths.log_dir}/runs/diagnose/${now:%Y-%m-%d_%H-%M-%S}
 progress: true

@@ -11,6 +11,8 @@ import tempfile
 import numpy as np
 import pytest
 
+from vs_lightning.servo.cnn import settings as _cnn_settings  # noqa: F401 - stores controller/cnn_settings (compose)
+
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
 os.environ.setdefault("HYDRA_FULL_ERROR", "1")

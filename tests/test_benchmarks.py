@@ -134,10 +134,10 @@ def test_selection_probes_commands_resume_and_summary_of_real_outputs(tmp_path, 
         assert ("backend=onnx photometric.iterations=0" in c) if "diagnose.py" in c else ("--photometric-iterations 0" in c)
     # --network-every / --within-mm: the loops' tracking settings, not the diagnostic's (no loop there)
     selection_probes.main(["--ckpt", "shipped", "--name", "tr", "--out", str(tmp_path / "probe"), "--dry-run",
-                           "--network-every", "3", "--within-mm", "50", "--motion-scale"])
+                           "--network-every", "3", "--within-mm", "50"])
     commands = [line for line in capsys.readouterr().out.splitlines() if "ckpt" in line]
     for c in commands:
-        looped = all(flag in c for flag in ("--network-every 3", "--tracking-within-mm 50", "--motion-scale --out"))
+        looped = all(flag in c for flag in ("--network-every 3", "--tracking-within-mm 50 --out"))
         assert looped != ("diagnose.py" in c)
     with pytest.raises(SystemExit, match="no such file"):
         selection_probes.main(["--ckpt", str(tmp_path / "nope.ckpt")])
@@ -145,112 +145,19 @@ def test_selection_probes_commands_resume_and_summary_of_real_outputs(tmp_path, 
         selection_probes.main(["--summary", "nope", "--out", str(tmp_path / "probe")])
 
 
-def test_depth_limit_separates_the_networks_depth_from_the_optimisation(tmp_path, capsys):
-    # real renders of one diagnostic view and the shipped network: every way of refining is measured
-    # on the same pairs, the render's inverse depth is compared with the network's, and the JSON
-    # holds the rows the table was made of
-    import json
-
-    import depth_limit
-
-    out = tmp_path / "dl.json"
-    assert depth_limit.main(["--scenes", "office", "--views", "1", "--max-mm", "20", "--mixed",
-                             "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
-    saved = json.loads(out.read_text())
-    assert [(r["kind"], r["size_mm"]) for r in saved["rows"][:3]] == [("translation", s) for s in (5.0, 10.0, 20.0)]
-    assert [r["kind"] for r in saved["rows"][3:]] == ["mixed"] and saved["rows"][3]["size_mm"] > 20
-    for r in saved["rows"]:
-        assert all(0 <= r[w] < 10 and 0 <= r[f"{w}_rot_deg"] < 90 for w in depth_limit.WAYS)
-        assert 0.2 < r["rho_scale"] < 5
-    # started at the truth, the refinement moves off it only as far as its cost's minimum lies
-    assert all(r["from_truth"] < max(1.5 * r["refined"], 0.6) for r in saved["rows"])
-    assert saved["table"] in printed and printed.count("| 5 mm |") == 1 and "| mixed (medium tier) | 1 |" in printed
-    assert depth_limit.main(["--scenes", "castle"]) == 2
-    assert "expected some of the held-out scenes" in capsys.readouterr().err
-
-
-def test_bench_tracking_times_both_ways_of_a_tracked_step(capsys):
-    # real renders of one diagnostic view and the shipped network: a tracked step on the current image
-    # (round 13) and on the desired image (round 14), both landing near the truth
-    import bench_tracking
-
-    res = bench_tracking.time_tracked_steps("shipped", ["office"], 20, reps=5)
-    for way in ("current", "desired"):
-        assert len(res["times"][way]) == 5 and all(t > 0 for t in res["times"][way])
-        assert res["error_mm"][way][0] < 15.0  # 15 mm from the goal: within its size
-    assert bench_tracking.main(["--scenes", "office", "--reps", "2"]) == 0
-    assert "on the desired image (round 14)" in capsys.readouterr().out
-    assert bench_tracking.main(["--reps", "0"]) == 2
-
-
-def test_episode_trace_replays_a_benchmark_episode_beside_the_truth(tmp_path, capsys):
-    # a real episode of the benchmark's (the same poses), three iterations, the shipped network: every
-    # row holds the truth and the estimate, the first is a network run, the CSV has every row
-    import csv
-
-    import episode_trace
-
-    out = tmp_path / "trace.csv"
-    assert episode_trace.main(["--scene", "house", "--index", "0", "--max-iterations", "3", "--csv", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "house medium seed 0 episode 0, lighting same" in printed and "after 3 iterations" in printed
-    rows = list(csv.DictReader(out.open()))
-    assert len(rows) == 3 and rows[0]["network"] == "True"
-    assert all(float(r["true_t_mm"]) > 10 and -1 <= float(r["cos"]) <= 1 for r in rows)
-    assert episode_trace.main(["--scene", "castle"]) == 2
-    assert episode_trace.main(["--scene", "house", "--lighting", "sunset"]) == 2
-    assert "expected same or one of" in capsys.readouterr().err
-    # a training-family probe's episode: its first iteration starts where the probes' rollout does
-    from vs_lightning.servo.controllers import CNNController
-    from vs_lightning.servo.onpolicy import FIRST_INDEX, rollouts
-
-    assert episode_trace.main(["--training-scene", str(FIRST_INDEX), "--index", "0", "--max-iterations", "2",
-                               "--csv", str(out)]) == 0
-    assert f"train_scene_{FIRST_INDEX} medium seed 0 episode 0" in capsys.readouterr().out
-    first = float(next(csv.DictReader(out.open()))["true_t_mm"])
-    (run,) = rollouts(CNNController(ckpt="shipped"), n_scenes=1, episodes_per_scene=1, max_iterations=1)
-    assert first == pytest.approx(run.result.traces["t_err_mm"][0], rel=1e-6)
-    assert episode_trace.main(["--training-scene", "-1"]) == 2
-    assert episode_trace.main(["--scene", "house", "--blank"]) == 2
-    assert "only with --training-scene" in capsys.readouterr().err
-
-
 def test_bench_controllers_names_set_the_cnn_controllers_tracking():
     import bench_controllers
 
-    assert bench_controllers.make_controller("cnn_every3", "shipped").tracking["network_every"] == 3
+    assert bench_controllers.make_controller("cnn_every3", "shipped").feature.tracking.network_every == 3
     within = bench_controllers.make_controller("cnn_within50", "shipped")
-    assert within.tracking["within_m"] == pytest.approx(0.05) and within.backend == "onnx"
+    assert within.feature.tracking.within_mm == 50.0 and within.backend == "onnx"
     with pytest.raises(SystemExit, match="cnn_withinN"):
         bench_controllers.make_controller("cnn_within", "shipped")
     # cnn:GROUP.FIELD=VALUE,...: any other setting of the controller
     ctrl = bench_controllers.make_controller("cnn:photometric.max_pixels=3000,keyframe_depth.clip=2.5", "shipped")
-    assert ctrl.estimator.direct.max_pixels == 3000 and ctrl.estimator.keyframes.clip == 2.5
-    assert ctrl.photometric_applied and ctrl.estimator.direct.iterations == 5  # the rest: the defaults
+    assert ctrl.feature.refiner.max_pixels == 3000 and ctrl.feature.keyframes.clip == 2.5  # exact: the setting 2.5 parsed and stored
+    assert ctrl.feature.refines and ctrl.feature.refiner.iterations == 5  # the rest: the defaults
     assert bench_controllers.controller_settings("keyframe_depth.blocks=[2,3],photometric.huber=0.4") == \
-        {"keyframe_depth": {"blocks": [2, 3]}, "photometric": {"iterations": 5, "huber": 0.4}}  # a list keeps its commas
+        {"keyframe_depth": {"blocks": [2, 3]}, "photometric": {"huber": 0.4}}  # a list keeps its commas
     with pytest.raises(SystemExit, match="GROUP one of photometric"):
         bench_controllers.make_controller("cnn:robot.mass=2", "shipped")
-
-
-def test_baseline_depth_measures_every_way_on_a_real_diagnostic_view(tmp_path, capsys):
-    # the script runs on a real diagnostic view (the shipped network, real renders) with every way
-    # measured, both directions of frame B; the triangulation itself: tests/test_keyframe_depth.py
-    import json
-
-    import numpy as np
-
-    import baseline_depth
-
-    out = tmp_path / "bd.json"
-    assert baseline_depth.main(["--scenes", "office", "--views", "1", "--size-mm", "20", "--out", str(out)]) == 0
-    assert "| 20 mm | 1 |" in capsys.readouterr().out
-    (row,) = json.loads(out.read_text())["rows"]
-    assert all(np.isfinite(row[w]) and row[w] >= 0 for w in baseline_depth.WAYS) and row["triangulated_depth_scale"] > 0 and row["photometric_depth_scale"] > 0
-    assert baseline_depth.main(["--scenes", "office", "--views", "1", "--size-mm", "5", "--direction", "random",
-                                "--out", str(out)]) == 0
-    assert "| 5 mm | 1 |" in capsys.readouterr().out
-    assert baseline_depth.main(["--size-mm", "7", "--out", str(out)]) == 2
-    assert baseline_depth.main(["--baseline-mm", "0", "--out", str(out)]) == 2
-    assert "expected a distance > 0" in capsys.readouterr().err

@@ -92,144 +92,116 @@ def test_identical_images_stay_at_zero_and_a_bad_start_is_not_made_worse(scene):
     assert np.abs(xi).max() < 1e-6
     # no refinement (iterations 0) returns the estimate itself
     start = np.array([0.01, 0, 0, 0, 0, 0.0])
-    assert DirectRefiner().refine(b, b, rho, np.ones(GRID, np.float32), start, scene.focal) is start
-
-
-def test_flow_mode_brings_the_flow_to_the_rigid_flow(scene):
-    from vs_lightning.models.onnx_estimator import _point_flow
-
-    rgb, rho, truth = scene.pair(_motion((10.0, 0.0, 5.0), (0.0, 0.3, 0.0)))
-    ref = DirectRefiner(iterations=5, mode="flow")
-    a, b = ref.prepare(_chw(rgb)), ref.prepare(_chw(scene.desired))
-    h, w = GRID
-    cell = W / w
-    u = (np.arange(w) + 0.5) * cell - 0.5 - (W - 1) / 2.0
-    v = (np.arange(h) + 0.5) * cell - 0.5 - (H - 1) / 2.0
-    uu, vv = np.meshgrid(u, v)
-    xy1 = np.stack([uu.ravel() / scene.focal, vv.ravel() / scene.focal, np.ones(uu.size)], axis=1)
-    true_flow = _point_flow(xy1, rho.reshape(1, -1).astype(np.float64), truth[None])[0]  # (N, 2) normalised
-    true_flow = (true_flow * scene.focal / cell).T.reshape(2, h, w)
-    zero = np.zeros((2, h, w), np.float32)
-    got = ref.refine_flow(a, b, zero)
-    valid = rho > 0
-    before = np.median(np.linalg.norm(true_flow, axis=0)[valid])
-    after = np.median(np.linalg.norm(got - true_flow, axis=0)[valid])
-    assert after < 0.4 * before, (before, after)
+    assert DirectRefiner(iterations=0).refine(b, b, rho, np.ones(GRID, np.float32), start, scene.focal) is start
 
 
 def test_settings_are_checked_with_the_setting_named():
-    assert DirectRefiner.from_settings(None, "controller.photometric").iterations == 0
-    assert DirectRefiner.from_settings({"iterations": 3, "mode": "flow"}, "x").mode == "flow"
+    assert DirectRefiner.from_settings(None, "controller.photometric").iterations == 5  # the controller's default
+    assert DirectRefiner.from_settings({"iterations": 3}, "x").iterations == 3
     with pytest.raises(VSLightningError, match=r"controller\.photometric: unknown setting\(s\) iters"):
         DirectRefiner.from_settings({"iters": 3}, "controller.photometric")
     with pytest.raises(VSLightningError, match=r"controller\.photometric: iterations must be a whole number"):
         DirectRefiner.from_settings({"iterations": 2.5}, "controller.photometric")
-    with pytest.raises(VSLightningError, match=r"photometric: mode must be one of pose, flow"):
-        DirectRefiner.from_settings({"mode": "pixels"}, "photometric")
+    with pytest.raises(VSLightningError, match=r"photometric: unknown setting\(s\) mode"):  # measured, removed
+        DirectRefiner.from_settings({"mode": "flow"}, "photometric")
     with pytest.raises(VSLightningError, match=r"sigma_px must be > 0"):
         DirectRefiner.from_settings({"sigma_px": 0}, "photometric")
 
 
-def test_both_backends_refine_alike_and_the_goal_stays_the_goal(capsys):
-    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
-    from vs_lightning.servo.controllers import CNNController
+def _pipeline(network, iterations=5, network_every=1, within_mm=20.0):
+    from vs_lightning.servo.cnn.controller import CNNPose
+    from vs_lightning.servo.cnn.tracking import TrackingSchedule
 
-    est = OnnxPoseEstimator.from_checkpoint(SHIPPED)
+    return CNNPose(network, DirectRefiner(iterations=iterations),
+                   TrackingSchedule(network_every=network_every, within_mm=within_mm), None)
+
+
+def test_every_backend_runs_the_same_pipeline_and_the_goal_stays_the_goal():
+    """The refinement is the pipeline's, above the backend: the ONNX graphs and the eager network
+    give the same maps (float32 rounding of the same convolutions) and so the same refined pose."""
+    from vs_lightning.models.estimator import PoseEstimator
+    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
+    from vs_lightning.servo.cnn import CNNController
+
+    onnx, eager = OnnxPoseEstimator.from_checkpoint(SHIPPED), PoseEstimator.from_checkpoint(SHIPPED)
     rng = np.random.default_rng(0)
     img = cv2.GaussianBlur(rng.integers(0, 255, (120, 160, 3), dtype=np.uint8), (0, 0), 2.0)
     shifted = np.roll(img, 1, axis=1)
-    plain = est.predict_pose(shifted, img)
-    est.direct = DirectRefiner(iterations=5)
-    refined = est.predict_pose(shifted, img)
+    x, xd = onnx.input(shifted, "current"), onnx.input(img, "desired")
+    np.testing.assert_array_equal(x, eager.input(shifted, "current"))  # one preprocessing
+    for a, b in zip(onnx.maps(x, onnx.encode(xd)), eager.maps(x, eager.encode(xd))):
+        np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-4)  # float32 convolutions, summed in another order
+    plain = _pipeline(onnx, iterations=0).estimate_pair(shifted, img)
+    refined = _pipeline(onnx).estimate_pair(shifted, img)
     assert np.isfinite(refined).all() and not np.allclose(plain, refined)
-    assert np.abs(est.predict_pose(img, img)[:3]).max() < 1e-5  # the goal stays the goal (float32 arithmetic)
-    # the eager network refines the same way: the same pose as the ONNX graphs' to float rounding
-    from vs_lightning.models.estimator import PoseEstimator
-
-    eager = PoseEstimator.from_checkpoint(SHIPPED)
-    eager.direct = DirectRefiner(iterations=5)
-    np.testing.assert_allclose(eager.predict_pose(shifted, img), refined, atol=2e-5)
-    ctrl = CNNController(ckpt="shipped", backend="torch", photometric={"iterations": 5})
-    assert ctrl.photometric_applied and ctrl.estimator.direct.iterations == 5
-    assert "controller.photometric: not applied" not in capsys.readouterr().err
-    assert CNNController(ckpt="shipped", photometric={"iterations": 5}).photometric_applied
-    with pytest.raises(VSLightningError, match=r"controller\.photometric: max_pixels must be a whole number"):
+    # a 1-pixel shift: the two backends' maps differ by float rounding, their refined poses by far
+    # less than the 0.1 mm / 0.01° the loop can resolve
+    got = _pipeline(eager).estimate_pair(shifted, img)
+    assert np.abs(got[:3, 3] - refined[:3, 3]).max() < 1e-4 and np.abs(got[:3, :3] - refined[:3, :3]).max() < 2e-4
+    assert np.abs(_pipeline(onnx).estimate_pair(img, img)[:3, 3]).max() < 1e-5  # the goal stays the goal
+    ctrl = CNNController(ckpt="shipped", backend="torch")
+    assert ctrl.feature.refines and ctrl.feature.keyframes is not None  # every stage on the torch backend too
+    with pytest.raises(VSLightningError, match=r"controller: max_pixels must be a whole number"):
         CNNController(ckpt="shipped", photometric={"iterations": 5, "max_pixels": 10})
 
 
 def test_the_pipeline_reports_the_controllers_refinement():
     """params.yaml's diagnose.photometric_iterations (the report's "servo loop's estimator") is the
-    CNN controller's own setting, and the Python default is the config's."""
+    CNN controller's own setting."""
     import yaml
 
-    from vs_lightning.servo.controllers import PHOTOMETRIC_DEFAULT, TRACKING_FIELDS
+    from vs_lightning.servo.cnn import CNNSettings
 
     root = Path(__file__).resolve().parents[1]
     params = yaml.safe_load((root / "params.yaml").read_text())
-    cnn = yaml.safe_load((root / "conf" / "controller" / "cnn.yaml").read_text())
-    assert params["diagnose"]["photometric_iterations"] == cnn["photometric"]["iterations"]
-    assert PHOTOMETRIC_DEFAULT["iterations"] == cnn["photometric"]["iterations"]
-    defaults = DirectRefiner()
-    for key, value in cnn["photometric"].items():
-        if key != "iterations":
-            assert getattr(defaults, key) == value, key  # the yaml shows the refiner's own defaults
-    assert cnn["tracking"] == TRACKING_FIELDS  # the controller's tracking: the Python defaults are the config's
+    assert params["diagnose"]["photometric_iterations"] == CNNSettings().photometric.iterations
 
 
-def test_tracked_steps_refine_from_the_last_estimate_only_near_the_goal(scene, capsys):
+def test_tracked_steps_refine_from_the_last_estimate_only_near_the_goal(scene):
     """controller.tracking: near the goal the network runs every N-th step and the refinement alone,
     from the last estimate with the last network run's maps, measures the steps between; far from
     the goal every step is the network's; a new desired image starts over."""
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
-    from vs_lightning.servo.controllers import TRACKING_FIELDS, CNNController, NetworkPose
+    from vs_lightning.servo.cnn import CNNController
     from vs_lightning.servo.features import Observation
 
-    est = OnnxPoseEstimator.from_checkpoint(SHIPPED)
-    est.direct = DirectRefiner(iterations=5)
-    est.set_desired(scene.desired)
-    with pytest.raises(VSLightningError, match="no refined estimate of this desired image yet"):
-        est.track_pose(scene.desired)
-    feature = NetworkPose(est, network_every=3, within_m=0.02, within_rad=np.radians(2.0))
+    feature = _pipeline(OnnxPoseEstimator.from_checkpoint(SHIPPED), network_every=3, within_mm=20.0)
     feature.set_desired(Observation(scene.desired))
     tracked, references = [], []
     for t_mm in (12.0, 8.0, 5.0, 3.0, 2.0):  # a camera closing in on the goal along x
         rgb, _, xi = scene.pair(_motion((t_mm, 0.0, 0.0), (0.0, 0.0, 0.0)))
         m = feature.measure(Observation(rgb))
         tracked.append(m.info["tracked"])
-        references.append(est.last_maps.reference)
+        references.append(feature.last.reference)
         # every step, tracked or not, measures the motion to within half its size and the 1 mm the
         # network's own estimate is off by here too (a tracked step starts where the last one ended)
         assert np.linalg.norm(m.error[:3] - xi[:3]) < (0.5 * t_mm + 1.0) / 1000, (t_mm, m.error[:3], xi[:3])
     assert tracked == [False, True, True, False, True]
     # the symmetric network's desired-image maps are the tracked steps' reference: made at the first
     # tracked step after a network run, kept for the next, made again after the next run
-    assert est.last_maps.desired_inv_depth is not None
+    assert feature.last.desired_inv_depth is not None
     assert references[0] is None and references[1] is not None and references[2] is references[1]
     assert references[4] is not None and references[4] is not references[1]
     feature.set_desired(Observation(scene.desired))  # a new episode: the network first
     far = [feature.measure(Observation(scene.pair(_motion((0.0, 60.0, 30.0), (0.0, 0.0, 0.0)))[0])).info["tracked"]
            for _ in range(2)]
-    assert far == [False, False]  # 67 mm away: outside within_m, the network every time
+    assert far == [False, False]  # 67 mm away: outside within_mm, the network every time
 
-    # settings: one clear error each; without a refinement tracking is not applied, and says so
+    # settings: one clear error each; without a refinement there are no tracked steps
     for bad, match in (({"network_every": 0}, r"network_every=0: expected a whole number >= 1"),
-                       ({"every": 2}, r"unknown setting\(s\) every"),
-                       ({"within_mm": -1.0}, r"within_mm=-1.0: expected a number > 0")):
+                       ({"every": 2}, r"controller\.tracking\.every: Key 'every' not in 'TrackingSchedule'"),
+                       ({"within_mm": -1.0}, r"within_mm=-1.0: expected a number > 0"),
+                       ({"predict": True}, r"tracking\.predict: Key 'predict' not in")):  # measured, removed
         with pytest.raises(VSLightningError, match=match):
             CNNController(ckpt="shipped", tracking=bad)
-    capsys.readouterr()
-    plain = CNNController(ckpt="shipped", photometric={"iterations": 0}, tracking={"network_every": 2})
-    assert plain.tracking["network_every"] == 1 and "tracking" not in capsys.readouterr().err  # off with it
-    flow = CNNController(ckpt="shipped", photometric={"iterations": 5, "mode": "flow"}, tracking={"network_every": 2})
-    assert flow.tracking["network_every"] == 1
-    assert "controller.tracking: not applied (it needs controller.photometric.mode=pose" in capsys.readouterr().err
-    assert CNNController(ckpt="shipped", tracking={"network_every": 2}).feature.network_every == 2
-    assert CNNController(ckpt="shipped").feature.network_every == TRACKING_FIELDS["network_every"]
+    assert not CNNController(ckpt="shipped", photometric={"iterations": 0}).feature.refines
+    assert CNNController(ckpt="shipped", tracking={"network_every": 2}).feature.tracking.network_every == 2
 
 
 def test_inverse_xi_inverts_the_transform():
     from vs_lightning.geometry import pose_to_matrix
-    from vs_lightning.models.direct import inverse_xi, pose_of_xi
+    from vs_lightning.models.direct import inverse_xi
+    from vs_lightning.models.rigid_solve import pose_of_xi
 
     xi = np.array([0.03, -0.01, 0.02, 0.05, -0.1, 0.2])
     T = pose_to_matrix(pose_of_xi(xi)[None])[0]
@@ -238,27 +210,12 @@ def test_inverse_xi_inverts_the_transform():
     np.testing.assert_allclose(inverse_xi(inverse_xi(xi)), xi, atol=1e-12)
 
 
-def test_the_cnn_controllers_python_defaults_are_its_configs():
-    """`CNNController(ckpt=...)` from Python (the benchmarks' scripts, a user's code) is the
-    controller `evaluate.py controller=cnn` runs: every setting of conf/controller/cnn.yaml is the
-    constructor's default (before 2026-12-22 gain and the stop rule were older values)."""
-    import inspect
-
+def test_the_cnn_controllers_settings_have_one_source():
+    """`CNNController(ckpt=...)` from Python (the benchmarks, the live loop, the on-policy renderer)
+    is the controller `evaluate.py controller=cnn` runs: conf/controller/cnn.yaml sets no setting
+    but the pipeline checkpoint's path, the rest is CNNSettings' (through its defaults list)."""
     import yaml
-
-    from vs_lightning.servo.controllers import CNNController
-    from vs_lightning.servo.motion_scale import MotionScale
 
     root = Path(__file__).resolve().parents[1]
     cnn = yaml.safe_load((root / "conf" / "controller" / "cnn.yaml").read_text())
-    params = inspect.signature(CNNController.__init__).parameters
-    groups = {"photometric", "tracking", "motion_scale", "keyframe_depth"}
-    for key, value in cnn.items():
-        if key in ("_target_", "name", "pipeline_ckpt") or key in groups:
-            continue  # the groups: their own tests (above, test_keyframe_depth.py); pipeline_ckpt: a path
-        assert key in params, key
-        assert params[key].default == value, (key, params[key].default, value)
-    scale = MotionScale.from_settings(None, "controller.motion_scale")
-    for key, value in cnn["motion_scale"].items():
-        got = getattr(scale, key)
-        assert (list(got) if isinstance(got, tuple) else got) == value, key
+    assert set(cnn) == {"defaults", "pipeline_ckpt"} and cnn["defaults"][0] == "cnn_settings"

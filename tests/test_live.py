@@ -46,22 +46,17 @@ def _udp_robot(sim: SimCamera, sock: socket.socket, dt: float, received: list):
         sim.command(np.array(msg["v"] + msg["w"]), dt)
 
 
-def test_the_live_loops_controller_defaults_are_the_cnn_controllers():
-    """LiveConfig's controller block repeats conf/controller/cnn.yaml's defaults: the same values,
-    and every setting of the yaml but its target and name."""
-    import yaml
+def test_the_live_loops_controller_is_the_cnn_controllers_settings():
+    """LiveConfig's controller block is the CNN controller's settings object itself (one source of
+    its defaults), with the pipeline checkpoint as a plain path."""
+    from vs_lightning.servo.cnn import CNNSettings
 
-    cnn = yaml.safe_load((ROOT / "conf" / "controller" / "cnn.yaml").read_text())
     live = LiveConfig().controller
-    for key, value in live.items():
-        if key == "pipeline_ckpt":  # an interpolation in the yaml, a plain path here
-            continue
-        assert (value.items() <= cnn[key].items()) if isinstance(value, dict) else (value == cnn[key]), key
-    assert set(cnn) - set(live) == {"_target_", "name"}
+    assert isinstance(live, CNNSettings) and live.pipeline_ckpt == "outputs/train/checkpoints/best.ckpt"
 
 
 def test_sim_camera_over_udp_converges_exactly_as_evaluate(tmp_path):
-    from vs_lightning.servo.controllers import CNNController
+    from vs_lightning.servo.cnn import CNNController
     from vs_lightning.servo.robots import make_robot
     from vs_lightning.servo.runner import pose_error, run_episode
 
@@ -86,7 +81,7 @@ def test_sim_camera_over_udp_converges_exactly_as_evaluate(tmp_path):
     t_err, r_err = pose_error(sim.T_w_c, sim.episode.T_w_cs)
     assert summary["converged"] == ref.converged and summary["frames"] == ref.iterations
     assert abs(1000 * t_err - ref.final_translation_mm) < 1e-6 and abs(r_err - ref.final_rotation_deg) < 1e-6
-    assert ref.success and received[-1]["reason"] == "stop" and received[-1]["v"] == [0.0, 0.0, 0.0]
+    assert ref.success and received[-1]["reason"] == "stop" and received[-1]["v"] == [0.0, 0.0, 0.0]  # exact: a stop sends literal zeros
     rows = list(csv.DictReader(open(tmp_path / "live" / "live_log.csv")))
     assert len(rows) == summary["frames"] and all(r["est_tx"] for r in rows)
 

@@ -96,7 +96,8 @@ def test_cache_is_keyed_by_content_and_needs_no_torch(ckpts, tmp_path):
 
 def test_cnn_controller_backends_agree(ckpts, tmp_path, monkeypatch, one_torch_thread):
     from vs_lightning.errors import VSLightningError
-    from vs_lightning.servo.controllers import CNNController, Observation
+    from vs_lightning.servo.cnn import CNNController
+    from vs_lightning.servo.features import Observation
 
     monkeypatch.setenv("VS_LIGHTNING_CACHE", str(tmp_path / "cache"))
     rng = np.random.default_rng(1)
@@ -141,7 +142,7 @@ def _damage(folder: Path, how: str) -> str:
         matcher.write_bytes(b"not a protobuf")
         meta = json.loads(record.read_text())
         meta["sha256"]["matcher.onnx"] = hashlib.sha256(b"not a protobuf").hexdigest()
-        meta["record_sha256"] = onnx_estimator._record_digest(meta)
+        meta["record_sha256"] = onnx_estimator.record_digest(meta)
         record.write_text(json.dumps(meta))
         return "ONNX Runtime cannot load it"
     raise AssertionError(how)

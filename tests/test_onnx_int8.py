@@ -113,7 +113,7 @@ def test_int8_backend_is_refused_where_it_does_not_apply(tmp_path, monkeypatch):
 
     from vs_lightning.models.module import PoseRegressor
     from vs_lightning.servo.onnx_int8 import export_int8_graphs
-    from vs_lightning.servo.controllers import CNNController
+    from vs_lightning.servo.cnn import CNNController
 
     monkeypatch.setenv("VS_LIGHTNING_CACHE", str(tmp_path / "cache"))
     with pytest.raises(VSLightningError, match="onnx, onnx_int8, torch"):

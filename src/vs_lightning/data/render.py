@@ -275,14 +275,9 @@ _POLICY: dict = {}  # per process: the controller of each on-policy checkpoint (
 
 def _onpolicy_controller(ckpt: str):
     if ckpt not in _POLICY:
-        import yaml
+        from vs_lightning.servo.cnn import CNNController
 
-        from vs_lightning.servo.controllers import CNNController
-
-        conf = Path(__file__).resolve().parents[3] / "conf" / "controller" / "cnn.yaml"
-        c = yaml.safe_load(conf.read_text()) if conf.is_file() else {}
-        keys = ("gain", "stop_translation_m", "stop_rotation_deg", "stop_patience", "max_step_m", "max_step_deg")
-        _POLICY[ckpt] = CNNController(ckpt=ckpt, **{k: c[k] for k in keys if k in c})
+        _POLICY[ckpt] = CNNController(ckpt=ckpt)  # the controller's defaults (vs_lightning.servo.cnn.settings)
     return _POLICY[ckpt]
 
 

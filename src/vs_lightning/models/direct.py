@@ -23,17 +23,11 @@ import cv2
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.geometry import axis_angle_to_quaternion
 
 
 #: a Gauss–Newton step that moves the pixels by less than this on average (input pixels) ends the
 #: refinement: the rest would change the estimate by less than the images can tell
 STEP_TOL_PX = 0.005
-
-#: what is refined: ``pose`` — ξ itself on the images; ``flow`` — the network's flow, cell by cell
-#: (Lucas–Kanade), then the network's own least-squares solve
-MODES = ("pose", "flow")
-
 
 def contrast_normalised_grey(chw: np.ndarray, sigma_px: float) -> np.ndarray:
     """``(3, H, W)`` network input (any affine intensity scale) → ``(H, W)`` float32 grey image
@@ -71,7 +65,7 @@ class PreparedImage:
         return cls(grey, gx, gy, np.ascontiguousarray(np.dstack([grey, gx, gy])))
 
 
-def _rotation(w: np.ndarray) -> np.ndarray:
+def rotation(w: np.ndarray) -> np.ndarray:
     th = float(np.linalg.norm(w))
     K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
     if th < 1e-8:
@@ -81,25 +75,20 @@ def _rotation(w: np.ndarray) -> np.ndarray:
 
 @dataclass
 class DirectRefiner:
-    """Photometric Gauss–Newton refinement of ``ξ`` (see the module docstring).
+    """Photometric Gauss–Newton refinement of ``ξ`` (see the module docstring); its fields are
+    ``controller.photometric``'s settings and their defaults.
 
     ``iterations``: Gauss–Newton steps (0: off). ``sigma_px``: the contrast normalisation's window.
     ``huber``: the residual (in normalised-contrast units) above which a pixel's weight falls as
     1/|r|. ``min_gradient``: pixels whose gradient is below this fraction of the image's mean
     gradient are left out (flat areas carry no motion, only noise); of the rest, the
-    ``max_pixels`` strongest are used. ``border_px``: pixels this close to the edge are left out.
-    ``mode``: :data:`MODES`; ``window_px``: the ``flow`` mode's Lucas–Kanade window (Gaussian σ).
-    ``each_row``: refine both image orders of a symmetric network, then average them (twice the
-    cost), instead of refining the average once on the current image's maps."""
-    iterations: int = 0
+    ``max_pixels`` strongest are used. ``border_px``: pixels this close to the edge are left out."""
+    iterations: int = 5
     sigma_px: float = 3.0
     huber: float = 0.5
     min_gradient: float = 0.5
     border_px: int = 2
-    mode: str = "pose"
-    window_px: float = 2.0
     max_pixels: int = 4000
-    each_row: bool = False
 
     def __post_init__(self) -> None:
         if int(self.iterations) != self.iterations or self.iterations < 0:
@@ -107,53 +96,13 @@ class DirectRefiner:
         if int(self.max_pixels) != self.max_pixels or self.max_pixels < 50:
             raise ValueError(f"max_pixels must be a whole number >= 50, got {self.max_pixels}")
         self.iterations, self.max_pixels = int(self.iterations), int(self.max_pixels)
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
-        for name in ("sigma_px", "huber", "window_px"):
+        for name in ("sigma_px", "huber"):
             if not float(getattr(self, name)) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
 
-    def refine_flow(self, a: PreparedImage, b: PreparedImage, flow: np.ndarray) -> np.ndarray:
-        """The flow ``(2, h, w)`` (map cells, ``(x, y)``) of A → B refined by Lucas–Kanade steps on
-        the images: per cell, the 2×2 normal equations of the residual motion over a Gaussian
-        window of ``window_px`` around it (regularised towards no change where the window is flat)."""
-        if not self.iterations:
-            return flow
-        H, W = a.grey.shape
-        h, w = flow.shape[1:]
-        cy, cx = H / h, W / w
-        vv, uu = np.mgrid[0:H, 0:W].astype(np.float32)
-        f = np.asarray(flow, np.float64).copy()
-        ga2 = float(np.mean(a.gx * a.gx + a.gy * a.gy))
-        for _ in range(int(self.iterations)):
-            fu = cv2.resize((f[0] * cx).astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-            fv = cv2.resize((f[1] * cy).astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR)
-            mu, mv = uu + fu, vv + fv
-            bw, bgx, bgy = (cv2.remap(img, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-                            for img in (b.grey, b.gx, b.gy))
-            inside = ((mu >= 0) & (mu <= W - 1) & (mv >= 0) & (mv <= H - 1)).astype(np.float32)
-            gx, gy = 0.5 * (a.gx + bgx), 0.5 * (a.gy + bgy)
-            it = bw - a.grey
-            # Huber weights on the residual: occlusions and specular spots count less
-            wgt = inside * np.where(np.abs(it) <= self.huber, 1.0, self.huber / np.maximum(np.abs(it), 1e-6))
-            terms = [wgt * gx * gx, wgt * gx * gy, wgt * gy * gy, wgt * gx * it, wgt * gy * it]
-            cell = [cv2.resize(cv2.GaussianBlur(t.astype(np.float32), (0, 0), self.window_px), (w, h),
-                               interpolation=cv2.INTER_AREA).astype(np.float64) for t in terms]
-            gxx, gxy, gyy, bx, by = cell
-            lam = 0.05 * ga2  # a flat window moves nothing
-            gxx, gyy = gxx + lam, gyy + lam
-            det = gxx * gyy - gxy * gxy
-            du = -(gyy * bx - gxy * by) / det
-            dv = -(gxx * by - gxy * bx) / det
-            step = np.hypot(du, dv)
-            scale = np.minimum(1.0, 1.0 / np.maximum(step, 1e-9))  # at most a pixel per step
-            f[0] += du * scale / cx
-            f[1] += dv * scale / cy
-        return f.astype(np.float32)
-
     @classmethod
     def from_settings(cls, settings, where: str) -> "DirectRefiner":
-        """The refiner of a ``photometric`` setting (a mapping of the fields above; None: off);
+        """The refiner of a ``photometric`` setting (a mapping of the fields above; None: the defaults);
         a bad key or value is a clear error naming ``where`` (e.g. ``controller.photometric``)."""
         fields = dict(settings or {})
         known = set(cls.__dataclass_fields__)
@@ -224,7 +173,7 @@ class DirectRefiner:
 
         def residuals(xi_):
             P = xyz - r_[:, None] * xi_[None, :3].astype(np.float32)
-            Ps = P @ _rotation(xi_[3:]).astype(np.float32)  # rows (Rᵀ p)ᵀ
+            Ps = P @ rotation(xi_[3:]).astype(np.float32)  # rows (Rᵀ p)ᵀ
             z = np.maximum(Ps[:, 2], 1e-3)
             us = Ps[:, 0] / z * focal + cx
             vs = Ps[:, 1] / z * focal + cy
@@ -307,7 +256,7 @@ class TrackedMaps:
 def inverse_xi(xi: np.ndarray) -> np.ndarray:
     """``ξ = (t, θu) (6,)`` of ``T`` → that of ``T⁻¹ = (Rᵀ, −Rᵀt)``."""
     xi = np.asarray(xi, np.float64)
-    return np.concatenate([-(_rotation(xi[3:]).T @ xi[:3]), -xi[3:]])
+    return np.concatenate([-(rotation(xi[3:]).T @ xi[:3]), -xi[3:]])
 
 
 def track(refiner: DirectRefiner, maps: TrackedMaps, current: PreparedImage, desired: PreparedImage) -> np.ndarray:
@@ -329,39 +278,3 @@ def track(refiner: DirectRefiner, maps: TrackedMaps, current: PreparedImage, des
     return maps.xi
 
 
-# --------------------------------------------------------------------------- the rows of a symmetric solve
-def _rotation_matrices(w: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula: axis-angle ``w (B, 3)`` (rad) → ``(B, 3, 3)``, series-exact near 0."""
-    th2 = np.einsum("bi,bi->b", w, w)
-    th = np.sqrt(th2)
-    small = th2 < 1e-8
-    safe = np.where(small, 1.0, th)
-    a = np.where(small, 1.0 - th2 / 6.0, np.sin(safe) / safe)  # sin θ / θ
-    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))  # (1 − cos θ) / θ²
-    K = np.zeros((len(w), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
-
-
-def average_rows(xi: np.ndarray, symmetric: bool) -> np.ndarray:
-    """``ξ (6,)`` of ``T_c_cs`` from the rows ``ξ (B, 6)`` of the rigid solve: row 0 alone, or
-    (``symmetric``) the mean of row 0, (current, desired), and the inverse of row 1, (desired,
-    current) — ``FlowNetCRigidPose.pose_from_features``'s average."""
-    if not symmetric:
-        return np.asarray(xi[0], np.float64)
-    fwd, bwd = xi[0], xi[1]
-    R_b = _rotation_matrices(bwd[None, 3:])[0]
-    return np.concatenate([0.5 * (fwd[:3] - R_b.T @ bwd[:3]), 0.5 * (fwd[3:] - bwd[3:])])
-
-
-def pose_from_rows(xi: np.ndarray, symmetric: bool) -> np.ndarray:
-    """Pose ``(7,)`` ``[t, unit q wxyz, w >= 0]`` of :func:`average_rows`."""
-    return pose_of_xi(average_rows(xi, symmetric))
-
-
-def pose_of_xi(xi: np.ndarray) -> np.ndarray:
-    """``ξ = (t, θu) (6,)`` → pose ``(7,)`` ``[t, unit q wxyz, w >= 0]``."""
-    pose = np.concatenate([xi[:3], axis_angle_to_quaternion(xi[None, 3:])[0]])
-    q = pose[3:] / max(np.linalg.norm(pose[3:]), 1e-8)
-    return np.concatenate([pose[:3], q if q[0] >= 0 else -q])

@@ -110,18 +110,45 @@ class PoseEstimator:
         self.mean = tuple(float(m) for m in (mean if mean is not None else FLOWNET_MEAN_RGB))
         self.hparams = dict(hparams or {})
         self._desired_rgb: np.ndarray | None = None
-        from vs_lightning.models.direct import DirectRefiner
-
-        #: photometric refinement of each estimate (:mod:`vs_lightning.models.direct`); off by default
-        self.direct = DirectRefiner()
-        #: the last refined single prediction's maps and estimate (for :meth:`track_pose`)
-        self.last_maps = None
-        self._desired_prepared = None  # the desired image prepared for tracked steps, made on first use
+        self._solver: dict[str, Any] | None = None
 
     @property
     def split(self) -> bool:
-        """Whether the network solves its pose from maps (the rigid network), so :attr:`direct` applies."""
-        return all(hasattr(self.net, a) for a in ("encode", "_maps_from", "_solve_refined", "focal"))
+        """Whether the network solves its pose from maps (the rigid network): :meth:`maps` exists."""
+        return all(hasattr(self.net, a) for a in ("encode", "maps_from", "grid_uv", "focal"))
+
+    @property
+    def solver(self) -> dict[str, Any]:
+        """The rigid solve's settings (:func:`~vs_lightning.models.rigid_solve.solver_settings`; split networks)."""
+        from vs_lightning.models.rigid_solve import solver_settings
+
+        if self._solver is None:
+            self._solver = solver_settings(self.net)
+        return self._solver
+
+    # ------------------------------------------------------------------ the network's maps (the CNN pipeline's backend)
+    def input(self, rgb: np.ndarray, what: str) -> np.ndarray:
+        """uint8 H×W×3 RGB → the network input ``(1, 3, H, W)`` float32 (``what`` names it in an error)."""
+        return self.preprocess(rgb, what).numpy()[None]
+
+    @torch.inference_mode()
+    def encode(self, x: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """The encoder's features ``(conv2, conv3)`` of a network input ``(1, 3, H, W)`` (split networks)."""
+        return self.net.encode(torch.from_numpy(np.ascontiguousarray(x, np.float32)).to(self.device))
+
+    @torch.inference_mode()
+    def maps(self, x: np.ndarray, desired_features) -> list[np.ndarray]:
+        """``[flow, inv_depth, confidence]``, each ``(B, ·, h, w)`` float32 numpy, of the current input
+        ``x`` ``(1, 3, H, W)`` against the desired image's :meth:`encode` — the ONNX matcher's outputs
+        (rows (current, desired) and, from a symmetric network, (desired, current))."""
+        c2, c3 = self.encode(x)
+        d2, d3 = desired_features
+        if self.net.symmetric:
+            flows, rho, conf = self.net.maps_from(torch.cat([c2, d2]), torch.cat([c3, d3]), torch.cat([d2, c2]),
+                                                  torch.cat([d3, c3]))
+        else:
+            flows, rho, conf = self.net.maps_from(c2, c3, d2, d3)
+        return [t.float().cpu().numpy() for t in (flows[0], rho, conf)]
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, device: str | torch.device = "cpu") -> "PoseEstimator":
@@ -165,54 +192,8 @@ class PoseEstimator:
             return np.zeros((0, 7))
         cur = torch.stack([self.preprocess(c, f"current[{i}]") for i, c in enumerate(currents)]).to(self.device)
         des = torch.stack([self.preprocess(d, f"desired[{i}]") for i, d in enumerate(desireds)]).to(self.device)
-        if self.direct.iterations and self.split:
-            return self._refined_poses(cur, des)
         pose = normalize_pose(self.net(cur, des).float())
         return pose.double().cpu().numpy()
-
-    def _refined_poses(self, cur: torch.Tensor, des: torch.Tensor) -> np.ndarray:
-        """(N, 7) poses of the rigid network's estimate refined on the images by :attr:`direct`, as
-        the ONNX estimator does: the rows' solve, their symmetric average, one refinement on the
-        current image's maps."""
-        from vs_lightning.models.direct import TrackedMaps, average_rows, pose_of_xi
-
-        net, B = self.net, cur.shape[0]
-        conv2, conv3 = net.encode(torch.cat([cur, des]))
-        c2, c3, d2, d3 = conv2[:B], conv3[:B], conv2[B:], conv3[B:]
-        if net.symmetric:
-            a2, b2 = torch.cat([c2, d2]), torch.cat([d2, c2])
-            flows, rho, conf = net._maps_from(a2, torch.cat([c3, d3]), b2, torch.cat([d3, c3]))
-        else:
-            a2, b2 = c2, d2
-            flows, rho, conf = net._maps_from(c2, c3, d2, d3)
-        xi = net._solve_refined(a2, b2, flows, rho, conf).double().cpu().numpy()
-        rho, conf = rho.float().cpu().numpy(), conf.float().cpu().numpy()
-        cur_np, des_np = cur.float().cpu().numpy(), des.float().cpu().numpy()
-        focal = float(net.focal)
-        out = []
-        for i in range(B):
-            rows = np.stack([xi[i], xi[B + i]]) if net.symmetric else xi[i:i + 1]
-            start = average_rows(rows, bool(net.symmetric))
-            a, b = self.direct.prepare(cur_np[i]), self.direct.prepare(des_np[i])
-            refined = self.direct.refine(a, b, rho[i, 0], conf[i, 0], start, focal)
-            out.append(pose_of_xi(refined))
-            self.last_maps = TrackedMaps(rho[i, 0], conf[i, 0], focal, refined,
-                                         *((rho[B + i, 0], conf[B + i, 0]) if net.symmetric else ()))
-        return np.stack(out)
-
-    def track_pose(self, current_rgb: np.ndarray) -> np.ndarray:
-        """``(7,)`` pose of a servo step without the network: the refinement alone, from the last
-        estimate, with the last network run's maps (as
-        :meth:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator.track_pose`)."""
-        from vs_lightning.models.direct import pose_of_xi, track
-
-        if self.last_maps is None or self._desired_rgb is None:
-            raise VSLightningError("PoseEstimator.track_pose: no refined estimate of this desired image yet")
-        m = self.last_maps
-        cur = self.direct.prepare(self.preprocess(current_rgb, "current").numpy())
-        if self._desired_prepared is None:  # once per desired image, as the ONNX estimator does
-            self._desired_prepared = self.direct.prepare(self.preprocess(self._desired_rgb, "desired").numpy())
-        return pose_of_xi(track(self.direct, m, cur, self._desired_prepared))
 
     def predict_batch(self, currents: Sequence[np.ndarray], desireds: Sequence[np.ndarray]) -> np.ndarray:
         """(N, 4, 4) float64 ``T_c_cs`` for N image pairs."""
@@ -224,7 +205,6 @@ class PoseEstimator:
         """Keep ``desired_rgb`` for :meth:`predict` / :meth:`predict_pose` calls without one (the
         eager network has no per-image encoder to run ahead: it is preprocessed per call)."""
         self._desired_rgb = self._check_image(desired_rgb, "desired")
-        self.last_maps, self._desired_prepared = None, None
 
     def _desired(self, desired_rgb: np.ndarray | None) -> np.ndarray:
         if desired_rgb is not None:

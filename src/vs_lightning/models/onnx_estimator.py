@@ -38,8 +38,7 @@ import numpy as np
 
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import quaternion_to_matrix
-from vs_lightning.models.direct import (DirectRefiner, TrackedMaps, _rotation_matrices, average_rows, pose_from_rows,
-                                       pose_of_xi, track)
+from vs_lightning.models.rigid_solve import rigid_pose_numpy, solver_settings
 from vs_lightning.preprocess import FLOWNET_MEAN_RGB, preprocess_array
 from vs_lightning.provenance import file_digest
 
@@ -49,7 +48,8 @@ __all__ = ["OnnxPoseEstimator", "export_servo_graphs", "cache_dir_for", "cache_d
 GRAPH_VERSION = 2
 #: the sources (relative to the package) the exported graphs come from
 NETWORK_SOURCES = ("models/flownet.py", "models/rigid.py", "models/resnet.py", "models/head.py", "models/photometric.py",
-                   "models/estimator.py", "preprocess.py", "models/onnx_estimator.py", "models/onnx_export.py",
+                   "models/estimator.py", "models/rigid_solve.py", "preprocess.py", "models/onnx_estimator.py",
+                   "models/onnx_export.py",
                    "geometry.py", "geometry_torch.py", "camera.py")
 
 
@@ -104,11 +104,11 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
         def forward(self, current, desired2, desired3):
             c2, c3 = self.net.encode(current)
             if self.net.symmetric:  # rows: (current, desired), (desired, current)
-                flows, inv_depth, confidence = self.net._maps_from(
+                flows, inv_depth, confidence = self.net.maps_from(
                     torch.cat([c2, desired2]), torch.cat([c3, desired3]), torch.cat([desired2, c2]),
                     torch.cat([desired3, c3]))
             else:
-                flows, inv_depth, confidence = self.net._maps_from(c2, c3, desired2, desired3)
+                flows, inv_depth, confidence = self.net.maps_from(c2, c3, desired2, desired3)
             return flows[0], inv_depth, confidence
 
     files = {}
@@ -121,9 +121,7 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
             files["matcher.onnx"] = export_graph(Matcher(), (cur[:1], d2[:1], d3[:1]),
                                                  ["current", "desired2", "desired3"], ["flow", "inv_depth", "confidence"],
                                                  out / "matcher.onnx", opset, dynamic_batch=False)
-            solver = {"grid_uv": net.grid_uv[0].numpy().astype(float).tolist(), "focal": float(net.focal),
-                      "cell": list(net.cell), "damping": net.damping, "gn_iterations": net.gn_iterations,
-                      "robust_px": net.robust_px, "symmetric": net.symmetric}
+            solver = {**solver_settings(net), "grid_uv": net.grid_uv[0].numpy().astype(float).tolist()}
         else:
             files["pair.onnx"] = export_graph(PoseExportWrapper(net), (cur, des), ["current", "desired"], ["pose"],
                                               out / "pair.onnx", opset)
@@ -144,14 +142,14 @@ def export_servo_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike, ops
         os.replace(tmp, out / name)
     meta["max_abs_diff"] = diff
     meta["sha256"] = {name: file_digest(out / name) for name in files}
-    meta["record_sha256"] = _record_digest(meta)
+    meta["record_sha256"] = record_digest(meta)
     tmp = out / f"servo.json.{os.getpid()}.tmp"
     tmp.write_text(json.dumps(meta, indent=2))
     os.replace(tmp, out / "servo.json")
     return meta
 
 
-def _record_digest(meta: dict[str, Any]) -> str:
+def record_digest(meta: dict[str, Any]) -> str:
     """SHA-256 of ``servo.json``'s content but this digest itself: a damaged number in the
     solver settings would still parse as JSON and change every pose."""
     return hashlib.sha256(json.dumps({k: v for k, v in meta.items() if k != "record_sha256"},
@@ -170,7 +168,7 @@ def cache_damage(folder: str | os.PathLike) -> str | None:
         return f"servo.json is unreadable ({type(exc).__name__})"
     if not isinstance(meta, dict) or meta.get("graph_version") != GRAPH_VERSION:
         return f"servo.json is not a graph version {GRAPH_VERSION} record"
-    if not isinstance(meta.get("sha256"), dict) or meta.get("record_sha256") != _record_digest(meta):
+    if not isinstance(meta.get("sha256"), dict) or meta.get("record_sha256") != record_digest(meta):
         return "servo.json does not match its recorded SHA-256"
     for name, digest in meta["sha256"].items():
         if not (folder / name).is_file():
@@ -216,15 +214,6 @@ class OnnxPoseEstimator:
             self._pair = ort.InferenceSession(str(graphs["pair.onnx"]), so, providers=providers)
         self._desired_rgb = None
         self._desired = None  # preprocessed (1, 3, H, W) or its encoder outputs
-        self._desired_input = None  # preprocessed (1, 3, H, W)
-        self._desired_prepared = None  # for the direct refinement, made on first use
-        #: the last refined single prediction's maps and estimate (for :meth:`track_pose`)
-        self.last_maps: TrackedMaps | None = None
-        #: photometric refinement of the solve (:mod:`vs_lightning.models.direct`); off by default
-        self.direct = DirectRefiner()
-        #: the servo loop's keyframes (:class:`~vs_lightning.servo.keyframe_depth.KeyframeDepth`):
-        #: single predictions' inverse depths from the loop's own baseline; None: off
-        self.keyframes = None
 
     @classmethod
     def from_checkpoint(cls, ckpt: str | os.PathLike, threads: int = 1, cache: str | os.PathLike | None = None
@@ -257,79 +246,49 @@ class OnnxPoseEstimator:
         meta = build()
         return cls({n: folder / n for n in meta["sha256"]}, meta, threads)
 
-    # ------------------------------------------------------------------ inputs
-    def _input(self, rgb: np.ndarray, what: str) -> np.ndarray:
+    # ------------------------------------------------------------------ the network's maps (the CNN pipeline's backend)
+    @property
+    def solver(self) -> dict[str, Any]:
+        """The rigid solve's settings (:func:`~vs_lightning.models.rigid_solve.solver_settings`; split networks)."""
+        return self.meta["solver"]
+
+    def input(self, rgb: np.ndarray, what: str) -> np.ndarray:
+        """uint8 H×W×3 RGB → the network input ``(1, 3, H, W)`` float32 (``what`` names it in an error)."""
         if not isinstance(rgb, np.ndarray) or rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
             raise VSLightningError(f"{what}: expected a uint8 H×W×3 RGB image, got "
                                    f"{getattr(rgb, 'dtype', type(rgb).__name__)} {getattr(rgb, 'shape', '')}")
         return preprocess_array(rgb, self.image_size, self.mean)[None]
 
+    def encode(self, x: np.ndarray) -> list[np.ndarray]:
+        """The encoder's features ``[conv2, conv3]`` of a network input ``(1, 3, H, W)`` (split networks)."""
+        return self._encoder.run(None, {"image": x})
+
+    def maps(self, x: np.ndarray, desired_features) -> list[np.ndarray]:
+        """``[flow, inv_depth, confidence]``, each ``(B, ·, h, w)`` float32, of the current input ``x``
+        ``(1, 3, H, W)`` against the desired image's :meth:`encode` — rows (current, desired) and,
+        from a symmetric network, (desired, current)."""
+        return self._matcher.run(None, self.matcher_feeds(x, desired_features))
+
+    def matcher_feeds(self, x: np.ndarray, desired_features) -> dict[str, np.ndarray]:
+        """The matcher graph's inputs for :meth:`maps` (an input the graph does not read is left out)."""
+        d2, d3 = desired_features
+        feeds = {"current": x, "desired2": d2, "desired3": d3}
+        return {k: v for k, v in feeds.items() if k in self._matcher_inputs}
+
     def set_desired(self, desired_rgb: np.ndarray) -> None:
         """Preprocess (and encode) the desired image once."""
-        x = self._input(desired_rgb, "desired")
-        self._desired = self._encoder.run(None, {"image": x}) if self.split else x
+        x = self.input(desired_rgb, "desired")
+        self._desired = self.encode(x) if self.split else x
         self._desired_rgb = desired_rgb
-        self._desired_input, self._desired_prepared = x, None
-        self.last_maps = None
-        if self.keyframes is not None:
-            self.keyframes.reset()
 
-    # ------------------------------------------------------------------ prediction
+    # ------------------------------------------------------------------ prediction (the network's own estimate)
     def predict_pose_tensors(self, current: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """``(N, 7)`` poses of preprocessed ``(N, 3, H, W)`` float32 batches."""
         current = np.ascontiguousarray(current, np.float32)
         desired = np.ascontiguousarray(desired, np.float32)
         if self.split:
-            d2, d3 = self._encoder.run(None, {"image": desired})
-            return self._solve(self._match(current, d2, d3), current, desired)
+            return rigid_pose_numpy(*self.maps(current, self.encode(desired)), **self.solver)[None]
         return self._pair.run(None, {"current": current, "desired": desired})[0]
-
-    def _match(self, current, d2, d3):
-        feeds = {"current": current, "desired2": d2, "desired3": d3}
-        return self._matcher.run(None, {k: v for k, v in feeds.items() if k in self._matcher_inputs})
-
-    def _solve(self, maps, current: np.ndarray, desired: np.ndarray, desired_prepared=None) -> np.ndarray:
-        """``(1, 7)`` pose from the matcher's maps of one pair (rows as the graph's), refined on the
-        preprocessed images ``(1, 3, H, W)`` when :attr:`direct` is on."""
-        solver = dict(self.meta["solver"])
-        symmetric = solver.pop("symmetric")
-        if self.direct.iterations and self.direct.mode == "flow":
-            flow, rho, conf = maps
-            cur = self.direct.prepare(current[0])
-            des = desired_prepared or self.direct.prepare(desired[0])
-            flow = flow.copy()
-            flow[0] = self.direct.refine_flow(cur, des, flow[0])
-            if symmetric:
-                flow[1] = self.direct.refine_flow(des, cur, flow[1])
-            return pose_from_rows(rigid_xi_numpy(flow, rho, conf, **solver), symmetric)[None]
-        xi = rigid_xi_numpy(*maps, **solver)
-        if not self.direct.iterations:
-            return pose_from_rows(xi, symmetric)[None]
-        _, rho, conf = maps
-        cur = self.direct.prepare(current[0])
-        des = desired_prepared or self.direct.prepare(desired[0])
-        f = float(solver["focal"])
-        if self.direct.each_row:
-            xi[0] = self.direct.refine(cur, des, rho[0, 0], conf[0, 0], xi[0], f)
-            if symmetric:
-                xi[1] = self.direct.refine(des, cur, rho[1, 0], conf[1, 0], xi[1], f)
-            return pose_from_rows(xi, symmetric)[None]
-        # the network's estimate (both orders averaged) refined once, on the current image's maps
-        start = average_rows(xi, symmetric)
-        refined = self.direct.refine(cur, des, rho[0, 0], conf[0, 0], start, f)
-        self.last_maps = TrackedMaps(rho[0, 0], conf[0, 0], f, refined, *((rho[1, 0], conf[1, 0]) if symmetric else ()))
-        return pose_of_xi(refined)[None]
-
-    def track_pose(self, current_rgb: np.ndarray) -> np.ndarray:
-        """``(7,)`` pose of a servo step without the network: the refinement alone, from the last
-        estimate, with the last network run's maps (:class:`~vs_lightning.models.direct.TrackedMaps`;
-        needs a refined :meth:`predict_pose` since :meth:`set_desired`)."""
-        if self.last_maps is None or self._desired is None:
-            raise VSLightningError("OnnxPoseEstimator.track_pose: no refined estimate of this desired image yet")
-        x = self._input(current_rgb, "current")
-        if self._desired_prepared is None:
-            self._desired_prepared = self.direct.prepare(self._desired_input[0])
-        return pose_of_xi(track(self.direct, self.last_maps, self.direct.prepare(x[0]), self._desired_prepared))
 
     def predict_pose(self, current_rgb: np.ndarray, desired_rgb: np.ndarray | None = None) -> np.ndarray:
         """``(7,)`` float64 ``[t (m), q wxyz]`` of the desired camera in the current camera."""
@@ -337,15 +296,9 @@ class OnnxPoseEstimator:
             self.set_desired(desired_rgb)
         if self._desired is None:
             raise VSLightningError("OnnxPoseEstimator: call set_desired(desired_rgb) before predict(current_rgb)")
-        x = self._input(current_rgb, "current")
+        x = self.input(current_rgb, "current")
         if self.split:
-            d2, d3 = self._desired
-            if self.direct.iterations and self._desired_prepared is None:
-                self._desired_prepared = self.direct.prepare(self._desired_input[0])
-            maps = self._match(x, d2, d3)
-            if self.keyframes is not None:
-                maps = self.keyframes.correct(maps, x, self)
-            pose = self._solve(maps, x, self._desired_input, self._desired_prepared)
+            pose = rigid_pose_numpy(*self.maps(x, self._desired), **self.solver)[None]
         else:
             pose = self._pair.run(None, {"current": x, "desired": self._desired})[0]
         return pose[0].astype(np.float64)
@@ -377,65 +330,5 @@ class OnnxPoseEstimator:
 def _first_line(exc: BaseException) -> str:
     lines = str(exc).strip().splitlines()
     return lines[0][:200] if lines else ""
-
-
-# --------------------------------------------------------------------------- the pose solve
-# Written for B = 2 rows of 768 cells: a servo iteration calls it once, so the cost is numpy's
-# per-call overhead more than arithmetic (the generic batched geometry helpers cost ≈ 1 ms here).
-def _point_flow(xy1, rho, xi):
-    """``rigid.rigid_point_flow``: exact displacement ``(B, N, 2)`` of the points ``xy1 (N, 3)``
-    (normalised ``x, y, 1``) seen from ``T_c_cs = (R(θu), t)``, ``xi (B, 6)``, ``rho (B, N)``."""
-    P = xy1[None] - rho[..., None] * xi[:, None, :3]
-    Ps = P @ _rotation_matrices(xi[:, 3:])  # (Rᵀ p)ᵀ = pᵀ R
-    zs = np.maximum(Ps[..., 2:], 1e-3)
-    return Ps[..., :2] / zs - xy1[None, :, :2]
-
-
-def rigid_pose_numpy(flow, inv_depth, confidence, *, symmetric, **solver) -> np.ndarray:
-    """``FlowNetCRigidPose.solve`` + ``pose_from_features``'s symmetric average in float64 numpy:
-    maps ``(B, ·, h, w)`` (B = 2 rows (current, desired), (desired, current) when ``symmetric``)
-    → pose ``(7,)`` ``[t, unit q wxyz, w >= 0]``. Checked against the network at export."""
-    return pose_from_rows(rigid_xi_numpy(flow, inv_depth, confidence, **solver), symmetric)
-
-
-def rigid_xi_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping, gn_iterations, robust_px
-                   ) -> np.ndarray:
-    """``FlowNetCRigidPose.solve`` in float64 numpy: maps ``(B, ·, h, w)`` → ``ξ = (t, θu) (B, 6)``
-    of each row's ``T_ab`` (image A's camera to image B's)."""
-    flow, rho, wgt = (np.asarray(a, np.float64) for a in (flow, inv_depth, confidence))
-    B = flow.shape[0]
-    x, y = (np.asarray(grid_uv, np.float64) / focal).reshape(2, -1)
-    xy1 = np.stack([x, y, np.ones_like(x)], axis=-1)  # (N, 3)
-    scale = np.array([cell[1], cell[0]], np.float64) / focal  # (x, y) normalised units per cell of flow
-    obs = flow.reshape(B, 2, -1).transpose(0, 2, 1) * scale  # (B, N, 2)
-    rho = rho.reshape(B, -1)
-    wgt = wgt.reshape(B, -1)
-    wgt = wgt / np.maximum(wgt.mean(axis=1, keepdims=True), 1e-6)
-    # the interaction matrices of every cell (camera.point_interaction_matrix), rows u, v: (B, N, 2, 6)
-    L = np.zeros((B, x.size, 2, 6))
-    L[:, :, 0, 0] = L[:, :, 1, 1] = -rho
-    L[:, :, 0, 2], L[:, :, 1, 2] = rho * x, rho * y
-    L[:, :, 0, 3], L[:, :, 1, 4] = x * y, -x * y
-    L[:, :, 0, 4], L[:, :, 1, 3] = -(1 + x * x), 1 + y * y
-    L[:, :, 0, 5], L[:, :, 1, 5] = y, -x
-    L = L.reshape(B, -1, 6)
-    obs = obs.reshape(B, -1)
-    eye = np.eye(6)
-
-    def damped(w):  # Σ w LᵀL + μ·mean(diag)·I, as one matrix product
-        Lw = L * np.repeat(w, 2, axis=1)[..., None]
-        A = Lw.transpose(0, 2, 1) @ L
-        mu = damping * np.trace(A, axis1=1, axis2=2) / 6.0 + 1e-9
-        return A + mu[:, None, None] * eye, Lw
-
-    A, Lw = damped(wgt)
-    xi = np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ obs[..., None]))[..., 0]
-    for _ in range(int(gn_iterations)):
-        r = obs - _point_flow(xy1, rho, xi).reshape(B, -1)
-        if robust_px > 0:
-            rr = r.reshape(B, -1, 2)
-            A, Lw = damped(wgt / (1.0 + (rr * rr).sum(-1) / (robust_px / focal) ** 2))
-        xi = xi + np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ r[..., None]))[..., 0]
-    return xi
 
 

@@ -220,7 +220,7 @@ class FlowNetCRigidPose(nn.Module):
                              f"image_size={self.image_size}")
         return self.flownet.encode(self.input_norm(images))
 
-    def _maps_from(self, a2, a3, b2, b3):
+    def maps_from(self, a2, a3, b2, b3):
         """Flow pyramid, inverse depth and confidence of encoded images ``a`` (current) and ``b``."""
         flows, feats = self.flownet.match(a2, a3, b2, b3, pyramid=True, features=True)
         flow2 = flows[0]
@@ -316,13 +316,13 @@ class FlowNetCRigidPose(nn.Module):
         """The pose ``(B, 7)`` from both images' :meth:`encode` outputs (everything after the
         encoder; symmetric inference included)."""
         if not self.symmetric:
-            return self._pose(*self._maps_from(cur2, cur3, des2, des3), a2=cur2, b2=des2)
+            return self._pose(*self.maps_from(cur2, cur3, des2, des3), a2=cur2, b2=des2)
         # both directions in one batch: (current, desired) gives T_c_cs, (desired, current) its
         # inverse; their mean cancels the estimator's content-dependent bias, and two identical
         # images give zero rotation and a second-order-small translation (the end of a servo run)
         B = cur2.shape[0]
         a2, b2 = torch.cat([cur2, des2]), torch.cat([des2, cur2])
-        flows, inv_depth, confidence = self._maps_from(a2, torch.cat([cur3, des3]), b2, torch.cat([des3, cur3]))
+        flows, inv_depth, confidence = self.maps_from(a2, torch.cat([cur3, des3]), b2, torch.cat([des3, cur3]))
         xi = self._solve_refined(a2, b2, flows, inv_depth, confidence)
         fwd, bwd = xi[:B], xi[B:]
         R_b = axis_angle_to_matrix(bwd[:, 3:])
@@ -346,7 +346,7 @@ class FlowNetCRigidPose(nn.Module):
         B = current.shape[0]
         conv2, conv3 = self.encode(torch.cat([current, desired]))
         a2, b2 = conv2[:B], conv2[B:]
-        flows, inv_depth, confidence = self._maps_from(a2, conv3[:B], b2, conv3[B:])
+        flows, inv_depth, confidence = self.maps_from(a2, conv3[:B], b2, conv3[B:])
         # with refine_iterations > 0 the refinement is trained as it runs at inference
         pose = self._pose(flows, inv_depth, confidence, a2=a2, b2=b2)
         return pose, {"flows": flows, "inv_depth": inv_depth, "confidence": confidence}

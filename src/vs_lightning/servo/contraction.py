@@ -136,18 +136,17 @@ def check_settings(scenes, views_per_scene, seed, camera_width, camera_height) -
 
 
 def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", backend: str = "torch",
-                   photometric: dict | None = None, keyframe_mm: float = 0.0, keyframe_method: str = "photometric",
-                   keyframe_settings: dict | None = None):
-    """``"cnn"`` (the network of ``ckpt`` as a
-    :class:`~vs_lightning.models.estimator.RelativePoseEstimator`: ``backend="torch"``, the eager
-    :class:`~vs_lightning.models.estimator.PoseEstimator` on ``device``, one batch per view; or
-    ``"onnx"``, the servo loop's :class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator`),
-    ``"oracle"`` (:class:`OracleEstimator`) or ``"zero"`` (:class:`NoMotionEstimator`).
-    ``photometric``: the direct refinement of each estimate (``controller.photometric``'s fields).
-    ``keyframe_mm`` > 0: the loop's keyframe depth (:class:`~vs_lightning.servo.keyframe_depth.KeyframePairs`,
-    an ONNX backend and the rigid network), its keyframes at least this far away, measured by
-    ``keyframe_method`` (:data:`~vs_lightning.servo.keyframe_depth.METHODS`), with any other
-    ``controller.keyframe_depth`` field from ``keyframe_settings`` (the rest: its defaults)."""
+                   photometric: dict | None = None, keyframe_mm: float = 0.0, keyframe_settings: dict | None = None):
+    """``"cnn"`` (the network of ``ckpt`` on ``backend`` — ``torch``: the eager
+    :class:`~vs_lightning.models.estimator.PoseEstimator` on ``device``, one batch per view; ``onnx``
+    or ``onnx_int8``: the servo loop's graphs — as a
+    :class:`~vs_lightning.models.estimator.RelativePoseEstimator`), ``"oracle"``
+    (:class:`OracleEstimator`) or ``"zero"`` (:class:`NoMotionEstimator`).
+    ``photometric``: the direct refinement (``controller.photometric``'s fields; ``iterations`` 0:
+    the network's own estimate). ``keyframe_mm`` > 0: the loop's keyframe depth too, its keyframes
+    this far away, with any other ``controller.keyframe_depth`` field from ``keyframe_settings``.
+    With either, each pair is estimated by the servo loop's own pipeline
+    (:class:`~vs_lightning.servo.cnn.controller.CNNPose`, as its first step: :class:`PipelinePairs`)."""
     if kind == "zero":
         return NoMotionEstimator()
     if kind == "oracle":
@@ -159,40 +158,62 @@ def make_estimator(kind: str, ckpt: str | None = None, device: str = "cpu", back
             f"ckpt={ckpt!r}: checkpoint not found. Train one with `python train.py` (or `dvc repro train`; "
             "the pipeline writes outputs/train/checkpoints/best.ckpt), or pass ckpt=PATH or ckpt=shipped "
             "(estimator=oracle or estimator=zero need none)")
-    if backend not in ("torch", "onnx", "onnx_int8"):
-        raise VSLightningError(f"backend={backend!r}: expected torch, onnx or onnx_int8")
-    from vs_lightning.models.release import resolve_checkpoint
     from vs_lightning.models.direct import DirectRefiner
+    from vs_lightning.models.release import resolve_checkpoint
+    from vs_lightning.servo.cnn.network import load_network
 
     refiner = DirectRefiner.from_settings(photometric, "photometric")
     path, _ = resolve_checkpoint(str(ckpt), announce=False)
-    if backend in ("onnx", "onnx_int8"):
-        if backend == "onnx":
-            from vs_lightning.models.onnx_estimator import OnnxPoseEstimator
-
-            est = OnnxPoseEstimator.from_checkpoint(path)
-        else:
-            from vs_lightning.servo.onnx_int8 import load_int8_estimator
-
-            est = load_int8_estimator(path)
-        est.direct = refiner
-        if keyframe_mm > 0:
-            from vs_lightning.servo.keyframe_depth import KeyframeDepth, KeyframePairs
-
-            if not est.split:
-                raise VSLightningError(f"keyframe_mm={keyframe_mm:g}: {ckpt} is not a rigid-flow network "
-                                       "(model=flownetc_rigid has the flow and inverse depth to triangulate with)")
-            settings = {**dict(keyframe_settings or {}), "enabled": True, "method": str(keyframe_method),
-                        "baseline_mm": float(keyframe_mm)}
-            return KeyframePairs(est, KeyframeDepth.from_settings(settings))
-        return est
+    network = load_network(path, backend, device, threads=1)
+    if not refiner.iterations and not keyframe_mm > 0:
+        return network
+    if not network.split:
+        raise VSLightningError(f"photometric.iterations / keyframe_mm: {ckpt} is not a rigid-flow network (the "
+                               "refinement and keyframe depth need its maps: model=flownetc_rigid)")
+    keyframes = None
     if keyframe_mm > 0:
-        raise VSLightningError(f"keyframe_mm={keyframe_mm:g}: needs backend=onnx or onnx_int8 (the servo loop's graphs)")
-    from vs_lightning.models.estimator import PoseEstimator
+        import dataclasses
 
-    est = PoseEstimator.from_checkpoint(str(path), device=device)
-    est.direct = refiner
-    return est
+        from vs_lightning.servo.cnn.keyframes import KeyframeDepth
+
+        fields = {**dict(keyframe_settings or {}), "enabled": True, "baseline_mm": float(keyframe_mm)}
+        unknown = sorted(set(fields) - {f.name for f in dataclasses.fields(KeyframeDepth)})
+        if unknown:
+            raise VSLightningError(f"keyframe_depth: unknown setting(s) {', '.join(unknown)}; expected "
+                                   f"{', '.join(f.name for f in dataclasses.fields(KeyframeDepth))}")
+        keyframes = KeyframeDepth(**fields)
+    return PipelinePairs(network, refiner, keyframes)
+
+
+class PipelinePairs:
+    """The servo loop's estimator, one pair at a time (:meth:`CNNPose.estimate_pair
+    <vs_lightning.servo.cnn.controller.CNNPose.estimate_pair>`: its first step, no tracked steps),
+    with the keyframe depth when ``keyframes`` is given. ``predict_batch(currents, desireds,
+    keyframes=)``: ``keyframes[i]`` is ``(rgb, T_c_k)`` — a uint8 (H, W, 3) image of pair ``i``'s
+    scene from a camera at ``T_c_k`` (4, 4) in the current camera's frame — or None."""
+
+    def __init__(self, network, refiner, keyframes=None):
+        from vs_lightning.servo.cnn.controller import CNNPose
+        from vs_lightning.servo.cnn.tracking import TrackingSchedule
+
+        self.pipeline = CNNPose(network, refiner, TrackingSchedule(network_every=1), keyframes)
+        self.keyframes, self.image_size = keyframes, network.image_size
+        #: pairs given a keyframe, and of them those whose depth it rescaled (the rest: flat images)
+        self.with_keyframe, self.rescaled = 0, 0
+
+    def predict_batch(self, currents, desireds, keyframes=None) -> np.ndarray:
+        """``(N, 4, 4)`` float64 ``T_c_cs`` of N pairs (see the class docstring)."""
+        keyframes = [None] * len(currents) if keyframes is None else keyframes
+        if not len(currents) == len(desireds) == len(keyframes):
+            raise VSLightningError(f"predict_batch: {len(currents)} current images, {len(desireds)} desired images "
+                                   f"and {len(keyframes)} keyframes")
+        out = []
+        for c, d, k in zip(currents, desireds, keyframes):
+            out.append(self.pipeline.estimate_pair(c, d, k))
+            if k is not None and self.keyframes is not None:
+                self.with_keyframe += 1
+                self.rescaled += self.keyframes.rescaled
+        return np.stack(out) if out else np.zeros((0, 4, 4))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -373,7 +394,7 @@ def contraction_diagnostic(estimator, scenes: Sequence[str] = ("house", "kitchen
             seed, independent of the goal's; under the current view's light) — handed to the
             estimator's ``predict_batch(..., keyframes=[(rgb, T_c_k) or None])`` with its pose in
             the current camera's frame: what the servo loop knows of a frame it kept by its
-            odometry (:mod:`vs_lightning.servo.keyframe_depth`). Pure rotations get none (a loop
+            odometry (:mod:`vs_lightning.servo.cnn.keyframes`). Pure rotations get none (a loop
             turning in place has no baseline). 0: single pairs.
 
     Returns:
@@ -695,7 +716,6 @@ def diagnose(cfg) -> dict[str, Any]:
                                "(estimator=cnn)")
     estimator = make_estimator(estimator_kind, cfg.get("ckpt"), str(cfg.get("device", "cpu")), backend,
                                photometric=_plain(cfg.get("photometric")), keyframe_mm=float(keyframe_mm),
-                               keyframe_method=str(cfg.get("keyframe_method", "photometric")),
                                keyframe_settings=_plain(cfg.get("keyframe_depth")))
     load_s = time.perf_counter() - t0
     if cfg.get("threads") and estimator_kind == "cnn" and backend == "torch":
@@ -712,12 +732,9 @@ def diagnose(cfg) -> dict[str, Any]:
         result["meta"]["backend"] = str(cfg.get("backend", "torch"))
         result["meta"]["photometric"] = _plain(cfg.get("photometric"))
         if keyframe_mm > 0:
-            result["meta"]["keyframe_method"] = str(cfg.get("keyframe_method", "photometric"))
-            from vs_lightning.servo.keyframe_depth import KEYFRAME_FIELDS
+            import dataclasses
 
-            kd = estimator.keyframes  # every keyframe setting the run used, defaults included
-            result["meta"]["keyframe_depth"] = {k: (list(v) if isinstance(v, tuple) else v)
-                                                for k, v in vars(kd).items() if k in KEYFRAME_FIELDS}
+            result["meta"]["keyframe_depth"] = dataclasses.asdict(estimator.keyframes)  # every setting, defaults too
     result["meta"]["seconds"]["load_estimator"] = load_s
     paths = write_outputs(result, cfg.out_dir)
     print(format_tables(result))

@@ -6,7 +6,7 @@
 Every ``1 / rate_hz`` s: read the newest frame from a **camera source**, run the servo loop's body
 (:func:`vs_lightning.servo.runner.servo_step`, as the benchmark's episode does: estimate ``T_c_cs``
 with a controller that needs images only — the CNN, ``controller.*`` as in
-``conf/controller/cnn.yaml`` — and the PBVS law), keep what the robot can execute
+:class:`~vs_lightning.servo.cnn.settings.CNNSettings` — and the PBVS law), keep what the robot can execute
 (``Quadrotor.project`` for ``robot=quadrotor``), **saturate** it and send it to a **velocity sink** —
 until the controller's stop test holds, ``max_frames``, or Ctrl-C. This module adds only the
 camera, the sink, the pacing and the watchdog.
@@ -42,6 +42,10 @@ import numpy as np
 
 from vs_lightning.cli import structured_app
 from vs_lightning.errors import VSLightningError
+from vs_lightning.servo.cnn.settings import CNNSettings
+
+#: the checkpoint `dvc repro` trains (relative to the working directory): ckpt=auto's first choice
+PIPELINE_CKPT = "outputs/train/checkpoints/best.ckpt"
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
@@ -83,17 +87,8 @@ class LiveConfig:
     desired: str = ""  # an image file, or "sim" (the sim camera's episode goal)
     camera: CameraConfig = field(default_factory=CameraConfig)
     sink: SinkConfig = field(default_factory=SinkConfig)
-    # the CNN controller: conf/controller/cnn.yaml's arguments and defaults
-    controller: dict = field(default_factory=lambda: {"ckpt": "auto", "gain": 0.25, "backend": "onnx", "device": "cpu",
-                                                      "stop_translation_m": 0.001, "stop_rotation_deg": 0.3,
-                                                      "stop_patience": 8, "max_step_m": 0.05, "max_step_deg": 5.0,
-                                                      "threads": 1, "photometric": {"iterations": 5},
-                                                      "tracking": {"network_every": 5, "within_mm": 50.0,
-                                                                   "within_deg": 2.0, "predict": False},
-                                                      "motion_scale": {"enabled": False},
-                                                      "keyframe_depth": {"enabled": True, "method": "photometric",
-                                                                         "baseline_mm": 30.0},
-                                                      "pipeline_ckpt": "outputs/train/checkpoints/best.ckpt"})
+    # the CNN controller: every setting of vs_lightning.servo.cnn.settings.CNNSettings, its defaults
+    controller: CNNSettings = field(default_factory=lambda: CNNSettings(pipeline_ckpt=PIPELINE_CKPT))
     rate_hz: float = 10.0  # 0: as fast as frames come (simulation)
     max_linear_mps: float = 0.5
     max_angular_dps: float = 45.0
@@ -337,7 +332,7 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
     """Run the loop (module docstring); returns a summary. ``source``, ``sink`` and ``controller``
     override the configured ones (tests, notebooks); ``stop`` ends the loop from another thread."""
     from vs_lightning.geometry import se3_exp
-    from vs_lightning.servo.controllers import CNNController
+    from vs_lightning.servo.cnn import CNNController
     from vs_lightning.servo.features import Observation
     from vs_lightning.servo.robots import LEVEL_CAMERA, make_robot
     from vs_lightning.servo.runner import servo_step
@@ -354,7 +349,7 @@ def run_live(cfg: LiveConfig, source: CameraSource | None = None, sink: Sink | N
     else:
         raise VSLightningError("desired=IMAGE is required (the goal view; desired=sim with camera=sim)")
     sink = sink or make_sink(cfg)
-    ctrl = controller or CNNController(**cfg.controller)
+    ctrl = controller or CNNController(cfg.controller)
     ctrl.reset(Observation(rgb=desired))
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -159,7 +159,7 @@ def export_int8_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike | Non
                                           quantize_static)
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
-    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, _record_digest, cache_dir_for
+    from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, record_digest, cache_dir_for
     from vs_lightning.provenance import file_digest
 
     t0 = time.perf_counter()
@@ -176,8 +176,8 @@ def export_int8_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike | Non
         raise VSLightningError(f"int8 calibration: {len(scenes)} scene(s) of pairs; expected more than {HELD_OUT_SCENES}")
     calib = [p for s in scenes[:-HELD_OUT_SCENES] for p in s]
     held = [p for s in scenes[-HELD_OUT_SCENES:] for p in s]
-    cur = [ref._input(c, "calibration current") for c, _ in calib]
-    des_feats = [ref._encoder.run(None, {"image": ref._input(d, "calibration desired")}) for _, d in calib]
+    cur = [ref.input(c, "calibration current") for c, _ in calib]
+    des_feats = [ref.encode(ref.input(d, "calibration desired")) for _, d in calib]
 
     class Feeds(CalibrationDataReader):
         def __init__(self, feeds):
@@ -186,8 +186,7 @@ def export_int8_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike | Non
         def get_next(self):
             return next(self._it, None)
 
-    matcher_feeds = [{k: v for k, v in {"current": x, "desired2": d[0], "desired3": d[1]}.items()
-                      if k in ref._matcher_inputs} for x, d in zip(cur, des_feats)]
+    matcher_feeds = [ref.matcher_feeds(x, d) for x, d in zip(cur, des_feats)]
     graphs = {"encoder.onnx": [{"image": x} for x in cur], "matcher.onnx": matcher_feeds}
     tmp = {}
     # quiet ONNX Runtime's quantization tools (Hydra programs log INFO): one summary line is printed below
@@ -231,7 +230,7 @@ def export_int8_graphs(ckpt: str | os.PathLike, out_dir: str | os.PathLike | Non
                           "rotation_deg_median": float(np.median(dr)), "rotation_deg_p90": float(np.percentile(dr, 90)),
                           "goal_translation_m": goal, "build_s": round(time.perf_counter() - t0, 1)}
     meta["sha256"] = {name: file_digest(out / name) for name in tmp}
-    meta["record_sha256"] = _record_digest(meta)
+    meta["record_sha256"] = record_digest(meta)
     rec = out / f"servo.json.{os.getpid()}.tmp"
     rec.write_text(json.dumps(meta, indent=2))
     os.replace(rec, out / "servo.json")
