@@ -26,8 +26,7 @@ stages:
     outs:
       - data/synthetic:
           persist: true
-    metrics:
-      - outputs/prepare/motion_stats.json:
+      - outputs/prepare/motion_stats.json:   # the pairs' motion histogram
           cache: false
 
   train:
@@ -65,8 +64,7 @@ stages:
       - train
     outs:
       - outputs/train/checkpoints
-    metrics:
-      - outputs/train/metrics.json:
+      - outputs/train/metrics.json:   # status, steps, validation metrics (the headline: report's)
           cache: false
     plots:
       # Lightning's CSVLogger: train, lr and val metrics in separate rows at the same step
@@ -169,7 +167,10 @@ stages:
       - src/vs_lightning/side_by_side.py
       - conf/diagnose.yaml
       - src/vs_lightning/servo/contraction.py
-      - src/vs_lightning/servo/keyframe_depth.py
+      - src/vs_lightning/servo/cnn
+      - src/vs_lightning/servo/controllers.py
+      - src/vs_lightning/servo/features.py
+      - src/vs_lightning/servo/task.py
       - src/vs_lightning/servo/onnx_int8.py
       - src/vs_lightning/servo/episodes.py
       - src/vs_lightning/servo/evaluate.py
@@ -196,8 +197,7 @@ stages:
           cache: false
       - outputs/diagnose/keyframe:
           cache: false
-    metrics:
-      - outputs/diagnose/contraction.json:
+      - outputs/diagnose/contraction.json:   # per size and scene (the headline: report's)
           cache: false
     plots:
       - outputs/diagnose/contraction.png:
@@ -212,6 +212,7 @@ stages:
       - outputs/diagnose
       - outputs/train/metrics.json
       - src/vs_lightning/report.py
+      - src/vs_lightning/headline.py
       - src/vs_lightning/viz
       - src/vs_lightning/geometry.py
       - src/vs_lightning/geometry_torch.py
@@ -221,8 +222,6 @@ stages:
       - src/vs_lightning/servo/results.py
       - src/vs_lightning/servo/contraction.py
       - src/vs_lightning/servo/controllers.py
-      - src/vs_lightning/servo/motion_scale.py
-      - src/vs_lightning/servo/keyframe_depth.py
       - src/vs_lightning/servo/features.py
       - src/vs_lightning/servo/task.py
     outs:
@@ -230,9 +229,16 @@ stages:
           cache: false
       - outputs/report/report.md:
           cache: false
-    metrics:
+      # the full results: per controller, per scene, the House case
       - outputs/report/metrics.json:
           cache: false
+    # the pipeline's only metrics, what `dvc metrics show`, `dvc metrics diff` and `dvc exp show`
+    # compare: the headline, a few numbers per controller, the training and each diagnostic run
+    # picked from the full JSON files (vs_lightning/headline.py), one file per row. In DVC's cache,
+    # unlike the files above: outputs/ is not in git, and `dvc exp show` reads an experiment's
+    # metrics from its commit or the cache
+    metrics:
+      - outputs/report/headline
     plots:
       - outputs/report/success_by_scene.csv:
           cache: false

@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from vs_lightning.headline import count_values
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {
     "render": {"num_scenes": 2, "frames_per_sequence": 12, "test_frames_per_sequence": 6, "width": 64, "height": 48,
@@ -80,8 +82,22 @@ def test_pipeline_all_stages_tiny(tmp_path):
     p = _dvc(work, "repro")
     assert p.returncode == 0
     assert "Running stage" not in p.stdout, p.stdout
+    # the pipeline's metrics are the headline alone: a row per controller, the training, each
+    # diagnostic run (the full JSON files are plain outputs)
+    p = _dvc(work, "metrics", "show", "--json")
+    assert p.returncode == 0, p.stderr
+    shown = {Path(k).as_posix(): v["data"] for k, v in json.loads(p.stdout)[""]["data"].items()}
+    rows = ("cnn", "oracle", "photometric", "training", "contraction", "contraction_lighting", "contraction_refined",
+            "contraction_keyframe")
+    assert set(shown) == {f"outputs/report/headline/{r}.json" for r in rows}, sorted(shown)
+    assert count_values(shown) <= 60
+    assert shown["outputs/report/headline/cnn.json"]["success"] == report["cnn"]["success_rate"]
+    assert shown["outputs/report/headline/training.json"] == {
+        "status": "finished", "steps": 4, "max_steps": 4,
+        "best_val_pose_err": json.loads((work / "outputs/train/metrics.json").read_text())["best_model_score"]}
     p = _dvc(work, "metrics", "show")
-    assert p.returncode == 0 and "success_rate" in p.stdout.replace("cnn.success_rate", "success_rate")
+    assert p.returncode == 0 and len(p.stdout.splitlines()) == 1 + len(rows), p.stdout
+    print(p.stdout)  # what a user sees (pytest -s)
     p = _dvc(work, "plots", "show", "--out", str(tmp_path / "plots"))
     assert p.returncode == 0, p.stderr
     # a training parameter changed: train and what follows rerun, prepare does not

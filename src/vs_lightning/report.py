@@ -7,7 +7,8 @@ It reads the pipeline's outputs by default; an ad-hoc run writes into ``outputs/
 the DVC pipeline's ``report`` stage into ``outputs/report`` (``out_dir=outputs/report``).
 
 Writes ``metrics.json`` keyed by controller (aggregated over the scenes, with per-scene
-entries and the paper_house case), ``report.md`` (tables), ``success_by_scene.csv`` (for
+entries and the paper_house case), ``headline/`` (the few numbers ``dvc metrics show`` prints:
+:mod:`vs_lightning.headline`), ``report.md`` (tables), ``success_by_scene.csv`` (for
 ``dvc plots``) and the figures (``figures/``): qualitative grid, a trajectory plot, the comparison bar chart,
 success per scene and training curves. When ``diag_dir`` holds the estimator contraction
 diagnostic (``contraction.json``, from ``diagnose.py``), report.md gets its tables and
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from vs_lightning.cli import structured_app
 from vs_lightning.errors import VSLightningError
+from vs_lightning.headline import read_headline, write_headline
 from vs_lightning.servo.results import results_table
 
 
@@ -184,6 +186,7 @@ def build_report(eval_dir: Path, train_dir: Path | None, out_dir: Path, diag_dir
         report["cnn"]["training"] = {k: train_metrics.get(k) for k in ("status", "global_step", "max_steps",
                                                                         "wall_time_s", "message")}
     (out_dir / "metrics.json").write_text(json.dumps(report, indent=2))
+    write_headline(read_headline(out_dir / "metrics.json", train_dir, diag_dir), out_dir / "headline")
 
     scenes = sorted({s for m in report.values() for s in m.get("per_scene", {})})
     with (out_dir / "success_by_scene.csv").open("w") as f:
