@@ -13,12 +13,13 @@ PYTEST_ARGS ?=
 TEST_WORKERS ?= 2
 XDIST = $(if $(filter 0,$(TEST_WORKERS)),-p no:xdist,-n $(TEST_WORKERS) --dist loadfile)
 
-.PHONY: help install dev test test-pipeline test-slow test-all lock clean-venv demo benchmark-shipped bench
+.PHONY: help install dev test test-cpu-paths test-pipeline test-slow test-all lock clean-venv demo benchmark-shipped bench
 
 help:
 	@echo "make install    create $(VENV)/ with pinned deps + the package (editable); CPU Vulkan for SAPIEN"
 	@echo "make dev        install + the development tools of pyproject's [dev] extra (ruff)"
 	@echo "make test       install if needed, then run the default (fast) test suite"
+	@echo "make test-cpu-paths  the fast suite with the math libraries off this CPU's fastest kernels (CPU_PATHS=generic|avx2)"
 	@echo "make test-pipeline  the pipeline smoke tests: every dvc stage, and benchmark_weights, at tiny sizes (≈ 4 min; slow-marked)"
 	@echo "make test-slow  run the slow tests too"
 	@echo "make demo       the main job: dvc repro (render data → train → servo benchmark → report)"
@@ -65,6 +66,22 @@ dev: install
 
 test: install
 	$(PY) -m pytest $(XDIST) $(PYTEST_ARGS)
+
+# The fast suite again with torch, oneDNN, MKL, OpenBLAS, NumPy and ONNX Runtime held off this CPU's
+# fastest kernels: the floating point another x86-64 machine computes (docs/testing.md). CI runs
+# CPU_PATHS=generic. generic: the SSE kernels every x86-64 CPU has, ONNX Runtime's graph
+# optimisations off; avx2: an AVX2 CPU without AVX-512, one OpenMP thread.
+CPU_PATHS ?= generic
+NPY_AVX512 := AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL
+CPU_ENV_generic := ATEN_CPU_CAPABILITY=default ONEDNN_MAX_CPU_ISA=SSE41 MKL_ENABLE_INSTRUCTIONS=SSE4_2 \
+	OPENBLAS_CORETYPE=Prescott NPY_DISABLE_CPU_FEATURES="SSSE3 SSE41 POPCNT SSE42 AVX F16C FMA3 AVX2 $(NPY_AVX512)" \
+	VS_LIGHTNING_TEST_ORT_OPT=0
+CPU_ENV_avx2 := ATEN_CPU_CAPABILITY=avx2 ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 \
+	OPENBLAS_CORETYPE=Haswell NPY_DISABLE_CPU_FEATURES="$(NPY_AVX512)" OMP_NUM_THREADS=1
+test-cpu-paths: install
+	@$(if $(CPU_ENV_$(CPU_PATHS)),true,echo "CPU_PATHS=$(CPU_PATHS): expected generic or avx2"; exit 2)
+	$(CPU_ENV_$(CPU_PATHS)) PYTHONPATH="$(CURDIR)/tests/cpu_paths$${PYTHONPATH:+:$$PYTHONPATH}" \
+		$(PY) -m pytest $(XDIST) $(PYTEST_ARGS)
 
 test-pipeline: install
 	$(PY) -m pytest -m slow tests/test_pipeline.py $(PYTEST_ARGS)

@@ -150,7 +150,7 @@ def test_bench_controllers_names_set_the_cnn_controllers_tracking():
 
     assert bench_controllers.make_controller("cnn_every3", "shipped").feature.tracking.network_every == 3
     within = bench_controllers.make_controller("cnn_within50", "shipped")
-    assert within.feature.tracking.within_mm == 50.0 and within.backend == "onnx"
+    assert within.feature.tracking.within_mm == 50.0 and within.backend == "onnx"  # exact: the setting stored
     with pytest.raises(SystemExit, match="cnn_withinN"):
         bench_controllers.make_controller("cnn_within", "shipped")
     # cnn:GROUP.FIELD=VALUE,...: any other setting of the controller

@@ -21,7 +21,7 @@ def test_from_fov_is_the_renderers_camera_to_the_bit(w, h, fovy):
     cam = PinholeCamera.from_fov(w, h, fovy, near=0.05, far=60.0)
     assert cam.K.dtype == np.float64 and cam.K.tobytes() == old_K.tobytes()
     assert cam.fovy_deg == fovy and cam.focal == f and cam.is_square_centred
-    assert (cam.near, cam.far) == (0.05, 60.0)
+    assert (cam.near, cam.far) == (0.05, 60.0)  # exact: the arguments stored
     # the same camera given by its intrinsics derives the same angle (to rounding)
     plain = PinholeCamera(w, h, cam.fx, cam.fy, cam.cx, cam.cy)
     assert plain == PinholeCamera.from_fov(w, h, fovy) and math.isclose(plain.fovy_deg, fovy, rel_tol=1e-12)
@@ -31,7 +31,7 @@ def test_resize_follows_cv2_pixel_centres():
     """resize == the former Intrinsics.scaled: f·s and x' = (x + 0.5)·s − 0.5, bit for bit."""
     cam = PinholeCamera(16, 12, 100.0, 110.0, 8.0, 6.0)
     small = cam.resize(8, 6)
-    np.testing.assert_array_equal(small.K, [[50, 0, 3.75], [0, 55, 2.75], [0, 0, 1]])
+    np.testing.assert_array_equal(small.K, [[50, 0, 3.75], [0, 55, 2.75], [0, 0, 1]])  # exact: halves and quarters of small integers, binary fractions
     for w, h in ((640, 480), (512, 384), (7, 5)):
         sx, sy = w / 640, h / 480
         old = (585.0 * sx, 585.0 * sy, (320.0 + 0.5) * sx - 0.5, (240.0 + 0.5) * sy - 0.5)
@@ -90,7 +90,7 @@ def test_from_mapping_and_the_seven_scenes_default():
                                                 "width": 640, "height": 480}
     assert PinholeCamera.from_mapping(None) is SEVEN_SCENES_CAMERA
     cam = PinholeCamera.from_mapping({"fx": 500, "width": "320"}, source="data.intrinsics")
-    assert (cam.fx, cam.fy, cam.width, cam.height) == (500.0, 585.0, 320, 480)
+    assert (cam.fx, cam.fy, cam.width, cam.height) == (500.0, 585.0, 320, 480)  # exact: the mapping's values stored
     assert PinholeCamera.from_mapping(cam.to_mapping()) == cam
     with pytest.raises(VSLightningError, match=r"data.intrinsics: unknown intrinsics keys \['f'\]"):
         PinholeCamera.from_mapping({"f": 1}, source="data.intrinsics")
@@ -146,4 +146,4 @@ def test_point_interaction_matrix_numpy_and_torch_one_formula():
     np.testing.assert_allclose(Lt.detach().numpy(), L, atol=1e-6)
     Lt.sum().backward()
     assert all(torch.isfinite(a.grad).all() for a in t)
-    assert point_interaction_matrix(0.0, 0.0, 0.0)[0, 2] == 0.0  # a point at infinity: no translation term
+    assert point_interaction_matrix(0.0, 0.0, 0.0)[0, 2] == 0.0  # exact: a point at infinity: a literal 0 translation term

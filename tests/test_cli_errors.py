@@ -60,7 +60,7 @@ def _pose(root: Path) -> Path:
 
 
 BAD_TRAIN_INPUTS = ("beta", "lr", "image_size", "shading", "missing_root", "unknown_scene", "nan_pose",
-                    "non_rigid_pose", "depth_8bit", "empty_split")
+                    "non_rigid_pose", "depth_8bit", "empty_split", "colour_not_png", "unknown_key")
 
 
 def _bad_train_case(tmp_path: Path, case: str) -> tuple[list[str], tuple[str, ...]]:
@@ -93,6 +93,12 @@ def _bad_train_case(tmp_path: Path, case: str) -> tuple[list[str], tuple[str, ..
     elif case == "empty_split":
         (root / "fire" / "TrainSplit.txt").write_text("# nothing\n")
         expected = ("TrainSplit.txt", "empty")
+    elif case == "colour_not_png":  # refused when the data set is opened (its signature), not when a batch reads it
+        png = root / "fire" / "seq-02" / "frame-000003.color.png"
+        png.write_bytes(np.random.default_rng(45).integers(0, 256, 300, dtype=np.uint8).tobytes())
+        expected = ("fire/seq-02/frame-000003.color.png", "not a PNG file")
+    elif case == "unknown_key":
+        args, expected = args + ["max_minute=5"], ("max_minute=5", "no setting 'max_minute'", "max_minutes")
     return args, expected
 
 
@@ -163,6 +169,9 @@ def test_data_check_cli_lists_every_bad_file(tmp_path):
     ("vs_lightning.export", [], "ckpt=PATH is required"),
     ("vs_lightning.data.render", ["trajectory=zigzag", "num_scenes=1"], "trajectory='zigzag'"),
     ("vs_lightning.report", ["eval_dir=missing_dir"], "missing_dir/medium/metrics"),
+    ("vs_lightning.report", ["eval_dirr=x"], "eval_dirr=x: no setting 'eval_dirr' in report's settings; did you mean eval_dir?"),
+    ("vs_lightning.data.render", ["num_scene=2"], "did you mean num_scenes?"),
+    ("vs_lightning.data.check", ["ROOT", "depht=true"], "depht=true: no setting 'depht'"),
 ])
 def test_module_clis_share_the_error_style(module, args, expected, tmp_path):
     p = subprocess.run([sys.executable, "-m", module, *args, *(["out_dir=" + str(tmp_path / "r")]
@@ -213,6 +222,10 @@ BAD_EVALUATE_SETTINGS = {
                                                 "all, cnn, flow_ibvs, oracle, photometric, pnp")),
     "group_robot": (["robot=walker"], ("config group 'robot'", "free_flyer, quadrotor")),
     "group_sweep": (["-m", "controller=oracle,magic"], ("controller=magic",)),
+    # unknown plain keys: Hydra's "Could not override" (exit 1) before; now the closest settings
+    "key_tiers": (["tiers=easy"], ("tiers=easy", "no setting 'tiers'", "did you mean tier?", "evaluate.py --help")),
+    "key_episodes": (["episodes_per_scene=3"], ("episodes_per_scene=3", "did you mean episodes?")),
+    "key_after_groups": (["scene=all", "controller=oracle", "seeed=1"], ("seeed=1", "did you mean seed")),
 }
 
 
@@ -263,6 +276,8 @@ def test_train_and_diagnose_refuse_unknown_options_and_bad_settings(tmp_path):
         "diagnose_views": (diagnose + ["views_per_scene=abc"], ("views_per_scene=abc",)),
         "diagnose_seed": (diagnose + ["seed=1.5"], ("seed=1.5",)),
         "diagnose_estimator": (diagnose + ["estimator=magic"], ("estimator='magic'", "oracle")),
+        "diagnose_key": (diagnose + ["view_per_scene=2"], ("view_per_scene=2", "did you mean views_per_scene?")),
+        "train_key": (train + ["max_step=5", f"hydra.run.dir={tmp_path / 'run'}"], ("max_step=5", "no setting 'max_step'")),
     }
     for case, p in _run_side_by_side({c: cmd for c, (cmd, _) in cases.items()}, tmp_path).items():
         try:
@@ -271,3 +286,23 @@ def test_train_and_diagnose_refuse_unknown_options_and_bad_settings(tmp_path):
         except AssertionError as exc:
             raise AssertionError(f"case {case}: {exc}") from exc
     assert not (tmp_path / "diag").exists()
+
+
+def test_closest_keys_by_whole_name_and_by_last_part():
+    from vs_lightning.cli import closest_keys
+
+    known = ["tier", "episodes", "seed", "camera", "camera.width", "camera.height", "episode", "episode.lighting"]
+    assert closest_keys("tiers", known) == ["tier"]
+    assert closest_keys("episodes_per_scene", known) == ["episodes"]
+    assert closest_keys("widht", known) == ["camera.width"]  # by the last part of a dotted name
+    assert closest_keys("zzz", known) == []
+
+
+def test_known_keys_and_additions_pass_the_unknown_key_check(tmp_path):
+    """What Hydra accepts is not refused: known keys (top-level and dotted), a group's keys after
+    choosing it, a `+key` addition (evaluate.py --cfg job composes and prints without running)."""
+    p = subprocess.run([sys.executable, str(REPO / "evaluate.py"), "tier=easy", "episodes=2", "camera.width=96",
+                        "scene=all", "+extra_note=1", "--cfg", "job"], cwd=tmp_path, env=_env(),
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "tier: easy" in p.stdout and "extra_note: 1" in p.stdout

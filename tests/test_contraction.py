@@ -48,14 +48,36 @@ def test_oracle_ratio_zero_at_every_size(oracle_result):
     assert r["summary"]["contracts_p90"] is True
 
 
+def _farthest_camera_m(scenes) -> float:
+    """How far from the world origin a camera of ``scenes`` can be: the farthest corner of each
+    scene's box (a camera outside it has left the scene). The boxes are read from the scene
+    builders, drawing into a stand-in renderer (nothing is rendered)."""
+    from vs_lightning.sim.vssd import build_vssd_scene
+
+    class Nothing:  # the builders' add_box, add_light, …: no-ops
+        def __getattr__(self, name):
+            return lambda *args, **kwargs: None
+
+    infos = [build_vssd_scene(s, Nothing()) for s in scenes]
+    return max(float(np.linalg.norm(np.maximum(np.abs(i.scene_min), np.abs(i.scene_max)))) for i in infos)
+
+
 def test_truth_has_the_requested_sizes(oracle_result):
+    # the goal's truth inv(T)·T is the identity up to rounding: each translation component sums
+    # products of |R| ≤ 1 entries with the camera position t (‖t‖ ≤ L, -Rᵀt first: 3 terms, then
+    # the product's 4), so |component| ≤ 11·eps·‖t‖₁ and the norm ≤ 33·eps·L; the rotation's
+    # entries are off by ≤ 3·eps each, its angle 2·atan2(‖v‖, w) by ≤ 4·√3·eps + the normalisation's.
+    eps = np.finfo(np.float64).eps
+    goal_mm = 1000.0 * 40 * eps * _farthest_camera_m(SMALL["scenes"])  # 40: 33 rounded up
+    goal_deg = float(np.degrees(16 * eps))
     for s in oracle_result["samples"]:
         if s["kind"] == "translation":
             assert s["true_translation_mm"] == pytest.approx(s["size"], rel=1e-9) and s["true_rotation_deg"] < 1e-9
         elif s["kind"] == "rotation":
             assert s["true_rotation_deg"] == pytest.approx(s["size"], rel=1e-9) and s["true_translation_mm"] < 1e-9
         elif s["kind"] == "goal":  # no displacement
-            assert s["size"] == 0.0 and s["true_translation_mm"] == 0.0 and s["true_rotation_deg"] == 0.0
+            assert s["size"] == 0.0  # exact: the literal size of the goal entry
+            assert s["true_translation_mm"] <= goal_mm and s["true_rotation_deg"] <= goal_deg, (s, goal_mm, goal_deg)
         else:  # the benchmark's medium tier
             assert 100 - 1e-6 <= s["true_translation_mm"] <= 200 + 1e-6 and 5 - 1e-6 <= s["true_rotation_deg"] <= 15 + 1e-6
 
@@ -64,12 +86,12 @@ def test_no_motion_ratio_one_gain_zero(zero_result):
     r = zero_result
     for part in (r, *r["per_scene"].values()):
         for k in ("ratio_median", "ratio_p90"):
-            assert _all_stats(part["translation"], k) == [1.0] * len(TRANSLATION_SIZES_MM)
-            assert _all_stats(part["rotation"], k) == [1.0] * len(ROTATION_SIZES_DEG)
-        assert _all_stats(part["translation"], "gain_median") == [0.0] * len(TRANSLATION_SIZES_MM)
-        assert _all_stats(part["rotation"], "gain_median") == [0.0] * len(ROTATION_SIZES_DEG)
-        assert part["mixed"]["translation_ratio_median"] == 1.0 and part["mixed"]["rotation_ratio_median"] == 1.0
-        assert part["mixed"]["translation_gain_median"] == 0.0
+            assert _all_stats(part["translation"], k) == [1.0] * len(TRANSLATION_SIZES_MM)  # exact: ‖0 − t‖ / ‖t‖, equal operands
+            assert _all_stats(part["rotation"], k) == [1.0] * len(ROTATION_SIZES_DEG)  # exact: ‖0 − w‖ / ‖w‖, equal operands
+        assert _all_stats(part["translation"], "gain_median") == [0.0] * len(TRANSLATION_SIZES_MM)  # exact: 0 · t / ‖t‖²
+        assert _all_stats(part["rotation"], "gain_median") == [0.0] * len(ROTATION_SIZES_DEG)  # exact: 0 · w / ‖w‖²
+        assert part["mixed"]["translation_ratio_median"] == 1.0 and part["mixed"]["rotation_ratio_median"] == 1.0  # exact: as above
+        assert part["mixed"]["translation_gain_median"] == 0.0  # exact: as above
     assert r["summary"]["contracts_p90"] is False
 
 
@@ -111,7 +133,7 @@ def test_tables_and_outputs(zero_result, tmp_path):
     assert "| objects |" in md and "| outdoor |" in md
     paths = write_outputs(zero_result, tmp_path)
     data = json.loads(paths["json"].read_text())
-    assert data["translation"]["5mm"]["ratio_median"] == 1.0 and "samples" not in data
+    assert data["translation"]["5mm"]["ratio_median"] == 1.0 and "samples" not in data  # exact: ‖0 − t‖ / ‖t‖, equal operands
     assert paths["png"].stat().st_size > 10_000
     assert len(paths["csv"].read_text().splitlines()) == 1 + len(zero_result["samples"])
 

@@ -327,7 +327,7 @@ def test_jitter_matches_torchvision_color_jitter_kernels(order):
     out = PairColorJitter.apply(img, order, b, c, s, h)
     np.testing.assert_allclose(out, ref.numpy().transpose(1, 2, 0), atol=1e-5)
     j = PairColorJitter(brightness=0.2, hue=0.1)
-    assert j.brightness == (0.8, 1.2) and j.hue == (-0.1, 0.1) and j.contrast is None
+    assert j.brightness == (0.8, 1.2) and j.hue == (-0.1, 0.1) and j.contrast is None  # exact: 1 ± 0.2 rounds to the literals
     g1, g2 = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
     np.testing.assert_array_equal(j(img, generator=g1), j(img, generator=g2))
     assert not PairColorJitter().enabled
@@ -447,7 +447,7 @@ def test_rotation_pairs_are_the_desired_frame_turned_with_exact_labels(root):
     dm.setup("fit")
     b = next(iter(dm.train_dataloader()))
     assert b["current"].shape[0] == 4
-    assert dm.val_set.rotation_pair_fraction == 0.0 and dm.train_set.rotation_pair_fraction == 0.5
+    assert dm.val_set.rotation_pair_fraction == 0.0 and dm.train_set.rotation_pair_fraction == 0.5  # exact: settings stored
     for j in range(len(plain)):
         assert plain.rotation_of(j, 0) is None
     with pytest.raises(VSLightningError, match="rotation_pair_fraction"):

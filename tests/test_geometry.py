@@ -100,12 +100,12 @@ def test_euler_to_matrix_rejects_bad_order(order):
 def test_identity():
     I3, I4 = np.eye(3), np.eye(4)
     np.testing.assert_array_equal(g.quaternion_to_matrix(np.array([1.0, 0, 0, 0])), I3)
-    np.testing.assert_array_equal(g.matrix_to_quaternion(I3), [1.0, 0, 0, 0])
+    np.testing.assert_array_equal(g.matrix_to_quaternion(I3), [1.0, 0, 0, 0])  # exact: the identity's entries are 0 and 1
     np.testing.assert_array_equal(g.matrix_to_axis_angle(I3), np.zeros(3))
     np.testing.assert_array_equal(g.axis_angle_to_matrix(np.zeros(3)), I3)
     np.testing.assert_array_equal(g.se3_exp(np.zeros(6)), I4)
-    assert g.rotation_angle(I3) == 0.0
-    np.testing.assert_array_equal(g.matrix_to_pose(I4), [0, 0, 0, 1.0, 0, 0, 0])
+    assert g.rotation_angle(I3) == 0.0  # exact: atan2(0, 2) of the identity's 0/1 entries
+    np.testing.assert_array_equal(g.matrix_to_pose(I4), [0, 0, 0, 1.0, 0, 0, 0])  # exact: the identity's entries are 0 and 1
 
 
 def test_tiny_angles():

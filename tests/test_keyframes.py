@@ -81,7 +81,7 @@ def test_the_scales_keep_their_spacing_and_the_measurement_its_own_pixel_budget(
         kd = KeyframeDepth(max_pixels=budget, clip=4.0)
         kd.frames = [Keyframe(object(), make_transform(np.eye(3), np.array([0.03, 0.0, 0.0])))]
         kd.correct(maps, object(), refiner, 80.0)
-        assert seen[-1][0].max_pixels == used and seen[-1][0].iterations == 5 and seen[-1][1] == 4.0
+        assert seen[-1][0].max_pixels == used and seen[-1][0].iterations == 5 and seen[-1][1] == 4.0  # exact: the setting handed on
     assert refiner.max_pixels == 4000  # the refinement's own budget is not touched
 
 
@@ -142,7 +142,7 @@ def test_the_cnn_controller_with_keyframe_depth_servos_a_training_family_episode
     assert kd is not None and kd.enabled
     (run,) = rollouts(ctrl, n_scenes=1, episodes_per_scene=1, max_iterations=30)
     t = run.result.traces["t_err_mm"]
-    assert kd.kept >= 2 and kd.measurements >= 1 and kd.scale is not None and kd.scale != 1.0
+    assert kd.kept >= 2 and kd.measurements >= 1 and kd.scale is not None and kd.scale != 1.0  # exact: 1.0 is the untouched start value
     assert t[-1] < 0.2 * t[0]
     assert CNNController(ckpt="shipped", keyframe_depth={"enabled": False}).feature.keyframes is None
 
@@ -155,7 +155,7 @@ def test_the_diagnostics_keyframe_mode_through_its_cli(tmp_path):
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
     data = json.loads((out / "contraction.json").read_text())
-    assert data["meta"]["keyframe_mm"] == 30.0 and data["translation"]["5mm"]["n"] == 1
+    assert data["meta"]["keyframe_mm"] == 30.0 and data["translation"]["5mm"]["n"] == 1  # exact: the setting recorded
     # any other keyframe setting through the CLI, and the run records every one it used
     assert data["meta"]["keyframe_depth"]["clip"] == 3 and data["meta"]["keyframe_depth"]["max_pixels"] == 6000
     # every translated, mixed and goal pair had its keyframe (a frame placed at exactly keyframe_mm is one)
@@ -187,4 +187,4 @@ def test_the_cnn_config_instantiates_with_its_keyframes():
         cfg = compose(config_name="evaluate", overrides=["controller=cnn", "controller.ckpt=shipped",
                                                          "controller.keyframe_depth.blocks=[2,3]"])
     ctrl = make_controller(cfg.controller)
-    assert ctrl.feature.keyframes.blocks == [2, 3] and ctrl.settings.keyframe_depth.baseline_mm == 30.0
+    assert ctrl.feature.keyframes.blocks == [2, 3] and ctrl.settings.keyframe_depth.baseline_mm == 30.0  # exact: the setting stored

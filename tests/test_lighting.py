@@ -32,7 +32,7 @@ def test_mixed_lighting_changes_only_the_current_views(tmp_path):
     rows = list(csv.DictReader((tmp_path / "mixed" / "episodes.csv").open()))
     assert [r["lighting"] for r in rows] == ["dim", "bright", "moved", "tinted"]
     assert all(r["key"].endswith("|" + r["lighting"]) for r in rows)
-    assert set(m["per_lighting"]) == {"dim", "bright", "moved", "tinted"} and m["success_rate"] == 1.0
+    assert set(m["per_lighting"]) == {"dim", "bright", "moved", "tinted"} and m["success_rate"] == 1.0  # exact: a count over a count
     # same poses as lighting=same; the desired image is lit as built, the current one is not
     cfg = _cfg(tmp_path, "same")
     r, info = build_scene("vssd", "objects", cfg.camera)

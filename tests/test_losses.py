@@ -161,7 +161,7 @@ def test_rigid_flow_matches_hand_computation():
     assert flow.shape == (2, 2, 24, 32) and bool(valid.all())
     torch.testing.assert_close(flow[0, 0], torch.full((24, 32), -0.1 * 83.1 / 2.0 / 4.0), atol=1e-4, rtol=0)
     assert float(flow[0, 1].abs().max()) < 1e-5 and float(flow[1].abs().max()) < 1e-5  # identity: no flow
-    assert float(flow_epe(flow, flow, valid)) == 0.0
+    assert float(flow_epe(flow, flow, valid)) == 0.0  # exact: ‖f − f‖ of equal operands
     depth[1] = 0.0  # no depth: nothing valid, EPE 0 rather than NaN
     flow, valid = rigid_flow(depth, K, T, (24, 32))
     assert not bool(valid[1].any()) and torch.isfinite(flow_epe(flow, torch.zeros_like(flow), valid))

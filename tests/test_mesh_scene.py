@@ -83,12 +83,12 @@ def test_environment_framing_puts_cameras_at_eye_height_inside(tmp_path):
                     "outputs": {"video": False, "plot_episodes": 0, "grid_rows": 0}})
     cfg.pop("defaults", None)
     m = evaluate(cfg)["oracle"]
-    assert m["episodes"] == 3 and m["success_rate"] == 1.0 and m["precise_rate"] == 1.0
+    assert m["episodes"] == 3 and m["success_rate"] == 1.0 and m["precise_rate"] == 1.0  # exact: counts over a count
     rows = list(csv.DictReader((tmp_path / "run" / "episodes.csv").open()))
     assert all(1.0 <= float(r["desired_distance_m"]) <= 7.5 for r in rows)  # looking at things 1–5 m away
 
     info = build_mesh_scene(yard, _renderer())
-    assert info.meta["framing"] == "environment" and info.meta["tier_scale"] == 1.0
+    assert info.meta["framing"] == "environment" and info.meta["tier_scale"] == 1.0  # exact: the default stored
     assert info.camera_min[2] >= -0.2 + 0.6 - 1e-6 and info.camera_max[2] <= -0.2 + 2.2 + 1e-6
     assert info.camera_max[0] - info.camera_min[0] > 20  # anywhere in the yard
     obj = build_mesh_scene(yard, _renderer(), framing="object")
@@ -149,7 +149,7 @@ def test_cad_tabletop_scene_from_pybullet_assets(tmp_path, monkeypatch):
                     "out_dir": str(tmp_path / "run"), "progress": False, "camera": {"width": 96, "height": 72},
                     "outputs": {"video": False, "plot_episodes": 0, "grid_rows": 0}})
     m = evaluate(cfg)["oracle"]
-    assert m["episodes"] == 2 and m["success_rate"] == 1.0
+    assert m["episodes"] == 2 and m["success_rate"] == 1.0  # exact: a count over a count
     real_import = builtins.__import__
 
     def no_pybullet(name, *a, **kw):

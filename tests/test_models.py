@@ -121,7 +121,7 @@ def test_local_correlation_matches_explicit_products():
     # channel 12 = (dy, dx) = (0, 0); channel 2*5+3 = (dy, dx) = (0, +1)
     torch.testing.assert_close(corr[:, 12], (f1 * f2).mean(1))
     torch.testing.assert_close(corr[:, 13, :, :-1], (f1[..., :-1] * f2[..., 1:]).mean(1))
-    assert float(corr[:, 13, :, -1].abs().max()) == 0.0  # beyond the border: zero padding
+    assert float(corr[:, 13, :, -1].abs().max()) == 0.0  # exact: beyond the border: zero padding
     # a feature map shifted right by one cell peaks at dx = +1 everywhere inside
     h = torch.randn(2, 64, 6, 7)
     peak = local_correlation(h, torch.roll(h, shifts=1, dims=3), 2)[..., 2:-2].argmax(dim=1)
@@ -406,12 +406,12 @@ def test_configs_compose_and_instantiate(group, option, tmp_path):
     cfg = _compose(ov)
     if group == "experiment" and option == "paper":
         assert list(cfg.data.image_size) == [384, 512] and cfg.data.batch_size == 40
-        assert cfg.trainer.max_steps == 75000 and cfg.model.width == 1.0
-        assert (cfg.loss.translation_unit, cfg.loss.norm, cfg.loss.beta) == ("mm", "squared", 5e5)
+        assert cfg.trainer.max_steps == 75000 and cfg.model.width == 1.0  # exact: config values
+        assert (cfg.loss.translation_unit, cfg.loss.norm, cfg.loss.beta) == ("mm", "squared", 5e5)  # exact: config values
         assert cfg.trainer.precision == "bf16-mixed"
         sch, interval, _, _ = resolve_scheduler_config(cfg.scheduler, cfg.trainer.max_steps)
-        assert sch["step_size"] == 30000 and sch["gamma"] == 0.5 and interval == "step"
-        assert cfg.optim.lr == 1e-4 and list(cfg.optim.betas) == [0.9, 0.99]
+        assert sch["step_size"] == 30000 and sch["gamma"] == 0.5 and interval == "step"  # exact: config values
+        assert cfg.optim.lr == 1e-4 and list(cfg.optim.betas) == [0.9, 0.99]  # exact: config values
         return  # the full-size network is built in other tests
     if group in ("model", "loss", "optim", "scheduler"):
         m = PoseRegressor(net=cfg.model, loss=cfg.loss, optimizer=cfg.optim, scheduler=cfg.scheduler)
@@ -446,7 +446,7 @@ def test_configs_compose_and_instantiate(group, option, tmp_path):
 
 def test_cli_overrides_beat_the_default_experiment(tmp_path):
     cfg = _compose(["model=flownet", "loss.beta=5e5", f"paths.output_dir={tmp_path}"])
-    assert cfg.model.width == 1.0 and cfg.loss.beta == 5e5
+    assert cfg.model.width == 1.0 and cfg.loss.beta == 5e5  # exact: config values
     assert "FlowNetSPose" in cfg.model._target_
 
 

@@ -39,10 +39,10 @@ def test_stop_rule_replay_stops_where_the_rule_first_holds():
     run = {"t_err_mm": true, "r_err_deg": np.full(9, 0.1), "meas_t_mm": meas, "meas_r_deg": rot,
            "desired_distance_m": 1.5, "failed": False}
     early = replay([run], {"t_mm": 1.0, "r_deg": 0.3, "patience": 2})
-    assert early["median_t_mm"] == 20.0 and early["precise"] == 0.0 and early["mean_iterations"] == 4
-    assert early["success"] == 1.0
+    assert early["median_t_mm"] == 20.0 and early["precise"] == 0.0 and early["mean_iterations"] == 4  # exact: medians and rates of given values
+    assert early["success"] == 1.0  # exact: a count over a count
     never = replay([run], {"t_mm": None, "r_deg": None, "patience": 0})
-    assert never["median_t_mm"] == 2.0 and never["precise"] == 1.0 and never["mean_iterations"] == 9
+    assert never["median_t_mm"] == 2.0 and never["precise"] == 1.0 and never["mean_iterations"] == 9  # exact: medians and rates of given values
 
 
 def test_stop_rule_study_cli_refuses_a_missing_checkpoint_in_one_line(tmp_path):

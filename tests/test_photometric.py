@@ -90,12 +90,18 @@ def test_raw_plus_lcn_starts_as_the_raw_network_it_is_widened_from():
     assert wide.adapt_source_state(state) == ["flownet.conv1.0.weight"]
     wide.load_state_dict(state)
     assert wide.adapt_source_state(dict(wide.state_dict())) == []  # already its own shape: untouched
-    a, b = torch.randn(2, 3, 24, 32), torch.randn(2, 3, 24, 32)
+    a, b = torch.randn(2, 3, 24, 32, dtype=torch.float64), torch.randn(2, 3, 24, 32, dtype=torch.float64)
+    raw, wide = raw.double(), wide.double()
+    # the same sums plus the added channels' zero terms, in another order: a 6-channel convolution
+    # is blocked otherwise than a 3-channel one, on some CPUs' kernels (float32, generic kernels:
+    # 1.3e-5 apart). In float64 each of the ≤ 2²⁰ roundings on the way to a pose (of size ≈ 1)
+    # is ≤ eps64 of it; the added channels, once they carry weight, move the poses by ≈ 1.
+    bound = 2.0 ** 20 * torch.finfo(torch.float64).eps
     with torch.no_grad():
-        torch.testing.assert_close(wide(a, b), raw(a, b), rtol=0, atol=0)
+        torch.testing.assert_close(wide(a, b), raw(a, b), rtol=0, atol=bound)
     with torch.no_grad():  # and the added channels do change it once they carry weight
         wide.flownet.conv1[0].weight[:, 3:] += 0.1
-        assert not torch.allclose(wide(a, b), raw(a, b))
+        assert (wide(a, b) - raw(a, b)).abs().max() > bound  # beyond what rounding explains
 
 
 @pytest.mark.parametrize("sigma, size", [(4.0, (96, 128)), (2.0, (32, 48)), (1.0, (7, 5))])

@@ -268,7 +268,7 @@ def test_twin_lighting_moves_the_lamps_with_the_chosen_probability(tmp_path):
 
     always = [random_relighting(np.random.default_rng(i), 1.0) for i in range(200)]
     assert all("offset" in d and "yaw_deg" in d for d in always)
-    assert all(max(map(abs, d["offset"][:2])) <= 2.0 and d["offset"][2] == 0.0 and abs(d["yaw_deg"]) <= 90.0
+    assert all(max(map(abs, d["offset"][:2])) <= 2.0 and d["offset"][2] == 0.0 and abs(d["yaw_deg"]) <= 90.0  # exact: the code's literal 0.0
                for d in always)
     assert 60 < sum("tint" in d for d in always) < 140 and len({d["scale"] for d in always}) == 200
     assert not any("offset" in random_relighting(np.random.default_rng(i), 0.0) for i in range(200))

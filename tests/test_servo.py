@@ -118,7 +118,7 @@ def test_controller_exception_marks_episode_failed(scenes):
     assert not res.success and res.failure == "unexpected error: RuntimeError: boom"
     assert "Traceback" in res.error_traceback and "boom" in res.error_traceback
     summary = summarize([res])
-    assert summary["success_rate"] == 0.0
+    assert summary["success_rate"] == 0.0  # exact: a count over a count
 
 
 def _run_cli(*args, timeout=600):
@@ -247,7 +247,7 @@ def test_desired_views_are_well_posed_even_in_the_kitchen():
     r, info = build_scene("vssd", "kitchen", {"width": 160, "height": 120, "fovy_deg": 60.0})
     fractions = [structure_fraction(r.render(ep.T_w_cs)[0]) for ep in make_episodes(info, r, "medium", 8, 0)]
     assert min(fractions) >= MIN_STRUCTURED_FRACTION
-    assert structure_fraction(np.full((120, 160, 3), 200, np.uint8)) == 0.0
+    assert structure_fraction(np.full((120, 160, 3), 200, np.uint8)) == 0.0  # exact: no gradient: a count of 0
 
 
 def test_benchmark_writes_results_and_the_figures_step_draws_them(tmp_path):

@@ -230,7 +230,7 @@ def test_return_depth_items(tmp_path):
     item = ds[0]
     assert item["current_depth"].shape == (6, 8) and item["current_depth"].dtype == torch.float32
     assert float(item["current_depth"][2, 3]) == pytest.approx(1.0 + 0.01 * item["current_frame"])
-    assert float(item["current_depth"][0, 0]) == 0.0  # the 65535 hole
+    assert float(item["current_depth"][0, 0]) == 0.0  # exact: the 65535 hole is set to 0
 
 
 def _pairs_with(ds, frame):
@@ -330,7 +330,7 @@ def test_intrinsics_default_setting_and_json(tmp_path):
     assert ds.intrinsics["b"] == PinholeCamera(16, 12, 100, 110, 8, 6)
     ds2 = SevenScenesPairs(tmp_path, "all", max_gap=1, image_size=(6, 8),
                            intrinsics={"fx": 500.0, "fy": 500.0})
-    assert ds2.intrinsics["a"].fx == 500.0 and ds2.intrinsics["b"].fx == 100.0  # json wins
+    assert ds2.intrinsics["a"].fx == 500.0 and ds2.intrinsics["b"].fx == 100.0  # exact: json wins, its values stored
     K = ds2.camera_matrix("b")  # scaled 16x12 → 8x6
     np.testing.assert_allclose(K, [[50, 0, 3.75], [0, 55, 2.75], [0, 0, 1]])
     item = ds2[0]
@@ -406,14 +406,23 @@ def test_missing_colour_png_at_build_and_at_load(tmp_path):
         ds[bad[0]]
 
 
-@pytest.mark.parametrize("content", [b"", b"not a png at all", "truncate"])
-def test_corrupt_colour_png_at_load(tmp_path, content):
+@pytest.mark.parametrize("content,why", [(b"", "the file is empty, not a PNG"),
+                                         (b"not a png at all", "not a PNG file .*6e 6f 74 20 61 20 70 6e")])
+def test_colour_file_that_is_not_a_png_is_refused_at_build(tmp_path, content, why):
+    """Its 8-byte signature is read when the data set is built: refused then, naming the file."""
     small_tree(tmp_path)
     png = tmp_path / "chess" / "seq-01" / "frame-000000.color.png"
-    if content == "truncate":
-        content = png.read_bytes()[:30]
     png.write_bytes(content)
-    ds = SevenScenesPairs(tmp_path, "chess", max_gap=1, image_size=(6, 8))  # build is fine
+    with pytest.raises(VSLightningError, match=r"frame-000000\.color\.png: colour image: " + why):
+        SevenScenesPairs(tmp_path, "chess", max_gap=1, image_size=(6, 8))
+
+
+def test_truncated_colour_png_builds_and_fails_at_load(tmp_path):
+    """A PNG cut short after its signature passes the header read; its decode fails, naming it."""
+    small_tree(tmp_path)
+    png = tmp_path / "chess" / "seq-01" / "frame-000000.color.png"
+    png.write_bytes(png.read_bytes()[:30])
+    ds = SevenScenesPairs(tmp_path, "chess", max_gap=1, image_size=(6, 8))  # the signature is intact
     with pytest.raises(VSLightningError, match=r"frame-000000\.color\.png: could not decode"):
         ds[0]
 
@@ -423,9 +432,8 @@ def test_unreadable_colour_png_is_a_directory(tmp_path):
     png = tmp_path / "chess" / "seq-01" / "frame-000000.color.png"
     png.unlink()
     png.mkdir()
-    ds = SevenScenesPairs(tmp_path, "chess", max_gap=1, image_size=(6, 8))
-    with pytest.raises(VSLightningError, match=r"frame-000000\.color\.png"):
-        ds[0]
+    with pytest.raises(VSLightningError, match=r"frame-000000\.color\.png: colour image: could not read it"):
+        SevenScenesPairs(tmp_path, "chess", max_gap=1, image_size=(6, 8))
 
 
 def _pose_file(root: Path) -> Path:

@@ -191,7 +191,7 @@ def test_bar_chart(tmp_path):
     needs = {"dvs": "images/intrinsics/depth", "learned": "images"}
     read_png(plots.bar_chart(metrics, tmp_path / "bars.png", needs=needs, title="benchmark"))
     assert np.isnan(plots._lookup(metrics["partial"], "ms_per_iteration.total"))
-    assert plots._lookup(metrics["dvs"], "ms_per_iteration.total") == 12.0
+    assert plots._lookup(metrics["dvs"], "ms_per_iteration.total") == 12.0  # exact: the value read back
     fig = plots.bar_figure(metrics, needs=needs, title="benchmark")
     assert len(fig.axes) == len(plots.BAR_METRICS)
     by_title = {ax.get_title(): ax for ax in fig.axes}
@@ -230,7 +230,7 @@ def test_training_curves(tmp_path):
     series, xname = plots._read_metrics_csv(csv_path)
     assert xname == "step"
     np.testing.assert_array_equal(series["train/loss"][0], [9, 19, 39])
-    np.testing.assert_array_equal(series["val/rot_err_median_deg"][1], [4.0, 2.5])
+    np.testing.assert_array_equal(series["val/rot_err_median_deg"][1], [4.0, 2.5])  # exact: values read back from the CSV
 
 
 def test_training_curves_missing_columns(tmp_path):

@@ -133,17 +133,149 @@ def check_config_group_overrides(config_dir: str | os.PathLike, argv: list[str])
                                    f"'{bad[0]}'; expected one of {', '.join(options)}")
 
 
-def checks_config_groups(config_dir: str | os.PathLike) -> Callable:
+def closest_keys(key: str, known: list[str], n: int = 3) -> list[str]:
+    """Up to ``n`` of ``known`` (dotted setting names) closest to ``key`` (difflib's ratio, 0.6 or
+    more), the closest first: by the whole name, and by the last part (``width`` → ``camera.width``)."""
+    import difflib
+
+    scored: dict[str, float] = {}
+    for k in known:
+        for a, b in ((key, k), (key.rsplit(".", 1)[-1], k.rsplit(".", 1)[-1])):
+            r = difflib.SequenceMatcher(None, a, b).ratio()
+            if r >= 0.6:
+                scored[k] = max(scored.get(k, 0.0), r - 0.01 * k.count("."))  # a tie: the shorter path
+    return [k for k, _ in sorted(scored.items(), key=lambda kv: (-kv[1], kv[0]))[:n]]
+
+
+def setting_names(cfg: Any, depth: int = 3) -> list[str]:
+    """The dotted names of a config's settings, down to ``depth`` levels (``tier``, ``camera``,
+    ``camera.width``, …)."""
+    from omegaconf import DictConfig
+
+    out: list[str] = []
+
+    def walk(node, prefix, level):
+        for k in node.keys() if isinstance(node, DictConfig) else ():
+            name = f"{prefix}{k}"
+            out.append(name)
+            if level < depth:
+                child = node._get_node(k)
+                if isinstance(child, DictConfig) and not child._is_none() and not child._is_missing():
+                    walk(child, name + ".", level + 1)
+
+    walk(cfg, "", 1)
+    return out
+
+
+def unknown_key_error(override: str, key: str, where: str, known: list[str], help_cmd: str) -> VSLightningError:
+    """Our error for ``key=…`` (``override``) naming no setting of ``where``: the closest known
+    settings (:func:`closest_keys`), or, with none close, where the list is."""
+    near = closest_keys(key, known)
+    hint = (f"did you mean {' or '.join(near)}?" if near else "no setting is close to it")
+    return VSLightningError(f"{override}: no setting '{key}' in {where}; {hint} "
+                            f"({help_cmd} lists every setting)")
+
+
+def help_command(name: str) -> str:
+    """The command that lists this program's settings: ``python evaluate.py --help``, ``python -m
+    vs_lightning.report --help`` (from how it was started), else ``NAME --help``."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if spec is not None and spec.name and spec.name != "__main__":
+        return f"python -m {spec.name.removesuffix('.__main__')} --help"
+    if sys.argv and sys.argv[0].endswith(".py"):
+        return f"python {Path(sys.argv[0]).name} --help"
+    return f"{name} --help"
+
+
+def _yaml_top_keys(config_file: Path) -> set[str] | None:
+    """The top-level keys a primary YAML config surely has: its own keys and its defaults list's
+    groups (and packages); ``None`` if the file cannot be read."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(config_file.read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    keys = {str(k) for k in data if k != "defaults"}
+    for entry in data.get("defaults") or []:
+        if isinstance(entry, dict):
+            for group in entry:
+                group = str(group).split()[-1]  # "override group" → group
+                keys.add(group.split("@", 1)[-1] if "@" in group else group.split("/", 1)[0])
+    return keys
+
+
+def check_plain_key_overrides(config_dir: str | os.PathLike, config_name: str, argv: list[str]) -> None:
+    """Raise our error for a plain ``key=value`` override whose key names no setting of the
+    composed config (``tiers=easy``, ``episodes_per_scene=3``): Hydra would print its
+    "Could not override" message and exit 1. Only top-level keys are judged (a dotted key, a
+    ``+key``/``++key``/``~key`` override and ``hydra.*`` are left to Hydra). A key the primary
+    YAML file or its defaults list names is known at once; any other is looked up in the config
+    Hydra composes from the command line's group and ``+`` overrides (so a ``_global_`` preset's
+    keys count), which costs one composition, on the error path only."""
+    from hydra._internal.utils import get_args_parser
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        args, _ = get_args_parser().parse_known_args(argv)
+        overrides = OverridesParser.create().parse_overrides(args.overrides)
+    except BaseException:  # noqa: BLE001 - argparse exits, Hydra's grammar raises: Hydra reports both itself
+        return
+    if args.config_path or args.config_dir or any(o.key_or_group.startswith("hydra.") for o in overrides
+                                                    if o.is_add() or o.is_force_add()):
+        return
+    name = args.config_name or config_name
+    known = _yaml_top_keys(Path(config_dir) / f"{name}.yaml")
+    if known is None:
+        return
+    plain = [o for o in overrides if o.type.name == "CHANGE" and not o.is_hydra_override()
+             and "." not in o.key_or_group and "/" not in o.key_or_group and o.package is None
+             and config_group_options([Path(config_dir)], o.key_or_group) is None]
+    suspects = [o for o in plain if o.key_or_group not in known]
+    if not suspects:
+        return
+    # composed with what shapes the config (group choices, additions, deletions); plain values do not
+    shaping = [o.input_line for o in overrides if o not in plain and not o.is_hydra_override()
+               and not o.is_sweep_override() and o.input_line]
+    try:
+        from hydra import compose, initialize_config_dir
+
+        with initialize_config_dir(config_dir=str(Path(config_dir).resolve()), version_base="1.3"):
+            cfg = compose(name, overrides=shaping)
+    except BaseException:  # noqa: BLE001 - a config Hydra cannot compose: Hydra reports it itself
+        return
+    for o in suspects:
+        if o.key_or_group not in cfg.keys():  # keys(): a mandatory (???) setting is one too
+            raise unknown_key_error(o.input_line or o.key_or_group, o.key_or_group, f"{name}'s config",
+                                    setting_names(cfg), help_command(name))
+
+
+def checks_config_groups(config_dir: str | os.PathLike, config_name: str | None = None) -> Callable:
     """Decorator for a ``@hydra.main`` entry point: before Hydra composes anything, an unknown
-    config-group option on the command line (:func:`check_config_group_overrides`) prints one
-    line, ``error: …``, and exits with :data:`EXIT_USER_ERROR`."""
+    config-group option on the command line (:func:`check_config_group_overrides`) or an unknown
+    plain key (:func:`check_plain_key_overrides`: ``tiers=easy``) prints one line, ``error: …``,
+    and exits with :data:`EXIT_USER_ERROR`. ``config_name``: the app's primary config (default:
+    the one its ``@hydra.main`` names)."""
 
     def decorate(hydra_main: Callable) -> Callable:
+        name = config_name
+        if name is None:  # what @hydra.main(config_name=…) was given (its wrapper's closure)
+            import inspect
+
+            try:
+                name = inspect.getclosurevars(hydra_main).nonlocals.get("config_name")
+            except TypeError:  # not a plain function
+                name = None
+
         @functools.wraps(hydra_main)
         def wrapper(cfg_passthrough=None):
             if cfg_passthrough is None:  # a command line (a passed config was composed already)
                 try:
                     check_config_group_overrides(config_dir, sys.argv[1:])
+                    if name:
+                        check_plain_key_overrides(config_dir, name, sys.argv[1:])
                 except VSLightningError as exc:
                     print(error_line(exc), file=sys.stderr)
                     sys.exit(EXIT_USER_ERROR)
@@ -153,6 +285,36 @@ def checks_config_groups(config_dir: str | os.PathLike) -> Callable:
         return wrapper
 
     return decorate
+
+
+def check_structured_overrides(name: str, schema: type, argv: list[str]) -> None:
+    """Raise our error for a ``key=value`` override naming no field of the dataclass ``schema``
+    (at any depth: ``camra.width`` as well as ``episodes_per_scene``), with the closest fields;
+    ``+``/``++``/``~`` and ``hydra.*`` overrides, and what Hydra cannot parse, are left to Hydra."""
+    from hydra._internal.utils import get_args_parser
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import DictConfig, OmegaConf
+
+    try:
+        args, _ = get_args_parser().parse_known_args(argv)
+        overrides = OverridesParser.create().parse_overrides(args.overrides)
+        cfg = OmegaConf.structured(schema)
+    except BaseException:  # noqa: BLE001 - argparse exits, Hydra's grammar raises: Hydra reports both itself
+        return
+    if args.config_name or args.config_dir or args.config_path:  # a YAML preset may add keys
+        return
+    for o in overrides:
+        if o.type.name != "CHANGE" or o.is_hydra_override() or o.package is not None:
+            continue
+        node, parts = cfg, o.key_or_group.split(".")
+        for k, part in enumerate(parts):
+            if (not isinstance(node, DictConfig) or node._is_none() or node._is_missing()
+                    or node._metadata.object_type in (None, dict)):
+                break  # a value, None, a list or an open dict (a Dict field) below: Hydra judges the rest
+            if part not in node.keys():  # keys(): a mandatory (???) setting is one too
+                raise unknown_key_error(o.input_line or o.key_or_group, ".".join(parts[:k + 1]), f"{name}'s settings",
+                                        setting_names(cfg, depth=len(parts)), help_command(name))
+            node = node._get_node(part)
 
 
 #: a mandatory value of a structured config (OmegaConf's ``MISSING``, without importing it)
@@ -208,6 +370,13 @@ def structured_app(name: str, schema: type, shorthand: Callable[[list[str]], lis
             args = sys.argv[1:] if argv is None else list(argv)
             if shorthand is not None:
                 args = shorthand(args)
+            try:  # an unknown key: our one line, not Hydra's "Could not override" (exit 1)
+                check_structured_overrides(name, schema, args)
+            except VSLightningError as exc:
+                if os.environ.get("VS_LIGHTNING_DEBUG", "").lower() in ("1", "true", "yes"):
+                    raise
+                print(error_line(exc), file=sys.stderr)
+                sys.exit(EXIT_USER_ERROR)
             saved = sys.argv
             sys.argv = [saved[0] if saved else name, *args]
             try:

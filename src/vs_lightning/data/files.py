@@ -38,6 +38,8 @@ __all__ = [
     "PNG_DECODER_ENV",
     "png_decoder",
     "image_size_of",
+    "png_signature_problem",
+    "check_png_signatures",
     "read_color",
     "read_depth",
     "read_depth_raw",
@@ -146,6 +148,46 @@ def read_color(path: str | os.PathLike) -> np.ndarray:
     if bgr.dtype != np.uint8:  # defensive: IMREAD_COLOR converts to 8 bit
         bgr = (bgr / 257).astype(np.uint8) if bgr.dtype == np.uint16 else bgr.astype(np.uint8)
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def png_signature_problem(path: str | os.PathLike) -> str | None:
+    """Why the file at ``path`` is not a PNG, judged by its first 8 bytes (the PNG signature,
+    ``89 50 4E 47 0D 0A 1A 0A``; no pixel is decoded), or ``None`` when it starts like one.
+
+    A file that starts like a PNG may still be truncated or corrupt further on: that shows when
+    it is decoded (``python -m vs_lightning.data.check``, ``data.validate=true``)."""
+    try:  # os-level calls: a data set's every frame is read this way when it is opened
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            head = os.read(fd, len(_PNG_SIGNATURE))
+        finally:
+            os.close(fd)
+    except OSError as exc:
+        return f"could not read it ({exc.__class__.__name__}: {exc.strerror})"
+    if head == _PNG_SIGNATURE:
+        return None
+    if not head:
+        return "the file is empty, not a PNG"
+    return f"not a PNG file (its first {len(head)} bytes are {head.hex(' ')}, not the PNG signature)"
+
+
+def check_png_signatures(paths: Iterable[str | os.PathLike], what: str = "colour image",
+                         expected: str = "an 8-bit RGB PNG") -> None:
+    """Read the 8-byte signature of every file of ``paths`` (:func:`png_signature_problem`) and
+    raise one :class:`VSLightningError` naming the first that is not a PNG (and how many others
+    are not). What opening a data set costs: one small read per file, no decoding."""
+    first, more = None, 0
+    for path in paths:
+        why = png_signature_problem(path)
+        if why is None:
+            continue
+        if first is None:
+            first = (path, why)
+        else:
+            more += 1
+    if first is not None:
+        others = f" ({more} more file(s) like it)" if more else ""
+        raise VSLightningError(f"{first[0]}: {what}: {first[1]}{others}; expected {expected}")
 
 
 def image_size_of(path: str | os.PathLike) -> tuple[int, int]:

@@ -22,8 +22,8 @@ import torch
 from torch.utils.data import Dataset
 
 from vs_lightning.camera import PinholeCamera
-from vs_lightning.data.files import (DEPTH_INVALID_RAW, DEPTH_SCALE_MM_PER_M, image_size_of, load_intrinsics,
-                                     read_color, read_depth_raw)
+from vs_lightning.data.files import (DEPTH_INVALID_RAW, DEPTH_SCALE_MM_PER_M, check_png_signatures, image_size_of,
+                                     load_intrinsics, read_color, read_depth_raw)
 from vs_lightning.data.layout import (SPLIT_FILES, SequenceInfo, _check_root, frame_path, load_sequence,
                                       resolve_scenes, split_sequences)
 from vs_lightning.errors import VSLightningError
@@ -127,9 +127,11 @@ class SevenScenesPairs(Dataset):
       invalid = 0, nearest-neighbour resized); each depth PNG must be single-channel uint16 of
       its sequence's size (checked as it is decoded: an error names the file).
 
-    A colour or depth PNG that cannot be decoded raises :class:`VSLightningError` naming the
-    file: the run stops (checkpoints already written stay as they are) rather than skipping
-    the pair, since a data set that silently shrinks hides a broken copy or disk.
+    Every colour file's 8-byte PNG signature is read when the data set is built: a file that is
+    not a PNG at all is refused then, naming it. A colour or depth PNG that cannot be decoded
+    raises :class:`VSLightningError` naming the file: the run stops (checkpoints already written
+    stay as they are) rather than skipping the pair, since a data set that silently shrinks hides
+    a broken copy or disk.
 
     ``zero_motion_fraction = f`` appends ``round(f / (1 − f) · n_motion)`` pairs (i, i) with
     identity label, so that they make up a fraction ``f`` of the data set (indices
@@ -217,6 +219,10 @@ class SevenScenesPairs(Dataset):
             for n in split_sequences(scene_dir, self.split):
                 self.sequences.append(load_sequence(scene_dir, n, scene=scene))
 
+        # a colour file that is not a PNG at all (a wrong signature: another format, random bytes, an
+        # error page saved under the name) is refused now, not when a batch first reaches it: 8 bytes
+        # read per frame, nothing decoded (a PNG damaged further on shows when it is decoded)
+        check_png_signatures(os.path.join(s.path, f"frame-{f:06d}.color.png") for s in self.sequences for f in s.frames)
         self._depth_hw: dict[str, tuple[int, int]] = {}  # sequence path → (H, W) of its depth frames
         self._cache_dirs: dict[str, Path] = {}  # sequence path → its data.frame_cache folder
         if self.return_depth:  # refuse wrong depth formats now, not when a batch first reaches them
