@@ -92,7 +92,7 @@ def bench_training(model_cfg, loss_cfg, optim_cfg, image_size, batch: int, reps:
 
     def step():
         opt.zero_grad(set_to_none=True)
-        _, out = m._forward_loss(b)
+        _, out = m.forward_loss(b)
         out["loss"].backward()
         opt.step()
 

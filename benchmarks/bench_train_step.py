@@ -78,7 +78,7 @@ def measure(data: str, experiment: str, threads: int, workers: int, steps: int, 
         t1 = time.perf_counter()
         opt.zero_grad(set_to_none=True)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled="bf16" in extras):
-            _, out = model._forward_loss(batch)
+            _, out = model.forward_loss(batch)
         t2 = time.perf_counter()
         out["loss"].backward()
         t3 = time.perf_counter()

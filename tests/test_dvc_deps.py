@@ -22,12 +22,6 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "src"
 
-#: imports of the renderer that run only for on-policy sequences (render.onpolicy_fraction > 0):
-#: the pipeline's prepare stage does not depend on them unless params.yaml asks for such sequences
-ONPOLICY_ONLY = {"vs_lightning.servo.robots", "vs_lightning.servo.controllers", "vs_lightning.servo.episodes",
-                 "vs_lightning.servo.runner", "vs_lightning.models.release"}
-
-
 def _entry_points(cmd: str) -> list[tuple[Path, str | None]]:
     """(source file, module name or None) of each python program a stage command runs."""
     words = shlex.split(cmd)
@@ -73,8 +67,6 @@ def _covered(path: str, deps: list[str]) -> bool:
 
 def test_every_stage_lists_the_modules_it_imports():
     pipeline = yaml.safe_load((REPO / "dvc.yaml").read_text())
-    params = yaml.safe_load((REPO / "params.yaml").read_text())
-    onpolicy = float((params.get("render") or {}).get("onpolicy_fraction", 0) or 0) > 0
     problems = []
     for name, stage in pipeline["stages"].items():
         cmds = stage["cmd"] if isinstance(stage["cmd"], list) else [stage["cmd"]]
@@ -82,8 +74,6 @@ def test_every_stage_lists_the_modules_it_imports():
         for source, module in {e for c in cmds for e in _entry_points(c)}:
             assert source.is_file(), (name, source)
             modules = _direct_imports(source) | ({module} if module else set())
-            if module == "vs_lightning.data.render" and not onpolicy:
-                modules -= ONPOLICY_ONLY
             rel = source.relative_to(REPO).as_posix()
             missing = sorted(f for f in _loaded_files(modules) | {rel} if not _covered(f, deps))
             if missing:

@@ -23,12 +23,12 @@ def _lint(root: Path, src: Path) -> subprocess.CompletedProcess:
 def test_import_contracts_hold():
     p = _lint(REPO, REPO / "src")
     assert p.returncode == 0, (p.stdout + p.stderr)[-4000:]
-    assert re.search(r"Contracts: 2 kept, 0 broken", p.stdout), p.stdout[-2000:]
+    assert re.search(r"Contracts: 3 kept, 0 broken", p.stdout), p.stdout[-2000:]
 
 
 def test_a_deferred_import_up_a_floor_or_round_a_circle_is_caught(tmp_path):
-    """The check is real: a function-level import from sim up into servo, and one that closes a
-    circle inside servo, each break a contract."""
+    """The check is real: a function-level import from sim up into servo, one that closes a circle
+    inside servo, and one from data into servo each break a contract."""
     shutil.copy(REPO / "pyproject.toml", tmp_path / "pyproject.toml")
     shutil.copytree(REPO / "src" / "vs_lightning", tmp_path / "src" / "vs_lightning",
                     ignore=shutil.ignore_patterns("*.pt", "__pycache__"))
@@ -36,8 +36,11 @@ def test_a_deferred_import_up_a_floor_or_round_a_circle_is_caught(tmp_path):
         f.write("\n\ndef _up():\n    from vs_lightning.servo.runner import run_episode  # noqa: F401\n")
     with (tmp_path / "src" / "vs_lightning" / "servo" / "task.py").open("a") as f:
         f.write("\n\ndef _round():\n    from vs_lightning.servo.controllers import pbvs_task  # noqa: F401\n")
+    with (tmp_path / "src" / "vs_lightning" / "data" / "render.py").open("a") as f:
+        f.write("\n\ndef _servo():\n    from vs_lightning.servo.features import Observation  # noqa: F401\n")
     p = _lint(tmp_path, tmp_path / "src")
-    assert p.returncode != 0 and "Contracts: 0 kept, 2 broken" in p.stdout, p.stdout[-3000:]
+    assert p.returncode != 0 and "Contracts: 0 kept, 3 broken" in p.stdout, p.stdout[-3000:]
+    assert "vs_lightning.data.render -> vs_lightning.servo.features" in p.stdout
     assert "vs_lightning.sim.scenes -> vs_lightning.servo.runner" in p.stdout
     assert ".task -> .controllers" in p.stdout or ".controllers -> .task" in p.stdout
 

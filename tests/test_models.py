@@ -179,8 +179,8 @@ def test_flownetc_fine_matching_stage():
     fb = torch.roll(fa, shifts=1, dims=3)
     init = torch.zeros(1, 2, 12, 16)
     init[:, 0] = 1.0
-    _, cos_shift = net._fine_match(fa, fb, init)
-    _, cos_same = net._fine_match(fa, fa, torch.zeros_like(init))
+    _, cos_shift = net.fine_match(fa, fb, init)
+    _, cos_same = net.fine_match(fa, fa, torch.zeros_like(init))
     # (away from the right border, where the warp samples outside the image)
     assert torch.allclose(cos_shift[..., :-3], cos_same[..., :-3], atol=1e-5)
     m = FlowNetCPose(width=0.125, image_size=(48, 64), fc_dim=16, soft_argmax=True, fine_displacement=2)
@@ -264,7 +264,7 @@ def test_rigid_net_outputs_aux_loss_and_onnx_solver():
     batch = {"current": x, "desired": x, "pose": torch.tensor([[0.1, 0, 0, 1.0, 0, 0, 0]]).repeat(2, 1),
              "current_depth": torch.full((2, 24, 32), 2.0), "T_c_cs": T,
              "K": torch.tensor([[20.0, 0, 15.5], [0, 20.0, 11.5], [0, 0, 1]]).expand(2, 3, 3)}
-    _, out = reg._forward_loss(batch)
+    _, out = reg.forward_loss(batch)
     assert float(out["depth_err"]) > 0 and float(out["flow_epe"]) > 0
     assert "conf_epe" not in out  # model.confidence_weight's default 0: no confidence term
     out["loss"].backward()
@@ -274,7 +274,7 @@ def test_rigid_net_outputs_aux_loss_and_onnx_solver():
     torch.manual_seed(0)
     weighted = PoseRegressor(net={**net, "confidence_weight": 3.0}, image_size=[24, 32])
     weighted.net.load_state_dict(reg.net.state_dict())
-    _, out_w = weighted._forward_loss(batch)
+    _, out_w = weighted.forward_loss(batch)
     assert 0 < float(out_w["conf_epe"]) < 2 * float(out_w["flow_epe"])
     assert float(out_w["loss"]) == pytest.approx(float(out["loss"]) + 3.0 * float(out_w["conf_epe"]), rel=1e-5)
 
@@ -350,7 +350,7 @@ def test_flow_pyramid_loss_weights_and_logging():
              "pose": torch.tensor([[0.1, 0, 0, 1.0, 0, 0, 0]]).repeat(2, 1),
              "current_depth": torch.full((2, 24, 32), 2.0), "T_c_cs": T,
              "K": torch.tensor([[20.0, 0, 15.5], [0, 20.0, 11.5], [0, 0, 1]]).expand(2, 3, 3)}
-    _, out = m._forward_loss(batch)
+    _, out = m.forward_loss(batch)
     pose_only = m.loss_fn(*(lambda p: (p.float(), batch["pose"]))(m(batch["current"], batch["desired"])))["loss"]
     assert float(out["flow_epe"]) > 0 and float(out["loss"]) > float(pose_only) + 2.0 * float(out["flow_epe"]) - 1e-5
     with pytest.raises(VSLightningError, match="flow_scale_weights"):

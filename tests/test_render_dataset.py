@@ -311,17 +311,22 @@ def test_blank_rooms_replace_scenes_and_leave_the_others_unchanged(tiny_dataset,
 def test_onpolicy_sequences_are_the_controllers_visited_states(tmp_path, monkeypatch):
     """onpolicy_fraction=1: each training sequence is the path the servo controller took (here
     the ground-truth PBVS controller stands in for the network, so the path is known to shrink
-    geometrically), the desired view last; test sequences are not on-policy."""
-    from vs_lightning.data import render as render_mod
+    geometrically), the desired view last; test sequences are not on-policy. The renderer takes
+    the paths as an argument (the servo loop's CNNPolicyPaths); without one it refuses, naming the
+    command that has them."""
     from vs_lightning.data.files import read_pose
     from vs_lightning.geometry import relative_pose
+    from vs_lightning.servo import onpolicy as onpolicy_mod
     from vs_lightning.servo.controllers import OracleController
 
-    monkeypatch.setattr(render_mod, "_onpolicy_controller", lambda ckpt: OracleController(gain=0.2))
+    monkeypatch.setattr(onpolicy_mod, "_policy", lambda ckpt: OracleController(gain=0.2))
     cfg = RenderConfig(out_dir=str(tmp_path / "onpolicy"), num_scenes=1, frames_per_sequence=10,
                        test_frames_per_sequence=4, width=64, height=48, workers=1, trajectory="servo",
                        onpolicy_fraction=1.0, onpolicy_max_iterations=30)
-    render_dataset(cfg, progress=False)
+    with pytest.raises(VSLightningError, match=r"python -m vs_lightning\.servo\.onpolicy"):
+        render_dataset(cfg, progress=False)
+    assert not (tmp_path / "onpolicy").exists()  # refused before anything is written
+    render_dataset(cfg, progress=False, onpolicy=onpolicy_mod.CNNPolicyPaths())
     scene = tmp_path / "onpolicy" / "train_scene_000"
     assert json.loads((scene / "scene.json").read_text())["onpolicy_sequences"] == 1
     poses = np.stack([read_pose(p) for p in sorted((scene / "seq-01").glob("frame-*.pose.txt"))])
@@ -338,7 +343,7 @@ def test_a_layout_without_a_start_view_is_drawn_again_and_others_are_untouched()
     so no trajectory can start (the render of a 1,200-scene set stopped there). The scene is
     drawn again; a scene whose layout has a start view is exactly the generator's."""
     from vs_lightning.camera import PinholeCamera
-    from vs_lightning.data.render import _start_view
+    from vs_lightning.data.render import start_view
     from vs_lightning.sim.render import Renderer
     from vs_lightning.sim.training_scenes import build_reachable_training_scene, build_training_scene, has_start_view
 
@@ -346,10 +351,10 @@ def test_a_layout_without_a_start_view_is_drawn_again_and_others_are_untouched()
     blocked = build_training_scene(Renderer(cam), 517, 6, outdoor=True)
     assert not has_start_view(blocked)
     with pytest.raises(VSLightningError, match="no target within"):
-        _start_view(blocked, np.random.default_rng(0))
+        start_view(blocked, np.random.default_rng(0))
     renderer, info = build_reachable_training_scene(lambda: Renderer(cam), 517, 6, outdoor=True)
     assert info.meta["layout_attempt"] >= 1 and has_start_view(info) and renderer.n_objects > 0
-    p, target = _start_view(info, np.random.default_rng(0))
+    p, target = start_view(info, np.random.default_rng(0))
     assert not info.inside_obstacle(p[None])[0]
 
     own = build_training_scene(Renderer(cam), 3, 0, outdoor=True)
@@ -365,7 +370,7 @@ def test_a_small_open_pocket_gets_a_start_view_where_random_draws_miss():
     1,200-scene set stopped there. The start view is then picked from that sample's open points;
     draws that hit are used as before (the fallback draws nothing otherwise)."""
     from vs_lightning.camera import PinholeCamera
-    from vs_lightning.data.render import _start_view
+    from vs_lightning.data.render import start_view
     from vs_lightning.sim.render import Renderer
     from vs_lightning.sim.training_scenes import build_training_scene, has_start_view, start_view_positions
 
@@ -374,16 +379,16 @@ def test_a_small_open_pocket_gets_a_start_view_where_random_draws_miss():
     pocket = start_view_positions(info)
     assert has_start_view(info) and 0 < len(pocket) < 100
 
-    def misses(seed):  # what the 200 uniform draws of _start_view find with this generator
+    def misses(seed):  # what the 200 uniform draws of start_view find with this generator
         rng = np.random.default_rng(seed)
         return not any(info.targets_in_range(p[None])[0].any() and not info.inside_obstacle(p[None])[0]
                        for p in (rng.uniform(info.camera_min, info.camera_max) for _ in range(200)))
 
     seed = next(s for s in range(50) if misses(s))
-    p, target = _start_view(info, np.random.default_rng(seed))
+    p, target = start_view(info, np.random.default_rng(seed))
     assert any(np.array_equal(p, q) for q in pocket) and not info.inside_obstacle(p[None])[0]
     dist = np.linalg.norm(target - p)
     assert info.distance_range[0] <= dist <= info.distance_range[1]
     hit = next(s for s in range(50) if not misses(s))
-    p_hit, _ = _start_view(info, np.random.default_rng(hit))
+    p_hit, _ = start_view(info, np.random.default_rng(hit))
     assert not any(np.array_equal(p_hit, q) for q in pocket)  # a draw that hits is the draw itself

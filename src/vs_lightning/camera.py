@@ -28,7 +28,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.geometry import _check, _floats
+from vs_lightning.geometry import check_shape, float_arrays
 
 __all__ = ["PinholeCamera", "SEVEN_SCENES_CAMERA", "INTRINSICS_KEYS", "project_points", "normalize_pixels",
            "backproject_pixels", "point_interaction_matrix"]
@@ -91,7 +91,7 @@ def _prep(*xs: Any) -> tuple:
             for x in xs
         ]
         return (_TorchOps(torch), *conv)
-    dtype, *arrs = _floats(*xs)
+    dtype, *arrs = float_arrays(*xs)
     return (_NumpyOps(dtype), *arrs)
 
 
@@ -114,8 +114,8 @@ def project_points(points: Array, K: Array) -> Array:
         (..., 2) pixel coordinates ``(u, v)`` (inf / nan where z = 0: mask before projecting).
     """
     ops, points, K = _prep(points, K)
-    _check(points, (3,), "points", "project_points")
-    _check(K, (3, 3), "K", "project_points")
+    check_shape(points, (3,), "points", "project_points")
+    check_shape(K, (3, 3), "K", "project_points")
     fx, fy, cx, cy = _entries(K)
     x, y, z = points[..., 0], points[..., 1], points[..., 2]
     return ops.out(ops.stack([fx * x / z + cx, fy * y / z + cy]))
@@ -132,8 +132,8 @@ def normalize_pixels(uv: Array, K: Array) -> Array:
         (..., 2) normalised coordinates.
     """
     ops, uv, K = _prep(uv, K)
-    _check(uv, (2,), "uv", "normalize_pixels")
-    _check(K, (3, 3), "K", "normalize_pixels")
+    check_shape(uv, (2,), "uv", "normalize_pixels")
+    check_shape(K, (3, 3), "K", "normalize_pixels")
     fx, fy, cx, cy = _entries(K)
     return ops.out(ops.stack([(uv[..., 0] - cx) / fx, (uv[..., 1] - cy) / fy]))
 
@@ -151,8 +151,8 @@ def backproject_pixels(uv: Array, depth: Array, K: Array) -> Array:
         (..., 3) points in the OpenCV camera frame (the origin where depth is 0).
     """
     ops, uv, depth, K = _prep(uv, depth, K)
-    _check(uv, (2,), "uv", "backproject_pixels")
-    _check(K, (3, 3), "K", "backproject_pixels")
+    check_shape(uv, (2,), "uv", "backproject_pixels")
+    check_shape(K, (3, 3), "K", "backproject_pixels")
     fx, fy, cx, cy = _entries(K)
     x = (uv[..., 0] - cx) / fx * depth
     y = (uv[..., 1] - cy) / fy * depth

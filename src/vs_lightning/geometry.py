@@ -58,7 +58,7 @@ __all__ = [
 # --------------------------------------------------------------------------- helpers
 
 
-def _floats(*xs: Any) -> tuple:
+def float_arrays(*xs: Any) -> tuple:
     """``(dtype, *arrays)``: the inputs as ndarrays of one float dtype (the promoted floating
     dtype of the ndarray inputs, else float64)."""
     for x in xs:
@@ -71,7 +71,7 @@ def _floats(*xs: Any) -> tuple:
     return (dtype, *[a.astype(dtype, copy=False) for a in arrs])
 
 
-def _check(x: Any, tail: tuple, name: str, func: str) -> None:
+def check_shape(x: Any, tail: tuple, name: str, func: str) -> None:
     """Raise a :class:`VSLightningError` naming ``func`` and ``name`` unless ``x.shape`` ends in ``tail``."""
     shape = tuple(x.shape)
     if len(shape) < len(tail) or shape[len(shape) - len(tail) :] != tail:
@@ -149,8 +149,8 @@ def quaternion_to_matrix(q: Any) -> np.ndarray:
     Returns:
         Rotation matrices, shape :math:`(..., 3, 3)`.
     """
-    dtype, q = _floats(q)
-    _check(q, (4,), "q", "quaternion_to_matrix")
+    dtype, q = float_arrays(q)
+    check_shape(q, (4,), "q", "quaternion_to_matrix")
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     s = 2.0 / np.sum(q * q, axis=-1)
     xx, yy, zz = x * x, y * y, z * z
@@ -180,8 +180,8 @@ def matrix_to_quaternion(R: Any) -> np.ndarray:
     Returns:
         Unit quaternions ``(w, x, y, z)`` (scalar first) with ``w >= 0``, shape :math:`(..., 4)`.
     """
-    dtype, R = _floats(R)
-    _check(R, (3, 3), "R", "matrix_to_quaternion")
+    dtype, R = float_arrays(R)
+    check_shape(R, (3, 3), "R", "matrix_to_quaternion")
     m00, m01, m02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
     m10, m11, m12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
     m20, m21, m22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
@@ -213,8 +213,8 @@ def axis_angle_to_quaternion(rotvec: Any) -> np.ndarray:
         Unit quaternions ``(w, x, y, z)`` (scalar first), canonical sign ``w >= 0`` (so a vector
         with ``|θ| > π`` maps to the same rotation by ``2π − |θ|``), shape :math:`(..., 4)`.
     """
-    dtype, r = _floats(rotvec)
-    _check(r, (3,), "rotvec", "axis_angle_to_quaternion")
+    dtype, r = float_arrays(rotvec)
+    check_shape(r, (3,), "rotvec", "axis_angle_to_quaternion")
     t2, small, theta = _angle_parts(r)
     w = np.where(small, _poly(t2, _COS_HALF), np.cos(theta / 2))
     k = np.where(small, _poly(t2, _SIN_HALF_X), np.sin(theta / 2) / theta)
@@ -230,8 +230,8 @@ def axis_angle_to_matrix(rotvec: Any) -> np.ndarray:
     Returns:
         Rotation matrices, shape :math:`(..., 3, 3)`.
     """
-    dtype, r = _floats(rotvec)
-    _check(r, (3,), "rotvec", "axis_angle_to_matrix")
+    dtype, r = float_arrays(rotvec)
+    check_shape(r, (3,), "rotvec", "axis_angle_to_matrix")
     return np.asarray(_rodrigues(r)[0], dtype)
 
 
@@ -247,8 +247,8 @@ def matrix_to_axis_angle(R: Any) -> np.ndarray:
     Returns:
         θu in radians with ``|θ| in [0, π]``, shape :math:`(..., 3)`.
     """
-    dtype, R = _floats(R)
-    _check(R, (3, 3), "R", "matrix_to_axis_angle")
+    dtype, R = float_arrays(R)
+    check_shape(R, (3, 3), "R", "matrix_to_axis_angle")
     q = _canonical(_normalize(matrix_to_quaternion(R)))  # normalised again: part of its rounding
     w, v = q[..., 0], q[..., 1:]
     n2 = np.sum(v * v, axis=-1)  # sin²(θ/2)
@@ -268,8 +268,8 @@ def rotation_angle(R: Any) -> np.ndarray:
     Returns:
         Angles in radians in ``[0, π]``, shape :math:`(...)` (0-d for one matrix).
     """
-    dtype, R = _floats(R)
-    _check(R, (3, 3), "R", "rotation_angle")
+    dtype, R = float_arrays(R)
+    check_shape(R, (3, 3), "R", "rotation_angle")
     ax = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
     s = np.sqrt(np.sum(ax * ax, axis=-1))  # 2 sin θ
     c = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1  # 2 cos θ
@@ -303,8 +303,8 @@ def euler_to_matrix(angles: Any, order: str = "xyz") -> np.ndarray:
             f"geometry.euler_to_matrix: order={order!r}: expected 3 letters from 'xyz' "
             "(lowercase = extrinsic) or 'XYZ' (uppercase = intrinsic), no two consecutive equal"
         )
-    dtype, a = _floats(angles)
-    _check(a, (3,), "angles", "euler_to_matrix")
+    dtype, a = float_arrays(angles)
+    check_shape(a, (3,), "angles", "euler_to_matrix")
     mats = [_axis_rotation(order[i].lower(), a[..., i]) for i in range(3)]
     R = mats[0] @ mats[1] @ mats[2] if order.isupper() else mats[2] @ mats[1] @ mats[0]
     return np.asarray(R, dtype)
@@ -335,9 +335,9 @@ def make_transform(R: Any, t: Any) -> np.ndarray:
     Returns:
         ``T_a_b`` with ``R_a_b = R``, ``t_a_b = t``, shape :math:`(..., 4, 4)`.
     """
-    dtype, R, t = _floats(R, t)
-    _check(R, (3, 3), "R", "make_transform")
-    _check(t, (3,), "t", "make_transform")
+    dtype, R, t = float_arrays(R, t)
+    check_shape(R, (3, 3), "R", "make_transform")
+    check_shape(t, (3,), "t", "make_transform")
     T = np.zeros(np.broadcast_shapes(R.shape[:-2], t.shape[:-1]) + (4, 4), dtype)
     T[..., :3, :3] = R
     T[..., :3, 3] = t
@@ -354,8 +354,8 @@ def invert_transform(T: Any) -> np.ndarray:
     Returns:
         Inverse transforms, shape :math:`(..., 4, 4)`.
     """
-    dtype, T = _floats(T)
-    _check(T, (4, 4), "T", "invert_transform")
+    dtype, T = float_arrays(T)
+    check_shape(T, (4, 4), "T", "invert_transform")
     Rt = T[..., :3, :3].swapaxes(-1, -2)
     return make_transform(Rt, -(Rt @ T[..., :3, 3:])[..., 0])
 
@@ -371,9 +371,9 @@ def relative_pose(T_w_c: Any, T_w_cs: Any) -> np.ndarray:
     Returns:
         ``T_c_cs = inv(T_w_c) @ T_w_cs`` (maps points in c* to c), shape :math:`(..., 4, 4)`.
     """
-    dtype, T_w_c, T_w_cs = _floats(T_w_c, T_w_cs)
-    _check(T_w_c, (4, 4), "T_w_c", "relative_pose")
-    _check(T_w_cs, (4, 4), "T_w_cs", "relative_pose")
+    dtype, T_w_c, T_w_cs = float_arrays(T_w_c, T_w_cs)
+    check_shape(T_w_c, (4, 4), "T_w_c", "relative_pose")
+    check_shape(T_w_cs, (4, 4), "T_w_cs", "relative_pose")
     return np.asarray(invert_transform(T_w_c) @ T_w_cs, dtype)
 
 
@@ -390,8 +390,8 @@ def se3_exp(xi: Any) -> np.ndarray:
     Returns:
         Rigid transforms ``T_c_c'`` (the moved frame c' in the frame c), shape :math:`(..., 4, 4)`.
     """
-    dtype, xi = _floats(xi)
-    _check(xi, (6,), "xi", "se3_exp")
+    dtype, xi = float_arrays(xi)
+    check_shape(xi, (6,), "xi", "se3_exp")
     v, w = xi[..., :3], xi[..., 3:]
     R, t2, small, theta, b, K, K2 = _rodrigues(w)
     t3 = theta * np.where(small, 1.0, t2)
@@ -411,9 +411,9 @@ def integrate_twist(T_w_c: Any, xi: Any, dt: Any = 1.0) -> np.ndarray:
     Returns:
         ``T_w_c @ se3_exp(xi * dt)``, shape :math:`(..., 4, 4)`.
     """
-    dtype, T_w_c, xi, dt = _floats(T_w_c, xi, dt)
-    _check(T_w_c, (4, 4), "T_w_c", "integrate_twist")
-    _check(xi, (6,), "xi", "integrate_twist")
+    dtype, T_w_c, xi, dt = float_arrays(T_w_c, xi, dt)
+    check_shape(T_w_c, (4, 4), "T_w_c", "integrate_twist")
+    check_shape(xi, (6,), "xi", "integrate_twist")
     step = xi * dt if dt.ndim == 0 else xi * dt[..., None]
     return np.asarray(T_w_c @ se3_exp(step), dtype)
 
@@ -428,8 +428,8 @@ def pose_to_matrix(p: Any) -> np.ndarray:
     Returns:
         Rigid transforms, shape :math:`(..., 4, 4)`.
     """
-    dtype, p = _floats(p)
-    _check(p, (7,), "p", "pose_to_matrix")
+    dtype, p = float_arrays(p)
+    check_shape(p, (7,), "p", "pose_to_matrix")
     return make_transform(quaternion_to_matrix(p[..., 3:]), p[..., :3])
 
 
@@ -443,6 +443,6 @@ def matrix_to_pose(T: Any) -> np.ndarray:
         ``[tx, ty, tz, qw, qx, qy, qz]`` with a unit quaternion (scalar first), ``qw >= 0``,
         shape :math:`(..., 7)`.
     """
-    dtype, T = _floats(T)
-    _check(T, (4, 4), "T", "matrix_to_pose")
+    dtype, T = float_arrays(T)
+    check_shape(T, (4, 4), "T", "matrix_to_pose")
     return np.concatenate([T[..., :3, 3], matrix_to_quaternion(T[..., :3, :3])], axis=-1)

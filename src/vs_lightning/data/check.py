@@ -94,9 +94,9 @@ def check_tree(root: str | Path, scenes="all", splits=("train", "test"), depth: 
     """
     from tqdm import tqdm
 
-    from vs_lightning.data.layout import _check_root, frame_path, load_sequence, resolve_scenes, split_sequences
+    from vs_lightning.data.layout import checked_root, frame_path, load_sequence, resolve_scenes, split_sequences
 
-    root = _check_root(root)
+    root = checked_root(root)
     if depth not in ("auto", True, False, "true", "false"):
         raise VSLightningError(f"depth={depth!r}: expected auto, true or false")
     depth = {"true": True, "false": False}.get(depth, depth) if isinstance(depth, str) else depth

@@ -56,7 +56,7 @@ def frame_path(seq_dir: str | os.PathLike, frame: int, kind: str) -> Path:
     return Path(seq_dir) / f"frame-{int(frame):06d}.{ext}"
 
 
-def _check_root(root: str | os.PathLike) -> Path:
+def checked_root(root: str | os.PathLike) -> Path:
     p = Path(root).expanduser()
     if not p.is_dir():
         raise VSLightningError(f"data root {p}: directory not found; expected a 7-Scenes-format "
@@ -74,7 +74,7 @@ def _looks_like_scene(d: Path) -> bool:
 
 def list_scenes(root: str | os.PathLike) -> list[str]:
     """Scene folders under ``root`` (non-hidden dirs holding a split file or ``seq-XX`` dirs), sorted."""
-    r = _check_root(root)
+    r = checked_root(root)
     return sorted(d.name for d in r.iterdir()
                   if d.is_dir() and not d.name.startswith(".") and _looks_like_scene(d))
 
@@ -82,7 +82,7 @@ def list_scenes(root: str | os.PathLike) -> list[str]:
 def resolve_scenes(root: str | os.PathLike, scenes: str | Iterable[str]) -> list[str]:
     """Normalise a scene selection: ``"all"`` (every scene dir under ``root``), a name,
     a comma-separated string, or a list of names. Unknown names raise."""
-    r = _check_root(root)
+    r = checked_root(root)
     if isinstance(scenes, str):
         names = list_scenes(r) if scenes.strip().lower() == "all" else \
             [s.strip() for s in scenes.split(",") if s.strip()]

@@ -24,7 +24,7 @@ from torch.utils.data import Dataset
 from vs_lightning.camera import PinholeCamera
 from vs_lightning.data.files import (DEPTH_INVALID_RAW, DEPTH_SCALE_MM_PER_M, check_png_signatures, image_size_of,
                                      load_intrinsics, read_color, read_depth_raw)
-from vs_lightning.data.layout import (SPLIT_FILES, SequenceInfo, _check_root, frame_path, load_sequence,
+from vs_lightning.data.layout import (SPLIT_FILES, SequenceInfo, checked_root, frame_path, load_sequence,
                                       resolve_scenes, split_sequences)
 from vs_lightning.errors import VSLightningError
 from vs_lightning.preprocess import FLOWNET_MEAN_RGB, image_to_float, normalize_array, preprocess_array, resize_image
@@ -173,7 +173,7 @@ class SevenScenesPairs(Dataset):
         frame_cache: str | os.PathLike | None = None,
     ) -> None:
         super().__init__()
-        self.root = _check_root(root)
+        self.root = checked_root(root)
         self.split = str(split)
         if self.split not in SPLIT_FILES:
             raise VSLightningError(f"split={split!r}: expected one of {sorted(SPLIT_FILES)}")

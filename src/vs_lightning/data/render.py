@@ -32,6 +32,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from omegaconf import OmegaConf
@@ -108,7 +109,8 @@ class RenderConfig:
     #: ``onpolicy_ckpt`` ("shipped", "auto" or a path) from a servo-sized start, in this training
     #: scene; the states it visits (dense near its end, where precision is decided and where it
     #: stops short) are written with ground-truth poses and depth, the desired view last.
-    #: See :func:`onpolicy_trajectory`. Test sequences stay servo/handheld paths.
+    #: See :mod:`vs_lightning.servo.onpolicy` (``python -m vs_lightning.servo.onpolicy`` renders
+    #: with them; this module's own command line refuses them). Test sequences stay servo/handheld paths.
     onpolicy_fraction: float = 0.0
     onpolicy_ckpt: str = "shipped"
     onpolicy_max_iterations: int = 150
@@ -124,6 +126,19 @@ class RenderConfig:
 # ----------------------------------------------------------------------------- trajectories
 
 
+class OnPolicyPaths(Protocol):
+    """Where on-policy sequences come from (``onpolicy_fraction > 0``): the servo loop, outside this
+    package (:mod:`vs_lightning.servo.onpolicy` implements it), handed to :func:`render_dataset`.
+    Picklable: the scenes render in worker processes."""
+
+    def __call__(self, info, renderer, rng: np.random.Generator, n_frames: int, cfg: RenderConfig) -> np.ndarray:
+        """Camera poses ``T_w_c (≤ n_frames, 4, 4)`` of the path the controller takes in this scene,
+        the desired view last."""
+
+    def checkpoint_digest(self, ckpt: str) -> str:
+        """The SHA-256 of the policy's network (part of what the frames are)."""
+
+
 def handheld_trajectory(info, rng: np.random.Generator, n_frames: int, speed: float, jitter_deg: float,
                         knot_every: int = 12, tries: int = 50) -> np.ndarray:
     """Like :func:`_trajectory_once`, retried until no camera position lies inside an obstacle."""
@@ -134,7 +149,7 @@ def handheld_trajectory(info, rng: np.random.Generator, n_frames: int, speed: fl
     return poses  # a very cluttered scene: keep the last try rather than fail the dataset
 
 
-def _start_view(info, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def start_view(info, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """A camera position in the camera box, outside obstacles, and a scene target it sees at a
     distance within ``info.distance_range``."""
     lo, hi = info.camera_min, info.camera_max
@@ -173,7 +188,7 @@ def _trajectory_once(info, rng: np.random.Generator, n_frames: int, speed: float
     lo, hi = info.camera_min, info.camera_max
     k = max(2, n_frames // knot_every + 2)
     # start: a camera position that sees a target at a good distance
-    p, t = _start_view(info, rng)
+    p, t = start_view(info, rng)
     P, Tg = [p], [t]
     step = speed * knot_every
     for _ in range(k - 1):
@@ -226,7 +241,7 @@ def servo_trajectory(info, rng: np.random.Generator, n_frames: int, t_range=(0.0
         return v / np.linalg.norm(v)
 
     for _ in range(tries):
-        p, target = _start_view(info, rng)
+        p, target = start_view(info, rng)
         target = target + rng.normal(size=3) * 0.05
         T_w_cs = look_at(p, target)
         T_w_cs[:3, :3] = T_w_cs[:3, :3] @ axis_angle_to_matrix(np.array([0.0, 0.0, rng.normal() * 0.1]))
@@ -253,74 +268,6 @@ def servo_trajectory(info, rng: np.random.Generator, n_frames: int, t_range=(0.0
         if not info.inside_obstacle(poses[:, :3, 3]).any():
             break
     return poses
-
-
-class _RecordingRobot:
-    """A free-flying camera that keeps every pose it is moved to (the on-policy states)."""
-
-    def __init__(self):
-        from vs_lightning.servo.robots import FreeFlyer
-
-        self._robot = FreeFlyer()
-        self.poses: list[np.ndarray] = []
-
-    def step(self, T_w_c: np.ndarray, twist: np.ndarray) -> np.ndarray:
-        T = self._robot.step(T_w_c, twist)
-        self.poses.append(T.copy())
-        return T
-
-
-_POLICY: dict = {}  # per process: the controller of each on-policy checkpoint (loaded once)
-
-
-def _onpolicy_controller(ckpt: str):
-    if ckpt not in _POLICY:
-        from vs_lightning.servo.cnn import CNNController
-
-        _POLICY[ckpt] = CNNController(ckpt=ckpt)  # the controller's defaults (vs_lightning.servo.cnn.settings)
-    return _POLICY[ckpt]
-
-
-def onpolicy_trajectory(info, renderer, rng: np.random.Generator, n_frames: int, controller,
-                        t_range=(0.03, 0.45), r_range_deg=(1.0, 30.0), max_iterations: int = 150) -> np.ndarray:
-    """Camera poses ``T_w_c (≤ n, 4, 4)`` of the path ``controller`` takes in this scene.
-
-    The desired view and the start are drawn as in :func:`servo_trajectory` (log-uniform sizes
-    in ``t_range`` m and ``r_range_deg``); the controller then servos from the start with the
-    renderer's images (:func:`vs_lightning.servo.runner.run_episode`, its own stop rule, at most
-    ``max_iterations``). Of the states it visits, ``n − 1`` are kept, spaced geometrically from
-    the end (every one of the last iterations, ever sparser towards the start), then the desired
-    view is the last frame. Visited states outside the scene or inside an obstacle are dropped."""
-    from vs_lightning.geometry import axis_angle_to_matrix, make_transform
-    from vs_lightning.servo.episodes import Episode
-    from vs_lightning.servo.runner import run_episode
-    from vs_lightning.sim.camera import look_at
-
-    loguni = lambda r: float(np.exp(rng.uniform(np.log(r[0]), np.log(r[1]))))  # noqa: E731
-
-    def unit():
-        v = rng.normal(size=3)
-        return v / np.linalg.norm(v)
-
-    p, target = _start_view(info, rng)
-    T_w_cs = look_at(p, target + rng.normal(size=3) * 0.05)
-    T_w_c0 = T_w_cs @ make_transform(axis_angle_to_matrix(unit() * np.radians(loguni(r_range_deg))),
-                                     unit() * loguni(t_range))
-    robot = _RecordingRobot()
-    episode = Episode(info.name, 0, "onpolicy", 0, T_w_cs, T_w_c0, float(np.linalg.norm(target - p)))
-    run_episode(renderer, info, episode, controller, robot, max_iterations=int(max_iterations), record_images=False)
-    visited = np.stack([T_w_c0, *robot.poses])
-    pos = visited[:, :3, 3]
-    keep = np.all(pos > info.scene_min, axis=1) & np.all(pos < info.scene_max, axis=1) & ~info.inside_obstacle(pos)
-    visited = visited[keep] if keep.any() else visited[:1]
-    N, want = len(visited), int(n_frames) - 1
-    back = np.unique(np.round(np.geomspace(1, N, max(want, 1))).astype(int))  # distance from the end
-    chosen = set((N - back).tolist())
-    k = N - 1
-    while len(chosen) < min(want, N) and k >= 0:  # rounding merged some: fill from the end
-        chosen.add(k)
-        k -= 1
-    return np.concatenate([visited[sorted(chosen)], T_w_cs[None]])
 
 
 def _roll_angle(R: np.ndarray) -> float:
@@ -370,7 +317,7 @@ def _write_frame(seq: Path, i: int, rgb: np.ndarray, depth: np.ndarray, T_w_c: n
 
 
 def _render_scene(args) -> dict:
-    cfg_dict, index = args
+    cfg_dict, index, onpolicy_path = args
     cfg = RenderConfig(**cfg_dict)
     from vs_lightning.camera import PinholeCamera
     from vs_lightning.data.files import write_intrinsics, write_split
@@ -410,9 +357,7 @@ def _render_scene(args) -> dict:
                     and policy_rng.random() < cfg.onpolicy_fraction)
         servo = cfg.trajectory == "servo" or (cfg.trajectory == "mixed" and rng.random() < cfg.servo_fraction)
         if onpolicy:
-            poses = onpolicy_trajectory(info, renderer, rng, n, _onpolicy_controller(cfg.onpolicy_ckpt),
-                                        tuple(cfg.servo_translation_m), tuple(cfg.servo_rotation_deg),
-                                        cfg.onpolicy_max_iterations)
+            poses = onpolicy_path(info, renderer, rng, n, cfg)
             onpolicy_sequences += 1
         elif servo:
             poses = servo_trajectory(info, rng, n, tuple(cfg.servo_translation_m), tuple(cfg.servo_rotation_deg),
@@ -501,7 +446,7 @@ def _plot_motion(stats: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
+def render_dataset(cfg: RenderConfig, progress: bool = True, onpolicy: OnPolicyPaths | None = None) -> dict:
     """Render the synthetic dataset described by ``cfg``; returns the generator summary."""
     from tqdm import tqdm
 
@@ -530,14 +475,11 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
     # the code that draws the frames: a changed renderer must not resume an old dataset
     settings["code"] = source_digest(*RENDER_SOURCES)
     if cfg.onpolicy_fraction > 0:  # the policy's network is part of what the frames are
-        from vs_lightning.models.release import resolve_checkpoint
-        from vs_lightning.provenance import file_digest
-
-        try:
-            ckpt, _ = resolve_checkpoint(cfg.onpolicy_ckpt, announce=False)
-        except VSLightningError as exc:
-            raise VSLightningError(f"render: onpolicy_ckpt: {exc}") from None
-        settings["onpolicy_ckpt_digest"] = file_digest(ckpt)
+        if onpolicy is None:
+            raise VSLightningError("render: onpolicy_fraction > 0 servos the CNN controller in the training scenes: "
+                                   "run `python -m vs_lightning.servo.onpolicy` with the same settings (this "
+                                   "renderer draws no on-policy paths of its own)")
+        settings["onpolicy_ckpt_digest"] = onpolicy.checkpoint_digest(cfg.onpolicy_ckpt)
     if out.exists() and any(out.iterdir()):
         old = json.loads(settings_path.read_text()).get("settings") if settings_path.is_file() else None
         if old is not None and old != settings and not cfg.overwrite:
@@ -551,7 +493,7 @@ def render_dataset(cfg: RenderConfig, progress: bool = True) -> dict:
     # recorded before the first scene: a killed run resumes only with the same settings and code
     settings_path.write_text(json.dumps({"settings": settings, "status": "rendering"}, indent=2))
     t0 = time.time()
-    jobs = [(asdict(cfg), i) for i in range(cfg.num_scenes)]
+    jobs = [(asdict(cfg), i, onpolicy) for i in range(cfg.num_scenes)]
     descs = []
     workers = max(1, min(cfg.workers, cfg.num_scenes))
     bar = tqdm(total=cfg.num_scenes, desc="render scenes", unit="scene", disable=not progress)
@@ -609,10 +551,11 @@ def pipeline_config(params: str | Path = "params.yaml", out_dir: str | Path = "d
     return RenderConfig(**{**values, **PIPELINE_FIXED, "out_dir": str(out_dir)})
 
 
-def ensure_training_data(cfg) -> None:
+def ensure_training_data(cfg, onpolicy: OnPolicyPaths | None = None) -> None:
     """``train.py``'s data step: a missing ``data.root`` with ``data.render_if_missing`` (the
     synthetic default) is rendered here with params.yaml's render settings, the data ``dvc repro``
-    renders (:func:`pipeline_config`). Anything else is left to the training's own check."""
+    renders (:func:`pipeline_config`); ``onpolicy``: as :func:`render_dataset`'s. Anything else is
+    left to the training's own check."""
     root = OmegaConf.select(cfg, "data.root", default=None)
     if root is None or Path(str(root)).expanduser().exists() or not cfg.data.get("render_if_missing", False):
         return
@@ -622,7 +565,7 @@ def ensure_training_data(cfg) -> None:
     print(f"data.root={root} does not exist: rendering the default synthetic data set first ({rcfg.num_scenes} "
           f"scenes, {rcfg.width}x{rcfg.height}, settings of {params if params.is_file() else 'RenderConfig'}, as "
           "`dvc repro` renders them; data.render_if_missing=false turns this off)", file=sys.stderr, flush=True)
-    render_dataset(rcfg)
+    render_dataset(rcfg, onpolicy=onpolicy)
 
 
 # ----------------------------------------------------------------------------- command line
@@ -643,16 +586,20 @@ def load_config(overrides: list[str]) -> RenderConfig:
     return OmegaConf.to_object(cfg)
 
 
-@structured_app("render", RenderConfig)
-def main(cfg) -> None:
-    settings: RenderConfig = OmegaConf.to_object(cfg)
-    summary = render_dataset(settings)
+def render_and_report(settings: RenderConfig, onpolicy: OnPolicyPaths | None = None) -> None:
+    """:func:`render_dataset`, then one summary of what was written and of its pair motions."""
+    summary = render_dataset(settings, onpolicy=onpolicy)
     stats = json.loads((Path(settings.out_dir) / "motion_stats.json").read_text())
     print(f"wrote {summary['frames']} frames of {settings.num_scenes} scenes to {settings.out_dir} "
           f"({summary['bytes'] / 1e6:.1f} MB) in {summary['seconds']} s")
     print(f"pair motion (gap <= {settings.max_gap}): translation median {stats['translation_cm']['median']:.1f} cm, "
           f"p90 {stats['translation_cm']['p90']:.1f} cm; rotation median {stats['rotation_deg']['median']:.1f} deg, "
           f"p90 {stats['rotation_deg']['p90']:.1f} deg")
+
+
+@structured_app("render", RenderConfig)
+def main(cfg) -> None:
+    render_and_report(OmegaConf.to_object(cfg))
 
 
 if __name__ == "__main__":

@@ -55,6 +55,7 @@ class FiniteLossGuard(Callback):
         self.action = action
         self.check_grads = bool(check_grads)
         self.message: str | None = None
+        self._what: str | None = None  # "gradient" when this callback found the non-finite value
 
     def on_before_optimizer_step(
         self, trainer: L.Trainer, pl_module: L.LightningModule, optimizer: torch.optim.Optimizer
@@ -73,7 +74,7 @@ class FiniteLossGuard(Callback):
             for p in pl_module.parameters():
                 p.grad = None
             pl_module.nonfinite = (int(trainer.global_step), float(total.cpu()))
-            pl_module._nonfinite_what = "gradient"
+            self._what = "gradient"
             trainer.should_stop = True
 
     def on_train_batch_end(
@@ -83,7 +84,7 @@ class FiniteLossGuard(Callback):
         if info is None:
             return
         step, value = info
-        self.message = _nonfinite_message(step, value, getattr(pl_module, "_nonfinite_what", "loss"))
+        self.message = _nonfinite_message(step, value, self._what or "loss")
         trainer.should_stop = True
         if self.action == "raise":
             raise NonFiniteLossError(self.message)

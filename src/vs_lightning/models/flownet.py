@@ -40,7 +40,7 @@ def scaled_channels(width: float) -> dict[str, int]:
     return {k: max(1, int(round(c * width))) for k, c in {**_ENC, **_DEC}.items()}
 
 
-def _conv(cin: int, cout: int, k: int = 3, stride: int = 1, batch_norm: bool = False) -> nn.Sequential:
+def conv_block(cin: int, cout: int, k: int = 3, stride: int = 1, batch_norm: bool = False) -> nn.Sequential:
     # the port's conv(): Conv+LeakyReLU, or Conv(no bias)+BatchNorm+LeakyReLU (FlowNetS-BN)
     if batch_norm:
         return nn.Sequential(
@@ -69,7 +69,7 @@ def _up_flow() -> nn.ConvTranspose2d:
     return nn.ConvTranspose2d(2, 2, 4, 2, 1, bias=False)
 
 
-def _init_port_weights(module: nn.Module) -> None:
+def init_port_weights(module: nn.Module) -> None:
     # Initialisation of the public port: kaiming for convs, zero biases.
     for m in module.modules():
         if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
@@ -112,16 +112,16 @@ class FlowNetS(nn.Module):
         self.batch_norm = bool(batch_norm)
         self.channels = c
         bn = self.batch_norm
-        self.conv1 = _conv(6, c["conv1"], k=7, stride=2, batch_norm=bn)
-        self.conv2 = _conv(c["conv1"], c["conv2"], k=5, stride=2, batch_norm=bn)
-        self.conv3 = _conv(c["conv2"], c["conv3"], k=5, stride=2, batch_norm=bn)
-        self.conv3_1 = _conv(c["conv3"], c["conv3_1"], batch_norm=bn)
-        self.conv4 = _conv(c["conv3_1"], c["conv4"], stride=2, batch_norm=bn)
-        self.conv4_1 = _conv(c["conv4"], c["conv4_1"], batch_norm=bn)
-        self.conv5 = _conv(c["conv4_1"], c["conv5"], stride=2, batch_norm=bn)
-        self.conv5_1 = _conv(c["conv5"], c["conv5_1"], batch_norm=bn)
-        self.conv6 = _conv(c["conv5_1"], c["conv6"], stride=2, batch_norm=bn)
-        self.conv6_1 = _conv(c["conv6"], c["conv6_1"], batch_norm=bn)
+        self.conv1 = conv_block(6, c["conv1"], k=7, stride=2, batch_norm=bn)
+        self.conv2 = conv_block(c["conv1"], c["conv2"], k=5, stride=2, batch_norm=bn)
+        self.conv3 = conv_block(c["conv2"], c["conv3"], k=5, stride=2, batch_norm=bn)
+        self.conv3_1 = conv_block(c["conv3"], c["conv3_1"], batch_norm=bn)
+        self.conv4 = conv_block(c["conv3_1"], c["conv4"], stride=2, batch_norm=bn)
+        self.conv4_1 = conv_block(c["conv4"], c["conv4_1"], batch_norm=bn)
+        self.conv5 = conv_block(c["conv4_1"], c["conv5"], stride=2, batch_norm=bn)
+        self.conv5_1 = conv_block(c["conv5"], c["conv5_1"], batch_norm=bn)
+        self.conv6 = conv_block(c["conv5_1"], c["conv6"], stride=2, batch_norm=bn)
+        self.conv6_1 = conv_block(c["conv6"], c["conv6_1"], batch_norm=bn)
 
         cat5 = c["conv5_1"] + c["deconv5"] + 2  # 1026 at width 1
         cat4 = c["conv4_1"] + c["deconv4"] + 2  # 770
@@ -145,7 +145,7 @@ class FlowNetS(nn.Module):
         #: channels of the 1/4-resolution features returned with ``features=True``
         self.feature_channels = cat2
 
-        _init_port_weights(self)
+        init_port_weights(self)
 
     def forward(self, x: torch.Tensor, pyramid: bool = False, features: bool = False):
         """``flow2``; with ``pyramid=True`` the list ``[flow2, flow3, flow4, flow5, flow6]``
@@ -274,10 +274,10 @@ class FlowNetC(FlowNetS):
             raise ValueError(f"max_displacement must be >= 1, got {max_displacement}")
         n_corr = (2 * self.max_displacement + 1) ** 2
         n_redir = max(1, int(round(redir_channels * width)))
-        self.conv1 = _conv(3, c["conv1"], k=7, stride=2, batch_norm=batch_norm)
-        self.conv_redir = _conv(c["conv3"], n_redir, k=1, batch_norm=batch_norm)
+        self.conv1 = conv_block(3, c["conv1"], k=7, stride=2, batch_norm=batch_norm)
+        self.conv_redir = conv_block(c["conv3"], n_redir, k=1, batch_norm=batch_norm)
         self.soft_argmax = bool(soft_argmax)
-        self.conv3_1 = _conv(n_corr + n_redir + (2 if self.soft_argmax else 0), c["conv3_1"], batch_norm=batch_norm)
+        self.conv3_1 = conv_block(n_corr + n_redir + (2 if self.soft_argmax else 0), c["conv3_1"], batch_norm=batch_norm)
         d = self.max_displacement
         dy, dx = torch.meshgrid(torch.arange(-d, d + 1.0), torch.arange(-d, d + 1.0), indexing="ij")
         # (1, (2d+1)², 2, 1, 1): (dx, dy) of every correlation channel, in 1/8 cells
@@ -286,7 +286,7 @@ class FlowNetC(FlowNetS):
         #: log of the softmax temperature over cosine similarities (e^3 ≈ 20)
         self.log_temperature = nn.Parameter(torch.tensor(3.0)) if self.soft_argmax else None
         for replaced in (self.conv1, self.conv_redir, self.conv3_1):
-            _init_port_weights(replaced)
+            init_port_weights(replaced)
         #: radius (1/4-resolution cells) of the second matching stage; 0: off (FlowNetC as before)
         self.fine_displacement = int(fine_displacement)
         if self.fine_displacement < 0:
@@ -301,8 +301,8 @@ class FlowNetC(FlowNetS):
                                  persistent=False)
             self.log_temperature_fine = nn.Parameter(torch.tensor(3.0))
             k = max(8, int(round(64 * width)))
-            self.refine2 = nn.Sequential(_conv(c["conv2"] + n2 + 2, k), _conv(k, k), _predict_flow(k))
-            _init_port_weights(self.refine2)
+            self.refine2 = nn.Sequential(conv_block(c["conv2"] + n2 + 2, k), conv_block(k, k), _predict_flow(k))
+            init_port_weights(self.refine2)
             with torch.no_grad():
                 self.refine2[-1].weight.mul_(0.1)
             self.feature_channels = c["conv2"] + c["deconv2"] + 2 + n2
@@ -335,12 +335,12 @@ class FlowNetC(FlowNetS):
         if not self.fine_displacement:
             return self._decode(conv2a, out_conv3, pyramid, prior3=prior, features=features)
         flows, concat2 = self._decode(conv2a, out_conv3, True, prior3=prior, features=True)
-        flow2, corr2 = self._fine_match(conv2a, conv2b, flows[0])
+        flow2, corr2 = self.fine_match(conv2a, conv2b, flows[0])
         flows = [flow2] + list(flows[1:])
         out = flows if pyramid else flow2
         return (out, torch.cat([concat2, corr2], dim=1)) if features else out
 
-    def _fine_match(self, fa: torch.Tensor, fb: torch.Tensor, init: torch.Tensor
+    def fine_match(self, fa: torch.Tensor, fb: torch.Tensor, init: torch.Tensor
                     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Second matching stage at 1/4: warp the desired image's ``conv2`` features by the
         decoder's flow ``init (B, 2, h, w)`` (1/4 cells), correlate with the current image's over

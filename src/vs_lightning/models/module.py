@@ -151,7 +151,7 @@ class PoseRegressor(L.LightningModule):
         return normalize_pose(self.net(current, desired))
 
     # ------------------------------------------------------------------ training
-    def _forward_loss(self, batch: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def forward_loss(self, batch: Mapping[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         has_depth = "current_depth" in batch and "K" in batch
         use_flow = self.flow_weight > 0 and has_depth and hasattr(self.net, "forward_with_flow")
         use_depth = self.depth_weight > 0 and "current_depth" in batch and hasattr(self.net, "forward_with_aux")
@@ -199,7 +199,7 @@ class PoseRegressor(L.LightningModule):
         return pred, out
 
     def training_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> torch.Tensor | None:
-        _, out = self._forward_loss(batch)
+        _, out = self.forward_loss(batch)
         loss = out["loss"]
         if not torch.isfinite(loss.detach()).all():
             # Skip backward and the optimiser update for this batch: the weights stay
@@ -226,7 +226,7 @@ class PoseRegressor(L.LightningModule):
         self._val_t, self._val_r, self._val_loss, self._val_epe = [], [], [], []
 
     def validation_step(self, batch: Mapping[str, torch.Tensor], batch_idx: int) -> None:
-        pred, out = self._forward_loss(batch)
+        pred, out = self.forward_loss(batch)
         t_err, r_err = pose_errors(pred, batch["pose"])
         self._val_t.append(t_err)
         self._val_r.append(r_err)

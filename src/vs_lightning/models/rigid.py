@@ -40,7 +40,7 @@ from torch import nn
 
 from vs_lightning.camera import PinholeCamera, point_interaction_matrix
 from vs_lightning.geometry_torch import axis_angle_to_matrix, axis_angle_to_quaternion
-from vs_lightning.models.flownet import FlowNetC, _conv, _init_port_weights, flow_map_size
+from vs_lightning.models.flownet import FlowNetC, conv_block, init_port_weights, flow_map_size
 from vs_lightning.models.photometric import input_channels, make_input_norm, widen_first_conv
 
 __all__ = ["FlowNetCRigidPose", "solve_spd", "rigid_point_flow"]
@@ -168,9 +168,9 @@ class FlowNetCRigidPose(nn.Module):
         channels = input_channels(str(input_norm))
         if channels != 3:  # raw+lcn: the first convolution sees the stacked channels
             first = self.flownet.conv1[0]
-            self.flownet.conv1 = _conv(channels, first.out_channels,
+            self.flownet.conv1 = conv_block(channels, first.out_channels,
                                        k=first.kernel_size[0], stride=first.stride[0], batch_norm=batch_norm)
-            _init_port_weights(self.flownet.conv1)
+            init_port_weights(self.flownet.conv1)
         self.gn_iterations = int(gn_iterations)
         if not float(robust_px) >= 0:
             raise ValueError(f"robust_px must be >= 0, got {robust_px}")
@@ -299,7 +299,7 @@ class FlowNetCRigidPose(nn.Module):
         again around the rigid flow of the estimate and solving again."""
         xi = self.solve(flows[0], inv_depth, confidence)
         for _ in range(self.refine_iterations):
-            flow2, _ = self.flownet._fine_match(a2, b2, self.rigid_flow_cells(xi, inv_depth))
+            flow2, _ = self.flownet.fine_match(a2, b2, self.rigid_flow_cells(xi, inv_depth))
             xi = self.solve(flow2, inv_depth, confidence)
         return xi
 

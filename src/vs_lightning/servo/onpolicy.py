@@ -7,7 +7,9 @@ generators (:func:`vs_lightning.sim.training_scenes.build_training_scene`) at sc
 datasets never use (:data:`FIRST_INDEX` on), and records, per iteration, what the controller
 *measured* (its feature's sizes: for PBVS the estimated ``‖t‖`` and rotation angle) beside the
 ground-truth error. Uses: choosing a stop rule (``benchmarks/stop_rule_study.py``) and
-collecting on-policy states.
+collecting on-policy states: :class:`CNNPolicyPaths`, the training-data renderer's on-policy
+sequences (``python -m vs_lightning.servo.onpolicy`` renders with them; the renderer in ``data/``
+takes them as an argument and imports nothing of the servo loop).
 
 Frames and units: as :mod:`vs_lightning.servo.runner` (``T_w_c`` camera-to-world, OpenCV camera
 frame; traces in mm and degrees).
@@ -22,8 +24,7 @@ import numpy as np
 from vs_lightning.sim.training_scenes import BLANK_PREFIX, build_blank_room  # noqa: F401 (public here too)
 
 __all__ = ["FIRST_INDEX", "BLANK_PREFIX", "TrainingSceneRun", "build_blank_room", "rollouts", "scene_indices",
-           "training_family_scene",
-           "MeasuringController"]
+           "training_family_scene", "MeasuringController", "onpolicy_trajectory", "CNNPolicyPaths"]
 
 #: training scenes rendered for datasets use indices 0 … num_scenes − 1; these start far above
 FIRST_INDEX = 100_000
@@ -142,3 +143,114 @@ def rollouts(controller, n_scenes: int = 8, episodes_per_scene: int = 4, tier: s
                 measured_rotation_deg=np.array([d.get("rotation_deg", np.nan) for d in m]),
                 scene_name=info.name, scene_kind=str(info.meta.get("kind", "")))
         del renderer, info
+
+
+class _RecordingRobot:
+    """A free-flying camera that keeps every pose it is moved to (the on-policy states)."""
+
+    def __init__(self):
+        from vs_lightning.servo.robots import FreeFlyer
+
+        self._robot = FreeFlyer()
+        self.poses: list[np.ndarray] = []
+
+    def step(self, T_w_c: np.ndarray, twist: np.ndarray) -> np.ndarray:
+        T = self._robot.step(T_w_c, twist)
+        self.poses.append(T.copy())
+        return T
+
+
+_POLICY: dict = {}  # per process: the controller of each on-policy checkpoint (loaded once)
+
+
+def _policy(ckpt: str):
+    if ckpt not in _POLICY:
+        from vs_lightning.servo.cnn import CNNController
+
+        _POLICY[ckpt] = CNNController(ckpt=ckpt)  # the controller's defaults (vs_lightning.servo.cnn.settings)
+    return _POLICY[ckpt]
+
+
+def onpolicy_trajectory(info, renderer, rng: np.random.Generator, n_frames: int, controller,
+                        t_range=(0.03, 0.45), r_range_deg=(1.0, 30.0), max_iterations: int = 150) -> np.ndarray:
+    """Camera poses ``T_w_c (≤ n, 4, 4)`` of the path ``controller`` takes in this scene.
+
+    The desired view and the start are drawn as in :func:`servo_trajectory` (log-uniform sizes
+    in ``t_range`` m and ``r_range_deg``); the controller then servos from the start with the
+    renderer's images (:func:`vs_lightning.servo.runner.run_episode`, its own stop rule, at most
+    ``max_iterations``). Of the states it visits, ``n − 1`` are kept, spaced geometrically from
+    the end (every one of the last iterations, ever sparser towards the start), then the desired
+    view is the last frame. Visited states outside the scene or inside an obstacle are dropped."""
+    from vs_lightning.data.render import start_view
+    from vs_lightning.geometry import axis_angle_to_matrix, make_transform
+    from vs_lightning.servo.episodes import Episode
+    from vs_lightning.servo.runner import run_episode
+    from vs_lightning.sim.camera import look_at
+
+    loguni = lambda r: float(np.exp(rng.uniform(np.log(r[0]), np.log(r[1]))))  # noqa: E731
+
+    def unit():
+        v = rng.normal(size=3)
+        return v / np.linalg.norm(v)
+
+    p, target = start_view(info, rng)
+    T_w_cs = look_at(p, target + rng.normal(size=3) * 0.05)
+    T_w_c0 = T_w_cs @ make_transform(axis_angle_to_matrix(unit() * np.radians(loguni(r_range_deg))),
+                                     unit() * loguni(t_range))
+    robot = _RecordingRobot()
+    episode = Episode(info.name, 0, "onpolicy", 0, T_w_cs, T_w_c0, float(np.linalg.norm(target - p)))
+    run_episode(renderer, info, episode, controller, robot, max_iterations=int(max_iterations), record_images=False)
+    visited = np.stack([T_w_c0, *robot.poses])
+    pos = visited[:, :3, 3]
+    keep = np.all(pos > info.scene_min, axis=1) & np.all(pos < info.scene_max, axis=1) & ~info.inside_obstacle(pos)
+    visited = visited[keep] if keep.any() else visited[:1]
+    N, want = len(visited), int(n_frames) - 1
+    back = np.unique(np.round(np.geomspace(1, N, max(want, 1))).astype(int))  # distance from the end
+    chosen = set((N - back).tolist())
+    k = N - 1
+    while len(chosen) < min(want, N) and k >= 0:  # rounding merged some: fill from the end
+        chosen.add(k)
+        k -= 1
+    return np.concatenate([visited[sorted(chosen)], T_w_cs[None]])
+
+
+
+
+class CNNPolicyPaths:
+    """The renderer's on-policy sequences (:class:`vs_lightning.data.render.OnPolicyPaths`): the path
+    the CNN controller (its defaults) takes with the network ``cfg.onpolicy_ckpt`` from a servo-sized
+    start (``cfg.servo_translation_m``, ``cfg.servo_rotation_deg``), at most
+    ``cfg.onpolicy_max_iterations`` iterations (:func:`onpolicy_trajectory`)."""
+
+    def __call__(self, info, renderer, rng: np.random.Generator, n_frames: int, cfg) -> np.ndarray:
+        return onpolicy_trajectory(info, renderer, rng, n_frames, _policy(cfg.onpolicy_ckpt),
+                                   tuple(cfg.servo_translation_m), tuple(cfg.servo_rotation_deg),
+                                   cfg.onpolicy_max_iterations)
+
+    def checkpoint_digest(self, ckpt: str) -> str:
+        from vs_lightning.errors import VSLightningError
+        from vs_lightning.models.release import resolve_checkpoint
+        from vs_lightning.provenance import file_digest
+
+        try:
+            path, _ = resolve_checkpoint(ckpt, announce=False)
+        except VSLightningError as exc:
+            raise VSLightningError(f"render: onpolicy_ckpt: {exc}") from None
+        return file_digest(path)
+
+
+def main() -> None:
+    """``python -m vs_lightning.servo.onpolicy KEY=VALUE …``: the training-data renderer
+    (``python -m vs_lightning.data.render``'s settings) with on-policy sequences
+    (``onpolicy_fraction``, ``onpolicy_ckpt``, ``onpolicy_max_iterations``)."""
+    from omegaconf import OmegaConf
+
+    from vs_lightning.cli import structured_app
+    from vs_lightning.data.render import RenderConfig, render_and_report
+
+    structured_app("render", RenderConfig)(lambda cfg: render_and_report(OmegaConf.to_object(cfg),
+                                                                         onpolicy=CNNPolicyPaths()))()
+
+
+if __name__ == "__main__":
+    main()
