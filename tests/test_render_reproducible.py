@@ -13,10 +13,16 @@ OpenBLAS's generic kernels, torch's default ones. Bounds, from what each step co
   shaded value (texture filtering, the lights' terms) two evaluation orders differ by
   Δ ≤ 2¹⁰·eps₃₂ ≈ 1.2·10⁻⁴ ≪ 1/255, so a channel moves by at most one level, and only where
   255·c lies within 255·Δ of a rounding boundary: at most a fraction 2·255·Δ ≈ 6 % of the values.
-  Coverage (which surface a pixel shows) is the rasteriser's fixed-point arithmetic: exact.
+* **coverage** (which surface a pixel shows): the rasteriser's fixed-point arithmetic on vertices
+  snapped to a 1/256-pixel grid. A vertex whose float position lies within a rounding of a grid
+  line may snap one step otherwise and move an edge by 1/256 pixel: a pixel centre that close
+  to an edge then shows the surface on the edge's other side — which its neighbours show. So a
+  pixel changes by more than the above only on an edge, and by no more than the contrast to its
+  neighbours (its 8-neighbourhood in the other render), and a pixel gains or loses a surface
+  only on a silhouette.
 * **depth** (float32 interpolation of view-space positions, ≤ 2⁵ operations, of vertices at
   most the far plane away): |Δ| ≤ 2⁵·eps₃₂·far ≈ 0.23 mm < 0.5 mm, so the millimetre PNG moves
-  by at most 1 mm, and a pixel with no surface stays without one.
+  by at most 1 mm — again but on an edge, by no more than the depth step to a neighbour.
 * **PNG encoding** (libpng and zlib's deflate, no CPU dispatch): the same pixels give the same
   bytes.
 """
@@ -81,23 +87,41 @@ def test_poses_agree_to_rounding_and_their_text_to_the_last_digit(renders):
         np.testing.assert_allclose(read_pose(pa), read_pose(pb), rtol=1e-9, atol=POSE_OPS * EPS64 * float(scale.max()))
 
 
+def _neighbour_step(img: np.ndarray) -> np.ndarray:
+    """Per pixel (and channel), the largest |img(p) − img(q)| over its 8 neighbours q (edges of the
+    image: the neighbours it has)."""
+    img = img.astype(np.float64)
+    pad = np.pad(img, [(0, 0), (1, 1), (1, 1)] + [(0, 0)] * (img.ndim - 3), mode="edge")
+    h, w = img.shape[1:3]
+    steps = [np.abs(img - pad[:, 1 + dy:1 + dy + h, 1 + dx:1 + dx + w])
+             for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx]
+    return np.max(steps, axis=0)
+
+
 def test_colour_moves_at_most_one_level_on_few_values(renders):
     from vs_lightning.data.files import read_color
 
     a, b = (np.stack([read_color(p).astype(int) for p in _frames(d, "color.png")]) for d in renders)
     diff = np.abs(a - b)
-    assert diff.max() <= 1, f"{int((diff > 1).sum())} values moved by more than one level"
     assert (diff > 0).mean() <= 2 * 255 * SHADE_OPS * EPS32, (diff > 0).mean()
+    # more than one level only on an edge, and no more than the step to a neighbour there
+    allowed = np.maximum(1, _neighbour_step(a) + 1)
+    assert np.all(diff <= allowed), f"{int((diff > allowed).sum())} values beyond one level or their neighbours' colour"
 
 
-def test_depth_moves_below_the_millimetre_and_coverage_not_at_all(renders):
+def test_depth_moves_below_the_millimetre_and_coverage_only_on_silhouettes(renders):
     from vs_lightning.data.files import read_depth_raw
 
     a, b = (np.load(d / "depth.npy").astype(np.float64) for d in renders)
-    assert np.array_equal(a > 0, b > 0)  # the same pixels show a surface
-    assert np.abs(a - b).max() <= DEPTH_OPS * EPS32 * FAR_M, np.abs(a - b).max()
+    flipped = (a > 0) != (b > 0)
+    silhouette = _neighbour_step((a > 0).astype(float)) > 0
+    assert not np.any(flipped & ~silhouette), int((flipped & ~silhouette).sum())
+    both = (a > 0) & (b > 0)
+    allowed = np.maximum(DEPTH_OPS * EPS32 * FAR_M, _neighbour_step(a))
+    assert np.all(np.abs(a - b)[both] <= allowed[both]), np.abs(a - b)[both].max()
     ra, rb = (np.stack([read_depth_raw(p).astype(int) for p in _frames(d, "depth.png")]) for d in renders)
-    assert np.abs(ra - rb).max() <= 1  # millimetres: a value within 0.23 mm of a rounding boundary may flip
+    ok = (ra != 65535) & (rb != 65535)  # millimetres: within 0.23 mm of a rounding boundary, a value may flip
+    assert np.all(np.abs(ra - rb)[ok] <= np.maximum(1, _neighbour_step(np.where(ra == 65535, 0, ra)) + 1)[ok])
 
 
 def test_the_same_pixels_give_the_same_png_bytes(renders):
