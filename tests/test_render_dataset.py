@@ -77,6 +77,20 @@ def test_deterministic_and_resumable(tiny_dataset, tmp_path):
     assert a == b
 
 
+@pytest.mark.xfail(strict=True, reason="data/render.py writes the render's wall-clock seconds into each scene.json "
+                   "(and generator.json), inside the DVC output (issue 45): drop this mark with them")
+def test_the_same_settings_render_the_same_bytes(tiny_dataset, tmp_path):
+    """Every file of a scene, rendered twice with the same settings on one machine: the same bytes
+    (docs/benchmark.md, "Across machines", says what may differ on another CPU)."""
+    out, cfg, _ = tiny_dataset
+    render_dataset(RenderConfig(**{**cfg.__dict__, "out_dir": str(tmp_path / "again"), "num_scenes": 1}), progress=False)
+    a, b = out / "train_scene_000", tmp_path / "again" / "train_scene_000"
+    files = sorted(str(f.relative_to(a)) for f in a.rglob("*") if f.is_file())
+    assert files == sorted(str(f.relative_to(b)) for f in b.rglob("*") if f.is_file())
+    differ = [f for f in files if (a / f).read_bytes() != (b / f).read_bytes()]
+    assert not differ, differ
+
+
 def test_bad_settings(tiny_dataset, capsys):
     out, cfg, _ = tiny_dataset
     with pytest.raises(VSLightningError, match="other settings"):
