@@ -2,7 +2,8 @@
 (see conf/diagnose.yaml). A fast proxy for servo success: per displacement size, how large the
 estimate's error is relative to the true error (< 1: PBVS shrinks it), on held-out VSSD views.
 
-Thin entry point: everything happens in :func:`vs_lightning.servo.contraction.diagnose`.
+Thin entry point: the diagnostic (:func:`vs_lightning.servo.contraction.diagnose`: estimates,
+tables, ``contraction.json``), then its figure (:func:`vs_lightning.viz.contraction.contraction_figure`).
 """
 import sys
 from pathlib import Path
@@ -24,8 +25,9 @@ from vs_lightning.servo.cnn import settings as _cnn_settings  # noqa: E402,F401 
 @exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
 def main(cfg: DictConfig):
     from vs_lightning.servo.contraction import diagnose
+    from vs_lightning.viz.contraction import contraction_figure
 
-    diagnose(cfg)
+    contraction_figure(diagnose(cfg), Path(cfg.out_dir) / "contraction.png")
 
 
 if __name__ == "__main__":

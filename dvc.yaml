@@ -166,7 +166,8 @@ stages:
       - diagnose.py
       - src/vs_lightning/side_by_side.py
       - conf/diagnose.yaml
-      - src/vs_lightning/servo/contraction.py
+      - src/vs_lightning/servo/contraction
+      - src/vs_lightning/viz/contraction.py
       - src/vs_lightning/servo/cnn
       - src/vs_lightning/servo/controllers.py
       - src/vs_lightning/servo/features.py
@@ -220,7 +221,7 @@ stages:
       - src/vs_lightning/errors.py
       - src/vs_lightning/servo/runner.py
       - src/vs_lightning/servo/results.py
-      - src/vs_lightning/servo/contraction.py
+      - src/vs_lightning/servo/contraction
       - src/vs_lightning/servo/controllers.py
       - src/vs_lightning/servo/features.py
       - src/vs_lightning/servo/task.py

@@ -134,8 +134,10 @@ def test_tables_and_outputs(zero_result, tmp_path):
     paths = write_outputs(zero_result, tmp_path)
     data = json.loads(paths["json"].read_text())
     assert data["translation"]["5mm"]["ratio_median"] == 1.0 and "samples" not in data  # exact: ‖0 − t‖ / ‖t‖, equal operands
-    assert paths["png"].stat().st_size > 10_000
     assert len(paths["csv"].read_text().splitlines()) == 1 + len(zero_result["samples"])
+    from vs_lightning.viz.contraction import contraction_figure
+
+    assert contraction_figure(zero_result, paths["png"]).stat().st_size > 10_000
 
 
 # --------------------------------------------------------------------------- CLI

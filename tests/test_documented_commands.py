@@ -43,7 +43,7 @@ HYDRA_SCRIPTS = {"train.py", "evaluate.py", "diagnose.py"}
 #: python -m modules that are Hydra apps (cli.structured_app); --cfg job composes them
 HYDRA_MODULES = {"vs_lightning.data.render", "vs_lightning.data.check", "vs_lightning.export",
                  "vs_lightning.benchmark_weights", "vs_lightning.models.release", "vs_lightning.report", "vs_lightning.viz.benchmark",
-                 "vs_lightning.servo.live"}
+                 "vs_lightning.servo.live", "vs_lightning.servo.onpolicy"}
 #: python -m modules with an argparse CLI; --help must name the flags a command uses
 ARGPARSE_MODULES = {"vs_lightning.side_by_side"}
 DVC_GROUPS = {"exp", "metrics", "plots", "params", "stage", "remote", "cache", "queue", "data"}

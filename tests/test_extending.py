@@ -103,7 +103,9 @@ def test_a_registered_scene_joins_scene_all_and_the_diagnostic(monkeypatch):
         seen["scenes"] = list(scenes)
         raise Ran
 
-    monkeypatch.setattr(contraction, "contraction_diagnostic", fake_diagnostic)
+    from vs_lightning.servo.contraction import command
+
+    monkeypatch.setattr(command, "contraction_diagnostic", fake_diagnostic)
     with pytest.raises(Ran):
         contraction.diagnose(_compose(ROOT / "conf", "diagnose", ["estimator=zero"]))
     assert seen["scenes"] == vssd.held_out_scenes() and seen["scenes"][-1] == "toyroom"
