@@ -172,9 +172,9 @@ stages:
       - src/vs_lightning/servo/controllers.py
       - src/vs_lightning/servo/features.py
       - src/vs_lightning/servo/task.py
-      - src/vs_lightning/servo/onnx_int8.py
+      - src/vs_lightning/servo/cnn/int8.py
       - src/vs_lightning/servo/episodes.py
-      - src/vs_lightning/servo/evaluate.py
+      - src/vs_lightning/servo/benchmark/evaluate.py
       - src/vs_lightning/sim
       - src/vs_lightning/models
       - src/vs_lightning/camera.py
@@ -220,7 +220,7 @@ stages:
       - src/vs_lightning/cli.py
       - src/vs_lightning/errors.py
       - src/vs_lightning/servo/runner.py
-      - src/vs_lightning/servo/results.py
+      - src/vs_lightning/servo/benchmark/results.py
       - src/vs_lightning/servo/contraction
       - src/vs_lightning/servo/controllers.py
       - src/vs_lightning/servo/features.py

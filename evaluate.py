@@ -1,6 +1,6 @@
 """Servo benchmark entry point: `python evaluate.py scene=vssd/house` (see conf/evaluate.yaml).
 
-Thin entry point: the benchmark (:func:`vs_lightning.servo.evaluate.evaluate`: episodes and
+Thin entry point: the benchmark (:func:`vs_lightning.servo.benchmark.evaluate.evaluate`: episodes and
 metrics), then its figures (:func:`vs_lightning.viz.benchmark.draw_figures`, ``outputs.*``).
 """
 import sys
@@ -22,7 +22,7 @@ from vs_lightning.servo.cnn import settings as _cnn_settings  # noqa: E402,F401 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
 @exits_on_user_error  # our errors: `error: <message>`, exit 2 (VS_LIGHTNING_DEBUG=1 or debug=true: traceback)
 def main(cfg: DictConfig):
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
     from vs_lightning.viz.benchmark import draw_figures
 
     evaluate(cfg)

@@ -58,9 +58,9 @@ def _limit_threads(n: int, with_torch: bool) -> None:
 def make_controller(name: str, ckpt: str | None = None):
     from vs_lightning.servo.cnn import CNNController
     from vs_lightning.servo.controllers import OracleController
-    from vs_lightning.servo.flow_ibvs import FlowIBVSController
-    from vs_lightning.servo.photometric import PhotometricController
-    from vs_lightning.servo.pnp import PnPController
+    from vs_lightning.servo.classical.flow_ibvs import FlowIBVSController
+    from vs_lightning.servo.classical.photometric import PhotometricController
+    from vs_lightning.servo.classical.pnp import PnPController
 
     CLASSICAL_CONTROLLERS = {c.name: c for c in (PnPController, PhotometricController, FlowIBVSController)}
 

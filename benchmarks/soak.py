@@ -105,7 +105,7 @@ def soak(out: Path, episodes: int = 10, tier: str = "hard", ckpt: str = "shipped
 
     from vs_lightning.servo.cnn import settings as _cnn_settings  # noqa: F401 - stores controller/cnn_settings
 
-    from vs_lightning.servo.evaluate import check_settings, evaluate
+    from vs_lightning.servo.benchmark.evaluate import check_settings, evaluate
     from vs_lightning.sim.vssd import NO_LEVEL_VIEW
 
     out = Path(out)

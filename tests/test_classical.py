@@ -12,10 +12,10 @@ from vs_lightning.camera import point_interaction_matrix
 from vs_lightning.errors import VSLightningError
 from vs_lightning.geometry import axis_angle_to_matrix, make_transform, relative_pose, rotation_angle, se3_exp
 from vs_lightning.servo.controllers import NEEDS_DEPTH, NEEDS_IMAGES, NEEDS_INTRINSICS, Observation
-from vs_lightning.servo.flow_ibvs import FlowIBVSController
-from vs_lightning.servo.interaction import luminance_interaction_matrix
-from vs_lightning.servo.photometric import PhotometricController
-from vs_lightning.servo.pnp import PnPController
+from vs_lightning.servo.classical.flow_ibvs import FlowIBVSController
+from vs_lightning.servo.classical.interaction import luminance_interaction_matrix
+from vs_lightning.servo.classical.photometric import PhotometricController
+from vs_lightning.servo.classical.pnp import PnPController
 from vs_lightning.servo.episodes import Episode, make_episodes
 from vs_lightning.servo.robots import FreeFlyer
 from vs_lightning.servo.runner import run_episode

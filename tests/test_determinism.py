@@ -36,7 +36,7 @@ def _rows(out: Path) -> dict:
 
 
 def test_episode_rows_identical_alone_and_inside_a_multi_scene_multi_controller_run(tmp_path):
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
 
     evaluate(_cfg(tmp_path / "mixed", ["house", "office"], ["oracle", "photometric", "flow_ibvs"], 3))
     evaluate(_cfg(tmp_path / "alone", ["office"], ["photometric"], 3))

@@ -59,7 +59,7 @@ def _compose(conf: Path, name: str, overrides: list[str]):
 
 
 def test_a_new_controller_joins_controller_all_and_runs(tmp_path, monkeypatch):
-    from vs_lightning.servo.evaluate import _controller_cfgs, evaluate
+    from vs_lightning.servo.benchmark.evaluate import _controller_cfgs, evaluate
 
     conf = _conf_with_toy(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))

@@ -181,7 +181,7 @@ def test_the_cnn_config_instantiates_with_its_keyframes():
     # Hydra hands the settings over as DictConfig / ListConfig (blocks), as evaluate.py does
     from hydra import compose, initialize_config_dir
 
-    from vs_lightning.servo.evaluate import make_controller
+    from vs_lightning.servo.benchmark.evaluate import make_controller
 
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base=None):
         cfg = compose(config_name="evaluate", overrides=["controller=cnn", "controller.ckpt=shipped",

@@ -25,7 +25,7 @@ def _cfg(out, lighting, controller="oracle", episodes=4):
 
 def test_mixed_lighting_changes_only_the_current_views(tmp_path):
     from vs_lightning.servo.episodes import LIGHTING, make_episodes
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
     from vs_lightning.sim.scenes import build_scene
 
     m = evaluate(_cfg(tmp_path / "mixed", "mixed"))["oracle"]
@@ -51,7 +51,7 @@ def test_mixed_lighting_changes_only_the_current_views(tmp_path):
 
 
 def test_photometric_suffers_from_dimmed_light_the_oracle_does_not(tmp_path):
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
 
     same = evaluate(_cfg(tmp_path / "p_same", "same", "photometric", 2))["photometric"]
     dim = evaluate(_cfg(tmp_path / "p_dim", "dim", "photometric", 2))["photometric"]
@@ -60,7 +60,7 @@ def test_photometric_suffers_from_dimmed_light_the_oracle_does_not(tmp_path):
 
 def test_bad_lighting_name(tmp_path):
     from vs_lightning.errors import VSLightningError
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
 
     with pytest.raises(VSLightningError, match="episode.lighting='foggy'"):
         evaluate(_cfg(tmp_path, "foggy"))

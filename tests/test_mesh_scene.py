@@ -71,7 +71,7 @@ def test_environment_framing_puts_cameras_at_eye_height_inside(tmp_path):
     servos there at metric tier sizes; scene.framing=object overrides the choice."""
     from omegaconf import OmegaConf
 
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
     from vs_lightning.sim.mesh_scene import build_mesh_scene
 
     yard = write_yard_glb(tmp_path / "yard.glb")
@@ -139,7 +139,7 @@ def test_cad_tabletop_scene_from_pybullet_assets(tmp_path, monkeypatch):
     from omegaconf import OmegaConf
 
     from vs_lightning.errors import VSLightningError
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
 
     cfg = OmegaConf.load(ROOT / "conf" / "evaluate.yaml")
     cfg.pop("defaults", None)

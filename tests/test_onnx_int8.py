@@ -17,7 +17,7 @@ SHIPPED = Path(__file__).resolve().parents[1] / "src" / "vs_lightning" / "weight
 
 @pytest.fixture(scope="module")
 def small_pairs():
-    from vs_lightning.servo.onnx_int8 import calibration_pairs
+    from vs_lightning.servo.cnn.int8 import calibration_pairs
 
     return calibration_pairs(n_scenes=3, episodes=1, progress=False)  # 2 scenes calibrate, 1 is held out
 
@@ -26,7 +26,7 @@ def small_pairs():
 def int8_entry(tmp_path_factory, small_pairs):
     import os
 
-    from vs_lightning.servo.onnx_int8 import export_int8_graphs
+    from vs_lightning.servo.cnn.int8 import export_int8_graphs
 
     cache = tmp_path_factory.mktemp("cache")
     old = os.environ.get("VS_LIGHTNING_CACHE")
@@ -43,7 +43,7 @@ def int8_entry(tmp_path_factory, small_pairs):
 
 
 def test_calibration_pairs_are_training_family_renders_from_far_to_the_goal(small_pairs):
-    from vs_lightning.servo.onnx_int8 import CALIBRATION_FRACTIONS
+    from vs_lightning.servo.cnn.int8 import CALIBRATION_FRACTIONS
 
     assert len(small_pairs) == 3 and all(len(s) == len(CALIBRATION_FRACTIONS) for s in small_pairs)
     cur, des = small_pairs[0][0]
@@ -57,7 +57,7 @@ def test_int8_graphs_quantize_the_convolutions_and_stay_close_to_the_float_graph
     import onnx
 
     from vs_lightning.models.onnx_estimator import OnnxPoseEstimator, cache_damage
-    from vs_lightning.servo.onnx_int8 import GOAL_TOLERANCE_M, quantized_convolutions
+    from vs_lightning.servo.cnn.int8 import GOAL_TOLERANCE_M, quantized_convolutions
 
     out, meta, cache = int8_entry
     monkeypatch.setenv("VS_LIGHTNING_CACHE", str(cache))
@@ -91,7 +91,7 @@ def test_int8_graphs_quantize_the_convolutions_and_stay_close_to_the_float_graph
 def test_a_damaged_int8_entry_is_rebuilt_with_one_line(int8_entry, small_pairs, tmp_path, monkeypatch, capfd):
     import shutil
 
-    from vs_lightning.servo import onnx_int8
+    from vs_lightning.servo.cnn import int8 as onnx_int8
 
     out, meta, cache = int8_entry
     monkeypatch.setenv("VS_LIGHTNING_CACHE", str(cache))
@@ -112,7 +112,7 @@ def test_int8_backend_is_refused_where_it_does_not_apply(tmp_path, monkeypatch):
     import lightning as L
 
     from vs_lightning.models.module import PoseRegressor
-    from vs_lightning.servo.onnx_int8 import export_int8_graphs
+    from vs_lightning.servo.cnn.int8 import export_int8_graphs
     from vs_lightning.servo.cnn import CNNController
 
     monkeypatch.setenv("VS_LIGHTNING_CACHE", str(tmp_path / "cache"))

@@ -219,7 +219,7 @@ class _FailingController(OracleController):
 def test_benchmark_prints_one_line_per_failure_and_logs_bugs(tmp_path, capsys):
     from omegaconf import OmegaConf
 
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
 
     cfg = OmegaConf.load(ROOT / "conf" / "evaluate.yaml")
     cfg.pop("defaults", None)
@@ -256,7 +256,7 @@ def test_benchmark_writes_results_and_the_figures_step_draws_them(tmp_path):
     comparison charts and the video from that cache alone."""
     from hydra import compose, initialize_config_dir
 
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
 
     out = tmp_path / "ev"
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
@@ -284,7 +284,7 @@ def test_resume_reuses_only_episodes_of_the_same_code_settings_and_checkpoint(tm
     from hydra import compose, initialize_config_dir
 
     from vs_lightning.errors import VSLightningError
-    from vs_lightning.servo.evaluate import evaluate
+    from vs_lightning.servo.benchmark.evaluate import evaluate
 
     def cfg(*extra):
         with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):

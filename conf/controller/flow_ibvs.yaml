@@ -1,6 +1,6 @@
 # DFVS-style flow IBVS: dense DIS optical flow (current → desired) as the feature error,
 # point interaction matrices with the current depth and intrinsics, LM-style law.
-_target_: vs_lightning.servo.flow_ibvs.FlowIBVSController
+_target_: vs_lightning.servo.classical.flow_ibvs.FlowIBVSController
 name: flow_ibvs
 flow: dis
 stride: 2

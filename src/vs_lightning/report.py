@@ -26,7 +26,7 @@ from pathlib import Path
 from vs_lightning.cli import structured_app
 from vs_lightning.errors import VSLightningError
 from vs_lightning.headline import read_headline, write_headline
-from vs_lightning.servo.results import results_table
+from vs_lightning.servo.benchmark.results import results_table
 
 
 def _load(path: Path) -> dict:
@@ -104,7 +104,7 @@ def _cell(m: dict | None) -> str:
 
 def _same_lighting(episodes_csv: Path, n: int) -> dict:
     """Per controller: the medium run's episodes with index < ``n`` (the lighting run's poses)."""
-    from vs_lightning.servo.results import read_rows
+    from vs_lightning.servo.benchmark.results import read_rows
     from vs_lightning.servo.runner import summarize
 
     if not episodes_csv.is_file() or n < 1:

@@ -5,7 +5,7 @@ the *current* one in two stages that the episode runner times separately:
 
 * ``estimate(obs)`` — the *feature* measures the error ``s − s*`` and its interaction matrix
   (``servo/features.py``: the CNN's or the ground truth's ``T_c_cs`` here, keypoints + PnP in
-  ``servo/pnp.py``, luminance in ``servo/photometric.py``, flow points in ``servo/flow_ibvs.py``);
+  ``servo/classical/pnp.py``, luminance in ``servo/classical/photometric.py``, flow points in ``servo/classical/flow_ibvs.py``);
 * ``control(measurement)`` — the *servo task* (``servo/task.py``) turns it into a camera twist
   ``[v, ω]`` (camera frame, m/iteration and rad/iteration) and says whether its stop test holds.
 

@@ -6,9 +6,9 @@ given the desired observation once per episode and then measures the current one
 business (``servo/task.py``). The features of this package:
 
 * pose ``(t, θu)`` of ``T_c_cs`` (PBVS) — :func:`pose_measurement`, measured by the CNN
-  (``controllers.py``), the ground truth (``oracle``) or keypoints + PnP (``servo/pnp.py``);
-* luminance (``servo/photometric.py``);
-* 2-D points from dense optical flow (``servo/flow_ibvs.py``).
+  (``controllers.py``), the ground truth (``oracle``) or keypoints + PnP (``servo/classical/pnp.py``);
+* luminance (``servo/classical/photometric.py``);
+* 2-D points from dense optical flow (``servo/classical/flow_ibvs.py``).
 
 Also here: the image helpers those features share (grey conversion, the depth-validity mask,
 the check that the runner handed over what a feature needs).

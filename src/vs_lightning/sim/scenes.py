@@ -7,7 +7,7 @@
 * ``mesh`` — a user's mesh file (``scene.path``, ``scale``, ``framing``, ``up``; :mod:`vs_lightning.sim.mesh_scene`);
 * ``all`` — ``scene.scenes``, a list of built-in scene names (VSSD and CAD), one after the other.
 
-The benchmark (``servo/evaluate.py``), the contraction diagnostic (``servo/contraction/``) and
+The benchmark (``servo/benchmark/evaluate.py``), the contraction diagnostic (``servo/contraction/``) and
 the live loop's simulated camera (``servo/live.py``) all build their scenes here, with one camera
 model (:func:`scene_camera`), so a scene is the same scene whichever of them renders it.
 """

@@ -1,9 +1,9 @@
 """The benchmark's figures, drawn from what the benchmark wrote (the viz step of ``evaluate.py``).
 
-``servo/evaluate.py`` writes ``episodes.csv``, ``metrics*.json`` / ``metrics_by_controller.csv``
+``servo/benchmark/evaluate.py`` writes ``episodes.csv``, ``metrics*.json`` / ``metrics_by_controller.csv``
 and, per episode, ``cache/<controller>__<key>.npz`` (initial / desired / final images, the goal
 position and the traces; ``cache/video.npz`` holds the frames of the first episode): the layout
-of :mod:`vs_lightning.servo.results`. This step reads them back and draws, into the same directory:
+of :mod:`vs_lightning.servo.benchmark.results`. This step reads them back and draws, into the same directory:
 
 * ``plots/<scene>_<controller>_<index>.png`` and ``images/`` — Fig.-4-style plots and image sets
   of the first ``plot_episodes`` episodes per scene and controller;
@@ -24,7 +24,7 @@ from types import SimpleNamespace
 import numpy as np
 from vs_lightning.cli import MISSING, structured_app
 from vs_lightning.errors import VSLightningError
-from vs_lightning.servo.results import EPISODES_CSV, VIDEO_CACHE, cache_file, read_rows
+from vs_lightning.servo.benchmark.results import EPISODES_CSV, VIDEO_CACHE, cache_file, read_rows
 
 __all__ = ["draw_benchmark", "draw_figures", "load_cached_episode", "grid_rows"]
 
@@ -138,9 +138,9 @@ def draw_benchmark(out_dir, plot_episodes: int = 3, grid_rows_max: int = 10, vid
 
 def draw_figures(cfg) -> list[Path]:
     """The figures of the benchmark run described by an ``evaluate.py`` config (``cfg.outputs``),
-    from what :func:`vs_lightning.servo.evaluate.evaluate` wrote into ``cfg.out_dir``: only that
-    run's episodes (:meth:`~vs_lightning.servo.evaluate.RunSelection.keys`) and tier."""
-    from vs_lightning.servo.evaluate import RunSelection
+    from what :func:`vs_lightning.servo.benchmark.evaluate.evaluate` wrote into ``cfg.out_dir``: only that
+    run's episodes (:meth:`~vs_lightning.servo.benchmark.evaluate.RunSelection.keys`) and tier."""
+    from vs_lightning.servo.benchmark.evaluate import RunSelection
 
     run = RunSelection.from_config(cfg)
     return draw_benchmark(cfg.out_dir, int(cfg.outputs.plot_episodes), int(cfg.outputs.grid_rows),

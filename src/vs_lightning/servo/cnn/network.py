@@ -10,7 +10,7 @@ depth and the tracked steps above it (:mod:`vs_lightning.servo.cnn.controller`) 
 and every backend runs the same controller:
 
 * ``onnx``: ONNX Runtime, float graphs (:class:`~vs_lightning.models.onnx_estimator.OnnxPoseEstimator`);
-* ``onnx_int8``: the same graphs with int8 convolutions (:mod:`vs_lightning.servo.onnx_int8`);
+* ``onnx_int8``: the same graphs with int8 convolutions (:mod:`vs_lightning.servo.cnn.int8`);
 * ``torch``: the eager network on any ``device`` (:class:`~vs_lightning.models.estimator.PoseEstimator`).
 """
 from __future__ import annotations
@@ -38,7 +38,7 @@ def load_network(path: str | Path, backend: str = "onnx", device: str = "cpu", t
 
         return OnnxPoseEstimator.from_checkpoint(path, threads=int(threads))
     if backend == "onnx_int8":
-        from vs_lightning.servo.onnx_int8 import load_int8_estimator
+        from vs_lightning.servo.cnn.int8 import load_int8_estimator
 
         return load_int8_estimator(path, threads=int(threads))
     import torch

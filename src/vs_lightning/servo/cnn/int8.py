@@ -64,7 +64,7 @@ CALIBRATION_PERCENTILE = 99.99
 #: convolutions with at most this many output channels (the maps the pose is solved from) stay float
 FLOAT_OUTPUT_CHANNELS = 2
 #: the sources (relative to the package) the calibration pairs and the quantization come from
-CALIBRATION_SOURCES = ("servo/onnx_int8.py", "sim", "servo/episodes.py")
+CALIBRATION_SOURCES = ("servo/cnn/int8.py", "sim", "servo/episodes.py")
 #: the most translation an image paired with itself may give (m): 1/20 of the 1 mm stop threshold
 GOAL_TOLERANCE_M = 5e-5
 

@@ -1,4 +1,4 @@
-"""What a benchmark run writes, in one place: the writer (``servo/evaluate.py``), the figures
+"""What a benchmark run writes, in one place: the writer (``servo/benchmark/evaluate.py``), the figures
 step (``viz/benchmark.py``) and the report (``report.py``) all read the layout from here.
 
 An output directory holds:

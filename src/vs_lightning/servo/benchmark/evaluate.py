@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.servo.results import (EPISODES_CSV, VIDEO_CACHE, EpisodeLog, cache_file, results_table,
+from vs_lightning.servo.benchmark.results import (EPISODES_CSV, VIDEO_CACHE, EpisodeLog, cache_file, results_table,
                                         write_results_csv)
 
 

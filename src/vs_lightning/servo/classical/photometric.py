@@ -17,7 +17,7 @@ from vs_lightning.camera import normalize_pixels
 from vs_lightning.errors import VSLightningError
 from vs_lightning.servo.controllers import NEEDS_DEPTH, NEEDS_IMAGES, NEEDS_INTRINSICS, FeatureController
 from vs_lightning.servo.features import Feature, Observation, gray, require_inputs, valid_depth_mask
-from vs_lightning.servo.interaction import luminance_interaction_matrix
+from vs_lightning.servo.classical.interaction import luminance_interaction_matrix
 from vs_lightning.servo.task import ControlOutput, Measurement, ServoTask, StopTest
 
 __all__ = ["PhotometricController", "LuminancePyramid"]
