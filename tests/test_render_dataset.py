@@ -77,8 +77,6 @@ def test_deterministic_and_resumable(tiny_dataset, tmp_path):
     assert a == b
 
 
-@pytest.mark.xfail(strict=True, reason="data/render.py writes the render's wall-clock seconds into each scene.json "
-                   "(and generator.json), inside the DVC output (issue 45): drop this mark with them")
 def test_the_same_settings_render_the_same_bytes(tiny_dataset, tmp_path):
     """Every file of a scene, rendered twice with the same settings on one machine: the same bytes
     (docs/benchmark.md, "Across machines", says what may differ on another CPU)."""

@@ -332,7 +332,6 @@ def _render_scene(args) -> dict:
     tmp = out / f".tmp-{name}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    t0 = time.time()
     rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, index, 7]))
     outdoor = bool(rng.random() < cfg.outdoor_fraction)
     cam = PinholeCamera.from_fov(cfg.width, cfg.height, cfg.fovy_deg, near=0.05, far=60.0)
@@ -384,8 +383,8 @@ def _render_scene(args) -> dict:
     write_split(tmp / "TestSplit.txt", range(cfg.train_sequences + 1, n_seq + 1))
     write_intrinsics(tmp, cam)
     desc = {"name": name, **info.meta, "objects": renderer.n_objects, "relit_frames": relit_frames,
-            "relit_twin_frames": twin_frames, "onpolicy_sequences": onpolicy_sequences,
-            "seconds": round(time.time() - t0, 2)}
+            "relit_twin_frames": twin_frames, "onpolicy_sequences": onpolicy_sequences}
+    # no wall-clock time in the data set (a DVC output): the same settings give the same bytes
     (tmp / "scene.json").write_text(json.dumps(desc, indent=2))
     os.replace(tmp, final)
     return desc
@@ -520,10 +519,9 @@ def render_dataset(cfg: RenderConfig, progress: bool = True, onpolicy: OnPolicyP
                                  + cfg.test_sequences * cfg.test_frames_per_sequence)
     n_frames += sum(d.get("relit_twin_frames", 0) for d in descs)
     summary = {"settings": settings, "scenes": descs, "frames": n_frames,
-               "seconds": round(time.time() - t0, 1),
                "bytes": sum(f.stat().st_size for f in out.rglob("*") if f.is_file())}
-    settings_path.write_text(json.dumps(summary, indent=2))
-    return summary
+    settings_path.write_text(json.dumps(summary, indent=2))  # no wall-clock time: it is part of the data set
+    return {**summary, "seconds": round(time.time() - t0, 1)}
 
 
 #: settings dvc.yaml's ``prepare`` stage passes besides params.yaml's ``render:`` section
