@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from vs_lightning.errors import VSLightningError
-from vs_lightning.models.losses import ContractionLoss, LearnedPoseLoss, PoseNetLoss
+from vs_lightning.models.losses import LearnedPoseLoss, PoseNetLoss
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -102,45 +102,6 @@ def test_learned_loss_formula_and_gradients():
     assert math.exp(float(b.s_x - b.s_q)) == pytest.approx(250.0, rel=1e-5)
 
 
-def test_contraction_loss_is_the_error_ratio_per_pair():
-    """Each pair's |t̂ − t| / (|t| + ε_t) and ∠(q̂, q) / (∠q + ε_r), averaged; SciPy's rotations as
-    the reference for the angles; plus the PoseNet term with its weight."""
-    from scipy.spatial.transform import Rotation
-
-    pred = PRED.clone()
-    pred[:, 3:] /= pred[:, 3:].norm(dim=1, keepdim=True)
-    loss = ContractionLoss(eps_t_m=0.005, eps_r_deg=0.25, rotation_weight=2.0, absolute_weight=0.0)
-    out = loss(pred, TARGET)
-    p, t = pred.double().numpy(), TARGET.double().numpy()
-    rt, rr = [], []
-    for a, b in zip(p, t):
-        rt.append(np.linalg.norm(a[:3] - b[:3]) / (np.linalg.norm(b[:3]) + 0.005))
-        ra, rb = Rotation.from_quat(a[3:], scalar_first=True), Rotation.from_quat(b[3:], scalar_first=True)
-        rr.append((ra.inv() * rb).magnitude() / (rb.magnitude() + math.radians(0.25)))
-    assert float(out["ratio_t"]) == pytest.approx(np.mean(rt), rel=1e-5)
-    assert float(out["ratio_r"]) == pytest.approx(np.mean(rr), rel=1e-4)  # float32
-    assert float(out["loss"]) == pytest.approx(np.mean(rt) + 2.0 * np.mean(rr), rel=1e-4)
-    # a 5 mm pair's 5 mm error weighs as much as a 20 cm pair's 20 cm error (the ratio), not 1/40 of it
-    small = torch.tensor([[0.010, 0, 0, 1, 0, 0, 0]]), torch.tensor([[0.005, 0, 0, 1, 0, 0, 0]])
-    large = torch.tensor([[0.400, 0, 0, 1, 0, 0, 0]]), torch.tensor([[0.200, 0, 0, 1, 0, 0, 0]])
-    r_small, r_large = (float(loss(*pair)["ratio_t"]) for pair in (small, large))
-    assert r_small == pytest.approx(0.005 / 0.010) and r_large == pytest.approx(0.2 / 0.205, rel=1e-6)
-    with_abs = ContractionLoss(rotation_weight=2.0, absolute_weight=0.5, beta=10.0)(pred, TARGET)
-    _, lt, lq = _hand(pred, TARGET, "m", "l2", 0.0)
-    assert float(with_abs["loss"]) == pytest.approx(np.mean(rt) + 2.0 * np.mean(rr) + 0.5 * (lt + 10 * lq), rel=1e-4)
-
-
-def test_contraction_loss_zero_error_and_zero_motion_gradients_are_finite():
-    target = torch.tensor([[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [0.02, 0.0, 0.0, 0.99, 0.1, 0.0, 0.0]])
-    target[:, 3:] /= target[:, 3:].norm(dim=1, keepdim=True)
-    pred = target.clone().requires_grad_(True)
-    out = ContractionLoss()(pred, target)
-    out["loss"].backward()
-    assert float(out["loss"].detach()) < 1e-4 and torch.isfinite(pred.grad).all()
-    with pytest.raises(VSLightningError, match="eps_t_m"):
-        ContractionLoss(eps_t_m=0)
-
-
 def test_bad_settings_raise():
     with pytest.raises(VSLightningError, match="translation_unit"):
         PoseNetLoss(translation_unit="cm")
@@ -167,26 +128,3 @@ def test_rigid_flow_matches_hand_computation():
     assert not bool(valid[1].any()) and torch.isfinite(flow_epe(flow, torch.zeros_like(flow), valid))
 
 
-def test_confidence_weighted_epe_moves_weight_off_cells_whose_flow_is_wrong():
-    """Σ c·e / Σ c over valid cells: uniform confidence reads the mean error; its gradient lowers
-    the confidence where the flow is wrong and raises it where it is right; the flow gets no
-    gradient from it (the error is detached); invalid cells do not count."""
-    from vs_lightning.models.losses import confidence_weighted_epe
-
-    gt = torch.zeros(2, 2, 4, 6)
-    flow = torch.zeros(2, 2, 4, 6, requires_grad=True)
-    wrong = torch.zeros(2, 4, 6, dtype=torch.bool)
-    wrong[:, :, :2] = True  # a third of the cells: a moved pool of light, say
-    with torch.no_grad():
-        flow[:, 0][wrong] = 0.6  # 0.6 cells off
-    valid = torch.ones(2, 4, 6, dtype=torch.bool)
-    conf = torch.full((2, 1, 4, 6), 0.5, requires_grad=True)
-    loss = confidence_weighted_epe(conf, flow, gt, valid)
-    assert float(loss.detach()) == pytest.approx(0.6 / 3, rel=1e-6)
-    loss.backward()
-    assert flow.grad is None or torch.count_nonzero(flow.grad) == 0
-    assert (conf.grad[:, 0][wrong] > 0).all() and (conf.grad[:, 0][~wrong] < 0).all()
-    # trusting only the right cells scores 0; the wrong cells invalid: 0 whatever the confidence
-    right_only = (~wrong).float()[:, None] * 0.9 + 1e-9
-    assert float(confidence_weighted_epe(right_only, flow, gt, valid)) == pytest.approx(0.0, abs=1e-6)
-    assert float(confidence_weighted_epe(conf, flow, gt, ~wrong)) == pytest.approx(0.0, abs=1e-7)

@@ -266,17 +266,8 @@ def test_rigid_net_outputs_aux_loss_and_onnx_solver():
              "K": torch.tensor([[20.0, 0, 15.5], [0, 20.0, 11.5], [0, 0, 1]]).expand(2, 3, 3)}
     _, out = reg.forward_loss(batch)
     assert float(out["depth_err"]) > 0 and float(out["flow_epe"]) > 0
-    assert "conf_epe" not in out  # model.confidence_weight's default 0: no confidence term
     out["loss"].backward()
     assert reg.net.log_focal.grad is not None and torch.isfinite(reg.net.log_focal.grad)
-    # model.confidence_weight > 0: the solve-weighted flow error joins the loss, and only the
-    # confidence learns from it (the flow's own loss is unchanged)
-    torch.manual_seed(0)
-    weighted = PoseRegressor(net={**net, "confidence_weight": 3.0}, image_size=[24, 32])
-    weighted.net.load_state_dict(reg.net.state_dict())
-    _, out_w = weighted.forward_loss(batch)
-    assert 0 < float(out_w["conf_epe"]) < 2 * float(out_w["flow_epe"])
-    assert float(out_w["loss"]) == pytest.approx(float(out["loss"]) + 3.0 * float(out_w["conf_epe"]), rel=1e-5)
 
 
 def test_rigid_symmetric_inference_is_inverse_consistent():
@@ -299,43 +290,6 @@ def test_rigid_symmetric_inference_is_inverse_consistent():
     one_way.load_state_dict(net.state_dict())
     with torch.no_grad():
         assert not torch.allclose(one_way.eval()(a, a)[:, 4:], torch.zeros(2, 3), atol=1e-6)
-
-
-def test_rigid_refinement_rematches_around_the_rigid_flow_of_the_estimate():
-    """rigid_flow_cells is the flow map the solve fits (the true motion and inverse depth give the
-    rendered rigid flow); refine_iterations re-runs the 1/4 matching around it, keeps identical
-    images at zero rotation, and needs the 1/4 matching stage."""
-    import math
-
-    from vs_lightning.models.rigid import FlowNetCRigidPose
-
-    net = FlowNetCRigidPose(width=0.125, image_size=(48, 64))
-    t, w, flow, valid, inv, K = _rigid_motion_flow(0.05, math.radians(2.0))
-    with torch.no_grad():
-        net.log_focal.fill_(math.log(float(K[0, 0, 0])))
-        model_flow = net.rigid_flow_cells(torch.cat([t, w], 1), inv[:, None])
-    err = (model_flow - flow).norm(dim=1)[valid]
-    assert float(err.median()) < 0.05 * float(flow.norm(dim=1)[valid].median())
-
-    torch.manual_seed(0)
-    refined = FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=1, refine_iterations=1).eval()
-    plain = FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=1).eval()
-    plain.load_state_dict(refined.state_dict())  # the refinement adds no weights
-    a, b = torch.randn(2, 3, 24, 32), torch.randn(2, 3, 24, 32)
-    with torch.no_grad():
-        assert not torch.allclose(refined(a, b), plain(a, b))
-        assert torch.allclose(refined(a, a)[:, 4:], torch.zeros(2, 3), atol=1e-6)
-    # training trains the refinement: the loss's one-way pose goes through it, with gradients
-    refined.symmetric = plain.symmetric = False
-    with torch.no_grad():
-        assert torch.allclose(refined.forward_with_aux(a, b)[0], refined(a, b))
-        assert torch.allclose(plain.forward_with_aux(a, b)[0], plain(a, b))
-        assert not torch.allclose(refined.forward_with_aux(a, b)[0], plain.forward_with_aux(a, b)[0])
-    refined.train()
-    refined.forward_with_aux(a, b)[0].square().sum().backward()
-    assert all(torch.isfinite(p.grad).all() for p in refined.parameters() if p.grad is not None)
-    with pytest.raises(ValueError, match="refine_iterations"):
-        FlowNetCRigidPose(width=0.125, image_size=(24, 32), fine_displacement=0, refine_iterations=1)
 
 
 def test_flow_pyramid_loss_weights_and_logging():
@@ -377,7 +331,7 @@ def test_normalize_pose_unit_and_sign():
 
 GROUPS = {
     "model": ["flownet", "flownet_small", "flownetc_small", "flownetc_rigid", "resnet18"],
-    "loss": ["posenet", "learned", "contraction"],
+    "loss": ["posenet", "learned"],
     "optim": ["adam", "adamw"],
     "scheduler": ["step", "cosine", "onecycle", "constant"],
     "trainer": ["cpu", "gpu", "ddp"],
@@ -679,3 +633,15 @@ def test_pose_errors_match_geometry():
     assert np.allclose(t_err.numpy(), np.linalg.norm(Tp[:, :3, 3] - Tt[:, :3, 3], axis=1), atol=1e-5)
     R_err = Tp[:, :3, :3].transpose(0, 2, 1) @ Tt[:, :3, :3]
     assert np.allclose(r_err.numpy(), np.degrees(rotation_angle(R_err)), atol=1e-3)
+
+
+def test_a_checkpoint_with_a_removed_option_loads_only_at_its_no_op_value():
+    """model.refine_iterations, robust_px, confidence_weight were measured and removed: the shipped
+    checkpoint records them at their no-op values and loads; another value is one clear error."""
+    from vs_lightning.errors import VSLightningError
+    from vs_lightning.models.utils import REMOVED_AT, build_net
+
+    cfg = {"_target_": "vs_lightning.models.rigid.FlowNetCRigidPose", "width": 0.125, "image_size": [24, 32]}
+    assert build_net({**cfg, **REMOVED_AT}).symmetric
+    with pytest.raises(VSLightningError, match=r"model\.refine_iterations=1: this option was measured"):
+        build_net({**cfg, "refine_iterations": 1})

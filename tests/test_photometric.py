@@ -76,46 +76,18 @@ def test_bad_settings_name_the_setting():
         LocalContrastNorm(eps=-1.0)
 
 
-def test_raw_plus_lcn_starts_as_the_raw_network_it_is_widened_from():
-    """input_norm=raw+lcn: a 6-channel first convolution; weights of the raw network load with
-    zeros for the added channels, so the widened network's poses are the source's exactly."""
-    from vs_lightning.models.rigid import FlowNetCRigidPose
-
-    torch.manual_seed(0)
-    kw = dict(width=0.125, image_size=(24, 32), fine_displacement=2)
-    raw = FlowNetCRigidPose(**kw).eval()
-    wide = FlowNetCRigidPose(**kw, input_norm="raw+lcn", lcn_sigma_px=2.0).eval()
-    assert wide.flownet.conv1[0].weight.shape[1] == 6
-    state = dict(raw.state_dict())
-    assert wide.adapt_source_state(state) == ["flownet.conv1.0.weight"]
-    wide.load_state_dict(state)
-    assert wide.adapt_source_state(dict(wide.state_dict())) == []  # already its own shape: untouched
-    a, b = torch.randn(2, 3, 24, 32, dtype=torch.float64), torch.randn(2, 3, 24, 32, dtype=torch.float64)
-    raw, wide = raw.double(), wide.double()
-    # the same sums plus the added channels' zero terms, in another order: a 6-channel convolution
-    # is blocked otherwise than a 3-channel one, on some CPUs' kernels (float32, generic kernels:
-    # 1.3e-5 apart). In float64 each of the ≤ 2²⁰ roundings on the way to a pose (of size ≈ 1)
-    # is ≤ eps64 of it; the added channels, once they carry weight, move the poses by ≈ 1.
-    bound = 2.0 ** 20 * torch.finfo(torch.float64).eps
-    with torch.no_grad():
-        torch.testing.assert_close(wide(a, b), raw(a, b), rtol=0, atol=bound)
-    with torch.no_grad():  # and the added channels do change it once they carry weight
-        wide.flownet.conv1[0].weight[:, 3:] += 0.1
-        assert (wide(a, b) - raw(a, b)).abs().max() > bound  # beyond what rounding explains
-
-
 @pytest.mark.parametrize("sigma, size", [(4.0, (96, 128)), (2.0, (32, 48)), (1.0, (7, 5))])
 def test_the_matrix_form_for_export_is_the_same_normalisation(sigma, size):
     from vs_lightning.models.onnx_export import inference_form
-    from vs_lightning.models.photometric import MatrixContrastNorm, RawAndContrastNorm
+    from vs_lightning.models.photometric import MatrixContrastNorm
 
     x = _input(_textured(3, *size)) if min(size) >= 8 else torch.rand(2, 3, *size) - 0.4
     lcn = LocalContrastNorm(sigma_px=sigma)
     torch.testing.assert_close(lcn.matrix_form(*size)(x), lcn(x), atol=2e-6, rtol=0)  # reflection folded in
-    stacked = torch.nn.Sequential(RawAndContrastNorm(sigma_px=sigma))
-    exported = inference_form(stacked, size)
-    assert isinstance(exported[0].lcn, MatrixContrastNorm) and isinstance(stacked[0].lcn, LocalContrastNorm)
-    torch.testing.assert_close(exported(x), stacked(x), atol=2e-6, rtol=0)
+    inside = torch.nn.Sequential(LocalContrastNorm(sigma_px=sigma))  # as a network holds it
+    exported = inference_form(inside, size)
+    assert isinstance(exported[0], MatrixContrastNorm) and isinstance(inside[0], LocalContrastNorm)
+    torch.testing.assert_close(exported(x), inside(x), atol=2e-6, rtol=0)
 
 
 def test_the_matrix_form_refuses_a_blur_wider_than_the_image():

@@ -121,16 +121,6 @@ def test_fast_dev_run_each_model(model, data_root, tmp_path):
     assert (tmp_path / "config.yaml").is_file()
 
 
-def test_contraction_loss_trains_the_default_network(data_root, tmp_path):
-    """loss=contraction: a real fit of the default network; its error ratios are logged."""
-    train(compose_cfg(tiny_overrides(data_root, tmp_path, loss="contraction", logger="csv",
-                                     **{"trainer.max_steps": 2})))
-    m = read_metrics(tmp_path)
-    assert m["status"] == "finished" and m["global_step"] == 2
-    header = (tmp_path / "csv" / "metrics.csv").read_text().splitlines()[0].split(",")
-    assert {"train/ratio_t", "train/ratio_r", "train/loss_t"} <= set(header)
-
-
 def test_spec_cli_on_real_format_tree(tmp_path):
     """`python train.py model=flownet loss.beta=5e5 data=sevenscenes data.root=ROOT
     'data.scenes=[chess,fire]' logger=csv trainer.fast_dev_run=true` on a fake real-format tree."""
@@ -197,13 +187,6 @@ def test_init_weights_warm_starts_from_a_checkpoint_of_the_same_network(data_roo
     assert wide.init_report["focal_rescaled_by"] == pytest.approx(40 / 32)
     assert float(wide.net.focal) == pytest.approx(float(saved["log_focal"].exp()) * 40 / 32, rel=1e-6)
     assert "focal_rescaled_by" not in model.init_report
-    # and with the photometric channels added (model.input_norm=raw+lcn): the first convolution
-    # is widened with zeros, said in the report, every other tensor is the checkpoint's
-    both = build_model(compose_cfg(tiny_overrides(data_root, tmp_path / "both", init_weights=str(ckpt),
-                                                  **{"model.input_norm": "raw+lcn", "model.lcn_sigma_px": 2.0})))
-    assert both.init_report["widened"] == ["flownet.conv1.0.weight"]
-    w = both.net.state_dict()["flownet.conv1.0.weight"]
-    assert torch.equal(w[:, :3], saved["flownet.conv1.0.weight"]) and not w[:, 3:].any()
 
     with pytest.raises(VSLightningError, match=r"init_weights=.*holds another network.*width"):
         build_model(compose_cfg(tiny_overrides(data_root, tmp_path / "x", init_weights=str(ckpt),

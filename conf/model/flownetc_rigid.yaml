@@ -16,10 +16,8 @@ head_channels: 32
 gn_iterations: 2
 damping: 1.0e-3
 init_inverse_depth: 0.5
-robust_px: 0.0        # Cauchy re-weighting of flow residuals (measured: no gain on the diagnostic)
 symmetric: true       # inference averages (current, desired) with the inverse of (desired, current)
-refine_iterations: 0  # rounds of 1/4 matching around the estimate's rigid flow after the solve (docs/model.md)
-input_norm: none      # none | lcn: local contrast normalisation of each channel (a light's gain and shading cancel) | raw+lcn: both, stacked
+input_norm: none      # none | lcn: local contrast normalisation of each channel (a light's gain and shading cancel)
 lcn_sigma_px: 4.0     # lcn's Gaussian, input pixels
 lcn_eps: 0.01         # lcn's contrast floor, in [0, 1] image units (blank regions stay quiet)
 # Auxiliary losses (need data.return_depth=true): flow end-point error on the pyramid (as
@@ -29,5 +27,4 @@ flow_scale_weights: [1.0, 1.0, 1.0, 1.0, 1.0]
 depth_weight: 1.0
 # Confidence term: the flow2 end-point error as the solve weighs it (Σ c·e / Σ c, e detached), so
 # the confidence moves off cells whose flow is wrong, e.g. moved light pools (docs/model.md round 9)
-confidence_weight: 0.0
 pretrained: null

@@ -24,7 +24,6 @@ _LAZY = {
     "PoseHead": "head",
     "normalize_pose": "head",
     "PoseNetLoss": "losses",
-    "ContractionLoss": "losses",
     "LearnedPoseLoss": "losses",
     "PoseRegressor": "module",
     "PoseEstimator": "estimator",

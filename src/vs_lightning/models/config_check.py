@@ -72,7 +72,7 @@ def check_train_config(cfg: DictConfig) -> None:
                     or min(size) < MIN_IMAGE_SIDE):
                 raise VSLightningError(f"data.image_size={size}: expected [H, W], two integers ≥ {MIN_IMAGE_SIDE} "
                                        "(e.g. [96, 128], or [384, 512] for the paper)")
-    for key in ("model.flow_weight", "model.depth_weight", "model.confidence_weight"):
+    for key in ("model.flow_weight", "model.depth_weight"):
         _number(cfg, key, low=0)
     if "trainer" in cfg and cfg.trainer is not None:
         steps = _get(cfg, "trainer.max_steps")

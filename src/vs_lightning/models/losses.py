@@ -22,15 +22,6 @@ the same rotation, so the rotation term takes the nearer of the two.
 
 with learnable ``s_x``, ``s_q`` (initialised 0 and −3, or ``s_q = s_x − ln β`` when
 ``beta`` is given, i.e. starting at the fixed-β balance).
-
-``ContractionLoss`` (this project's; docs/model.md) trains what a servo loop needs — every
-pair's error *relative to its own motion*, the contraction diagnostic's ratio::
-
-    L = ‖t̂ − t‖ / (‖t‖ + ε_t) + β_r · ∠(q̂, q) / (∠q + ε_r) + w_abs · PoseNet(β)
-
-An absolute loss (metres) lets a 5 mm pair's 5 mm error cost 0.005 next to a 20 cm pair's
-2 cm: small motions, where the loop stops, are not trained. The ratio weighs every size
-alike; ε_t, ε_r keep zero-motion pairs finite (their estimate is pulled to zero at 1/ε).
 """
 
 from __future__ import annotations
@@ -43,8 +34,8 @@ from torch import nn
 from vs_lightning.camera import backproject_pixels, project_points
 from vs_lightning.geometry_torch import quaternion_angle
 
-__all__ = ["PoseNetLoss", "LearnedPoseLoss", "ContractionLoss", "pose_loss_terms", "rigid_flow", "flow_epe",
-           "confidence_weighted_epe", "coarse_inverse_depth"]
+__all__ = ["PoseNetLoss", "LearnedPoseLoss", "pose_loss_terms", "rigid_flow", "flow_epe",
+           "coarse_inverse_depth"]
 
 _UNITS = {"m": 1.0, "mm": 1000.0}
 _NORMS = ("l2", "squared")
@@ -223,74 +214,3 @@ def flow_epe(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch
     return (err * valid).sum() / n
 
 
-def confidence_weighted_epe(confidence: torch.Tensor, flow: torch.Tensor, gt: torch.Tensor,
-                            valid: torch.Tensor) -> torch.Tensor:
-    """The flow end-point error as the pose solve weighs it: ``Σ c·e / Σ c`` over valid cells,
-    with ``e = ‖flow − gt‖`` *detached* (cells of the map), so that only the confidence learns
-    from it.
-
-    Why: the least-squares head reads the flow where its confidence is high; trained through the
-    pose alone, the confidence learned to trust the moved pools of light and shadow edges of a
-    relit pair (docs/model.md, round 9). This term moves weight from cells whose flow is wrong to
-    cells whose flow is right, whatever made it wrong (a change of light, an occlusion, a blank
-    wall). It is scale-free like the solve's weights (the solve divides them by their mean).
-
-    Args:
-        confidence: (B, 1, h, w) the head's confidence in (0, 1).
-        flow: (B, 2, h, w) the flow the solve reads; gt: (B, 2, h, w); valid: (B, h, w) bool.
-
-    Returns:
-        a scalar, the batch mean of each pair's weighted error (pairs with no valid cell count 0).
-    """
-    err = torch.linalg.vector_norm((flow - gt).detach(), dim=1)  # (B, h, w)
-    c = confidence[:, 0] * valid
-    per_pair = (c * err).flatten(1).sum(1) / c.flatten(1).sum(1).clamp_min(1e-6)
-    return per_pair.mean()
-
-
-class ContractionLoss(nn.Module):
-    """``forward(pred, target) -> dict(loss, loss_t, loss_q, ratio_t, ratio_r)`` (batch means):
-    the per-pair error ratios of the contraction diagnostic plus an optional absolute PoseNet term.
-
-    Args:
-        eps_t_m: translation floor ε_t (metres) of the ratio's denominator.
-        eps_r_deg: rotation floor ε_r (degrees).
-        rotation_weight: β_r, the rotation ratio's weight.
-        absolute_weight: w_abs, the weight of :class:`PoseNetLoss` (metres, L2, ``beta``) added
-            to the ratios (0: ratios only).
-        beta: the PoseNet term's rotation weight.
-    """
-
-    def __init__(self, eps_t_m: float = 0.005, eps_r_deg: float = 0.25, rotation_weight: float = 1.0,
-                 absolute_weight: float = 1.0, beta: float = 10.0) -> None:
-        super().__init__()
-        for name, value in (("eps_t_m", eps_t_m), ("eps_r_deg", eps_r_deg)):
-            if not float(value) > 0:
-                from vs_lightning.errors import VSLightningError
-
-                raise VSLightningError(f"loss.{name}={value}: expected a positive number")
-        self.eps_t, self.eps_r = float(eps_t_m), math.radians(float(eps_r_deg))
-        self.rotation_weight, self.absolute_weight, self.beta = float(rotation_weight), float(absolute_weight), float(beta)
-
-    def forward(self, pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
-        t_hat, q_hat = pred[..., :3], pred[..., 3:7]
-        t, q = target[..., :3], target[..., 3:7]
-        identity = torch.zeros_like(q)
-        identity[..., 0] = 1.0
-        ratio_t = torch.sqrt(((t_hat - t) ** 2).sum(-1) + 1e-14) / (t.norm(dim=-1) + self.eps_t)
-        # the angle between orientations, sign- and norm-invariant (a zero subgradient at 0)
-        ratio_r = quaternion_angle(q_hat, q) / (quaternion_angle(identity, q).detach() + self.eps_r)
-        ratio_t, ratio_r = ratio_t.mean(), ratio_r.mean()
-        loss = ratio_t + self.rotation_weight * ratio_r
-        out = {"ratio_t": ratio_t.detach(), "ratio_r": ratio_r.detach()}
-        if self.absolute_weight:
-            lt, lq = pose_loss_terms(pred, target, "m", "l2", True)
-            lt, lq = lt.mean(), lq.mean()
-            loss = loss + self.absolute_weight * (lt + self.beta * lq)
-            out.update(loss_t=lt, loss_q=lq)
-        out["loss"] = loss
-        return out
-
-    def extra_repr(self) -> str:
-        return (f"eps_t_m={self.eps_t:g}, eps_r_deg={math.degrees(self.eps_r):g}, "
-                f"rotation_weight={self.rotation_weight:g}, absolute_weight={self.absolute_weight:g}, beta={self.beta:g}")

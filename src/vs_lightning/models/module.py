@@ -119,9 +119,6 @@ class PoseRegressor(L.LightningModule):
         self.flow_weight = float(net.get("flow_weight") or 0.0)
         #: weight of the auxiliary inverse-depth loss of networks that predict depth (forward_with_aux)
         self.depth_weight = float(net.get("depth_weight") or 0.0)
-        #: weight of the confidence term of networks that predict a confidence map
-        #: (:func:`~vs_lightning.models.losses.confidence_weighted_epe` on flow2; needs depth)
-        self.confidence_weight = float(net.get("confidence_weight") or 0.0)
         #: relative weights of the flow pyramid levels [flow2, flow3, …, flow6]; each level's
         #: end-point error is in that level's own pixels, so equal weights already favour flow2
         self.flow_scale_weights = [float(w) for w in (net.get("flow_scale_weights") or [1.0])]
@@ -178,12 +175,6 @@ class PoseRegressor(L.LightningModule):
                 if level == 0:
                     out = dict(out)
                     out["flow_epe"] = epe.detach()  # flow2, the map the head reads
-                    if self.confidence_weight > 0 and "confidence" in aux:
-                        from vs_lightning.models.losses import confidence_weighted_epe
-
-                        conf_epe = confidence_weighted_epe(aux["confidence"].float(), flow.float(), gt, valid)
-                        out["conf_epe"] = conf_epe.detach()
-                        out["loss"] = out["loss"] + self.confidence_weight * conf_epe
                 flow_loss = flow_loss + w * epe
             out["loss"] = out["loss"] + self.flow_weight * flow_loss
         if use_depth:
@@ -217,7 +208,7 @@ class PoseRegressor(L.LightningModule):
         # not Lightning's 0-based batch index
         self.log("step", float(self.global_step + 1), on_step=True, on_epoch=False, batch_size=bs)
         self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=False, batch_size=bs)
-        for key in ("loss_t", "loss_q", "s_x", "s_q", "ratio_t", "ratio_r", "flow_epe", "depth_err", "conf_epe"):
+        for key in ("loss_t", "loss_q", "s_x", "s_q", "flow_epe", "depth_err"):
             if key in out:
                 self.log(f"train/{key}", out[key], on_step=True, on_epoch=False, batch_size=bs)
         return loss

@@ -26,13 +26,10 @@ import math
 import torch
 from torch import nn
 
-__all__ = ["LocalContrastNorm", "MatrixContrastNorm", "reflect_blur_matrix", "RawAndContrastNorm", "INPUT_NORMS", "make_input_norm", "input_channels",
-           "widen_first_conv"]
+__all__ = ["LocalContrastNorm", "MatrixContrastNorm", "reflect_blur_matrix", "INPUT_NORMS", "make_input_norm"]
 
-#: the values of ``model.input_norm``: the raw input, its local contrast normalisation, or both
-#: stacked (6 channels: the network chooses, per region, the shading a blank wall carries or the
-#: invariance a change of light needs)
-INPUT_NORMS = ("none", "lcn", "raw+lcn")
+#: the values of ``model.input_norm``: the raw input or its local contrast normalisation
+INPUT_NORMS = ("none", "lcn")
 
 
 def _contrast_norm(x: torch.Tensor, blur, eps: float, scale: float) -> torch.Tensor:
@@ -108,38 +105,10 @@ class MatrixContrastNorm(nn.Module):
         return _contrast_norm(x, self._blur, self.eps, self.scale)
 
 
-class RawAndContrastNorm(nn.Module):
-    """``(N, 3, H, W) → (N, 6, H, W)``: the input and its :class:`LocalContrastNorm`, stacked."""
-
-    def __init__(self, sigma_px: float = 4.0, eps: float = 0.01) -> None:
-        super().__init__()
-        self.lcn = LocalContrastNorm(sigma_px=sigma_px, eps=eps)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.cat([x, self.lcn(x)], dim=1)
-
-
 def make_input_norm(kind: str, sigma_px: float = 4.0, eps: float = 0.01) -> nn.Module:
-    """``model.input_norm`` → the module (``nn.Identity`` for ``"none"``); its output has
-    :func:`input_channels` ``(kind)`` channels."""
+    """``model.input_norm`` → the module (``nn.Identity`` for ``"none"``)."""
     if kind == "none":
         return nn.Identity()
     if kind == "lcn":
         return LocalContrastNorm(sigma_px=sigma_px, eps=eps)
-    if kind == "raw+lcn":
-        return RawAndContrastNorm(sigma_px=sigma_px, eps=eps)
     raise ValueError(f"input_norm={kind!r}: expected one of {', '.join(INPUT_NORMS)}")
-
-
-def input_channels(kind: str) -> int:
-    """Channels the first convolution sees with ``model.input_norm=kind``."""
-    return 6 if kind == "raw+lcn" else 3
-
-
-def widen_first_conv(weight: torch.Tensor, channels: int) -> torch.Tensor:
-    """A first-convolution weight ``(out, 3, k, k)`` trained on the raw input, widened to
-    ``(out, channels, k, k)`` with zeros for the added (normalised) channels: the widened network
-    computes exactly what the source computed, and training decides how much of the new
-    channels to use."""
-    extra = weight.new_zeros(weight.shape[0], channels - weight.shape[1], *weight.shape[2:])
-    return torch.cat([weight, extra], dim=1)

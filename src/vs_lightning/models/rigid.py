@@ -40,8 +40,8 @@ from torch import nn
 
 from vs_lightning.camera import PinholeCamera, point_interaction_matrix
 from vs_lightning.geometry_torch import axis_angle_to_matrix, axis_angle_to_quaternion
-from vs_lightning.models.flownet import FlowNetC, conv_block, init_port_weights, flow_map_size
-from vs_lightning.models.photometric import input_channels, make_input_norm, widen_first_conv
+from vs_lightning.models.flownet import FlowNetC, flow_map_size
+from vs_lightning.models.photometric import make_input_norm
 
 __all__ = ["FlowNetCRigidPose", "solve_spd", "rigid_point_flow"]
 
@@ -118,20 +118,11 @@ class FlowNetCRigidPose(nn.Module):
             (desired, current), and averages the first with the inverse of the second: the
             estimator's bias cancels and identical images give exactly zero motion, at twice the
             network cost. Training (``forward_with_aux``) runs one direction.
-        robust_px: scale (input pixels) of Cauchy re-weighting of the flow residuals in the
-            Gauss–Newton steps (0: plain least squares): occluded or blank cells count less.
-        refine_iterations: pose-level refinement (DeepIM-style) after the first solve: the
-            rigid flow of the current pose and inverse-depth estimate initialises the 1/4
-            matching stage again (desired features warped by it, correlated, soft-argmax residual
-            and learned refinement), and the pose is solved again from that flow; needs
-            ``fine_displacement > 0``. The same modules run each time (no new weights).
         input_norm: ``"none"`` (the input contract's mean-subtracted RGB goes to conv1) or
             ``"lcn"``: per-channel local contrast normalisation first
             (:class:`~vs_lightning.models.photometric.LocalContrastNorm`, Gaussian ``lcn_sigma_px``
             input pixels, floor ``lcn_eps``), which cancels a change of light's per-channel gain
-            and slow shading; no weights, so checkpoints load either way. ``"raw+lcn"``: both,
-            stacked (a 6-channel first convolution; weights trained on the raw input load with
-            zeros for the added channels, :meth:`adapt_source_state`).
+            and slow shading; no weights, so checkpoints load either way.
     """
 
     def __init__(
@@ -147,9 +138,7 @@ class FlowNetCRigidPose(nn.Module):
         gn_iterations: int = 2,
         damping: float = 1e-3,
         init_inverse_depth: float = 0.5,
-        robust_px: float = 0.0,
         symmetric: bool = True,
-        refine_iterations: int = 0,
         input_norm: str = "none",
         lcn_sigma_px: float = 4.0,
         lcn_eps: float = 0.01,
@@ -165,21 +154,8 @@ class FlowNetCRigidPose(nn.Module):
             raise ValueError(f"damping must be >= 0, got {damping}")
         self.flownet = FlowNetC(width=width, batch_norm=batch_norm, max_displacement=max_displacement,
                                 soft_argmax=soft_argmax, fine_displacement=fine_displacement)
-        channels = input_channels(str(input_norm))
-        if channels != 3:  # raw+lcn: the first convolution sees the stacked channels
-            first = self.flownet.conv1[0]
-            self.flownet.conv1 = conv_block(channels, first.out_channels,
-                                       k=first.kernel_size[0], stride=first.stride[0], batch_norm=batch_norm)
-            init_port_weights(self.flownet.conv1)
         self.gn_iterations = int(gn_iterations)
-        if not float(robust_px) >= 0:
-            raise ValueError(f"robust_px must be >= 0, got {robust_px}")
-        self.robust_px = float(robust_px)
         self.symmetric = bool(symmetric)
-        if int(refine_iterations) < 0 or (int(refine_iterations) > 0 and not int(fine_displacement)):
-            raise ValueError(f"refine_iterations={refine_iterations}: expected >= 0, and fine_displacement > 0 "
-                             "when > 0 (the refinement re-runs the 1/4 matching stage)")
-        self.refine_iterations = int(refine_iterations)
         self.damping = float(damping)
         H, W = self.image_size
         h, w = flow_map_size(self.image_size)
@@ -230,18 +206,6 @@ class FlowNetCRigidPose(nn.Module):
         confidence = torch.sigmoid(out[:, 1:2])
         return flows, inv_depth, confidence
 
-    def adapt_source_state(self, state: dict) -> list[str]:
-        """Before loading ``state`` (this network's keys) trained with another ``input_norm``:
-        a 3-channel first convolution is widened with zeros to this network's input channels
-        (:func:`~vs_lightning.models.photometric.widen_first_conv`). Returns the keys changed."""
-        key = "flownet.conv1.0.weight"
-        own = self.flownet.conv1[0].weight
-        theirs = state.get(key)
-        if theirs is None or theirs.shape == own.shape or theirs.shape[1] != 3 or theirs.shape[0] != own.shape[0]:
-            return []
-        state[key] = widen_first_conv(theirs, own.shape[1])
-        return [key]
-
     def adapt_to_source_size(self, source_image_size: Sequence[int]) -> float | None:
         """After loading weights trained at input size ``(H, W)`` ``source_image_size``: keep their
         field of view — the learned focal is in input pixels, so it scales with the width (the
@@ -277,37 +241,11 @@ class FlowNetCRigidPose(nn.Module):
         xi = solve_spd(A, torch.einsum("bn,bnki,bnk->bi", wgt, Lm, obs))
         for _ in range(self.gn_iterations):
             r = obs - rigid_point_flow(x, y, rho, xi)
-            w = wgt
-            if self.robust_px > 0:  # Cauchy re-weighting: flow outliers (occlusions, blank areas) count less
-                w = wgt / (1.0 + (r * r).sum(-1) / (self.robust_px / f) ** 2)
-                A = damped_normal(w)
-            xi = xi + solve_spd(A, torch.einsum("bn,bnki,bnk->bi", w, Lm, r))
+            xi = xi + solve_spd(A, torch.einsum("bn,bnki,bnk->bi", wgt, Lm, r))
         return xi
 
-    def rigid_flow_cells(self, xi: torch.Tensor, inv_depth: torch.Tensor) -> torch.Tensor:
-        """Flow ``(B, 2, h, w)`` in map cells of the rigid motion ``xi (B, 6)`` over the inverse
-        depth ``(B, 1, h, w)``: what :meth:`solve` fits, as a flow map."""
-        B, _, h, w = inv_depth.shape
-        f = self.focal
-        xy = (self.grid_uv / f).flatten(2).expand(B, -1, -1)
-        disp = rigid_point_flow(xy[:, 0], xy[:, 1], inv_depth.flatten(1), xi)  # (B, N, 2) normalised
-        scale = torch.tensor(self.cell, dtype=xi.dtype, device=xi.device).flip(0)  # (x, y) px per cell
-        return (disp * f / scale).transpose(1, 2).reshape(B, 2, h, w)
-
-    def _solve_refined(self, a2: torch.Tensor, b2: torch.Tensor, flows, inv_depth, confidence) -> torch.Tensor:
-        """``ξ (B, 6)``: the least-squares solve, then ``refine_iterations`` rounds of matching
-        again around the rigid flow of the estimate and solving again."""
+    def _pose(self, flows, inv_depth, confidence) -> torch.Tensor:
         xi = self.solve(flows[0], inv_depth, confidence)
-        for _ in range(self.refine_iterations):
-            flow2, _ = self.flownet.fine_match(a2, b2, self.rigid_flow_cells(xi, inv_depth))
-            xi = self.solve(flow2, inv_depth, confidence)
-        return xi
-
-    def _pose(self, flows, inv_depth, confidence, a2=None, b2=None) -> torch.Tensor:
-        if self.refine_iterations and a2 is not None:
-            xi = self._solve_refined(a2, b2, flows, inv_depth, confidence)
-        else:
-            xi = self.solve(flows[0], inv_depth, confidence)
         q = axis_angle_to_quaternion(xi[:, 3:])
         return torch.cat([xi[:, :3], q], dim=1)
 
@@ -316,14 +254,14 @@ class FlowNetCRigidPose(nn.Module):
         """The pose ``(B, 7)`` from both images' :meth:`encode` outputs (everything after the
         encoder; symmetric inference included)."""
         if not self.symmetric:
-            return self._pose(*self.maps_from(cur2, cur3, des2, des3), a2=cur2, b2=des2)
+            return self._pose(*self.maps_from(cur2, cur3, des2, des3))
         # both directions in one batch: (current, desired) gives T_c_cs, (desired, current) its
         # inverse; their mean cancels the estimator's content-dependent bias, and two identical
         # images give zero rotation and a second-order-small translation (the end of a servo run)
         B = cur2.shape[0]
         a2, b2 = torch.cat([cur2, des2]), torch.cat([des2, cur2])
         flows, inv_depth, confidence = self.maps_from(a2, torch.cat([cur3, des3]), b2, torch.cat([des3, cur3]))
-        xi = self._solve_refined(a2, b2, flows, inv_depth, confidence)
+        xi = self.solve(flows[0], inv_depth, confidence)
         fwd, bwd = xi[:B], xi[B:]
         R_b = axis_angle_to_matrix(bwd[:, 3:])
         t = 0.5 * (fwd[:, :3] - torch.einsum("bji,bj->bi", R_b, bwd[:, :3]))  # inv(T): t' = −Rᵀt
@@ -347,6 +285,5 @@ class FlowNetCRigidPose(nn.Module):
         conv2, conv3 = self.encode(torch.cat([current, desired]))
         a2, b2 = conv2[:B], conv2[B:]
         flows, inv_depth, confidence = self.maps_from(a2, conv3[:B], b2, conv3[B:])
-        # with refine_iterations > 0 the refinement is trained as it runs at inference
-        pose = self._pose(flows, inv_depth, confidence, a2=a2, b2=b2)
+        pose = self._pose(flows, inv_depth, confidence)
         return pose, {"flows": flows, "inv_depth": inv_depth, "confidence": confidence}

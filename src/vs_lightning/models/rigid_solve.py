@@ -27,11 +27,10 @@ __all__ = ["solver_settings", "rigid_xi_numpy", "rigid_pose_numpy", "average_row
 def solver_settings(net) -> dict[str, Any]:
     """The solve's settings of a rigid network ``net`` (a ``FlowNetCRigidPose``): ``grid_uv``
     ``(2, h, w)`` float64 (cell centres, input pixels from the principal point), ``focal``
-    (input pixels), ``cell`` ``(cell_v, cell_u)``, ``damping``, ``gn_iterations``, ``robust_px``
-    and ``symmetric`` — what :func:`rigid_xi_numpy` takes, and what the ONNX cache records."""
+    (input pixels), ``cell`` ``(cell_v, cell_u)``, ``damping``, ``gn_iterations`` and ``symmetric`` — what :func:`rigid_xi_numpy` takes, and what the ONNX cache records."""
     return {"grid_uv": net.grid_uv[0].detach().cpu().numpy().astype(np.float64), "focal": float(net.focal.detach()),
             "cell": list(net.cell), "damping": net.damping, "gn_iterations": net.gn_iterations,
-            "robust_px": net.robust_px, "symmetric": net.symmetric}
+            "symmetric": net.symmetric}
 
 
 # Written for B = 2 rows of 768 cells: a servo iteration calls it once, so the cost is numpy's
@@ -52,8 +51,7 @@ def rigid_pose_numpy(flow, inv_depth, confidence, *, symmetric, **solver) -> np.
     return pose_from_rows(rigid_xi_numpy(flow, inv_depth, confidence, **solver), symmetric)
 
 
-def rigid_xi_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping, gn_iterations, robust_px
-                   ) -> np.ndarray:
+def rigid_xi_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping, gn_iterations) -> np.ndarray:
     """``FlowNetCRigidPose.solve`` in float64 numpy: maps ``(B, ·, h, w)`` → ``ξ = (t, θu) (B, 6)``
     of each row's ``T_ab`` (image A's camera to image B's)."""
     flow, rho, wgt = (np.asarray(a, np.float64) for a in (flow, inv_depth, confidence))
@@ -86,9 +84,6 @@ def rigid_xi_numpy(flow, inv_depth, confidence, *, grid_uv, focal, cell, damping
     xi = np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ obs[..., None]))[..., 0]
     for _ in range(int(gn_iterations)):
         r = obs - _point_flow(xy1, rho, xi).reshape(B, -1)
-        if robust_px > 0:
-            rr = r.reshape(B, -1, 2)
-            A, Lw = damped(wgt / (1.0 + (rr * rr).sum(-1) / (robust_px / focal) ** 2))
         xi = xi + np.linalg.solve(A, (Lw.transpose(0, 2, 1) @ r[..., None]))[..., 0]
     return xi
 

@@ -80,11 +80,6 @@ def load_init_weights(model, init: str) -> dict[str, Any]:
     except VSLightningError as exc:
         raise VSLightningError(f"init_weights={init}: {exc}") from exc
     state = {k[len("net."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
-    adapt = getattr(model.net, "adapt_source_state", None)  # e.g. a widened first convolution
-    widened = adapt(state) if adapt is not None else []
-    if widened:
-        log.info("init_weights=%s: %s widened for this network's input (zeros for the added channels)", init,
-                 ", ".join(widened))
     try:
         model.net.load_state_dict(state, strict=True)
     except RuntimeError as exc:
@@ -98,8 +93,6 @@ def load_init_weights(model, init: str) -> dict[str, Any]:
     log.info("init_weights=%s: network weights loaded (%d tensors, trained %d steps there)%s", init, len(state), step,
              f"; learned focal rescaled x{rescaled:.4g} to the new input width" if rescaled else "")
     out = {"path": str(path), "tensors": len(state), "source_global_step": step}
-    if widened:
-        out["widened"] = widened
     if rescaled:
         out["focal_rescaled_by"] = rescaled
     return out
