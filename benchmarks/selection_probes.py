@@ -1,4 +1,4 @@
-"""The model-selection probes of docs/model.md (rounds 8 onwards), one command per checkpoint.
+"""The model-selection probes (docs/model.md#choosing-a-network-the-contraction-diagnostic-and-the-probes), one command per checkpoint.
 
 A candidate network is chosen on the contraction diagnostic and on servo runs in
 *training-family* scenes — never on the benchmark's episodes. This runs the eight probes the

@@ -31,7 +31,7 @@ camera:                 # the benchmark's rendered camera (conf/evaluate.yaml)
   fovy_deg: 60.0
 device: cpu
 # torch: the eager network (device above); onnx: the servo loop's ONNX graphs; onnx_int8: those with
-# int8 convolutions (controller.backend=onnx_int8; calibrated once per checkpoint, docs/model.md)
+# int8 convolutions (controller.backend=onnx_int8; calibrated once per checkpoint, docs/model.md#the-network-stage-1)
 backend: torch
 # the direct (photometric) refinement of each estimate: controller.photometric's settings and
 # defaults (vs_lightning.models.direct.DirectRefiner), off here (0: the network's own estimate);
@@ -61,7 +61,7 @@ hydra:
       diagnose.py: the estimator contraction diagnostic. Displaces held-out desired views by pure
       translations (5-200 mm), pure rotations (0.25-10 deg) and medium-tier mixed motions, and
       prints per size the error ratio |estimate - truth| / |truth| (below 1: the servo shrinks
-      the error there), the gain along the truth and the spurious motion. docs/model.md.
+      the error there), the gain along the truth and the spurious motion. docs/model.md#choosing-a-network-the-contraction-diagnostic-and-the-probes.
 
       Usage: python diagnose.py [key=value ...]
 

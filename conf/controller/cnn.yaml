@@ -2,7 +2,8 @@
 # default is vs_lightning.servo.cnn.settings.CNNSettings (registered as controller/cnn_settings):
 # ckpt, backend, gain, the stop rule, photometric (the direct refinement), tracking (near the goal
 # the refinement alone on most steps), keyframe_depth (the depth from the loop's own baseline).
-# docs/model.md describes each stage; override any as controller.FIELD=VALUE.
+# docs/model.md#the-pipeline describes each stage; override any as controller.FIELD=VALUE or
+# controller.GROUP.FIELD=VALUE (e.g. controller.photometric.iterations=0).
 defaults:
   - cnn_settings
   - _self_

@@ -25,6 +25,4 @@ lcn_eps: 0.01         # lcn's contrast floor, in [0, 1] image units (blank regio
 flow_weight: 1.0
 flow_scale_weights: [1.0, 1.0, 1.0, 1.0, 1.0]
 depth_weight: 1.0
-# Confidence term: the flow2 end-point error as the solve weighs it (Σ c·e / Σ c, e detached), so
-# the confidence moves off cells whose flow is wrong, e.g. moved light pools (docs/model.md round 9)
 pretrained: null

@@ -250,7 +250,7 @@ def build_report(eval_dir: Path, train_dir: Path | None, out_dir: Path, diag_dir
         lines += ["", "### The servo loop's estimator: the same views, each estimate refined on the images", "",
                   f"`python diagnose.py photometric.iterations={steps}` (`controller.photometric`, the CNN "
                   "controller's default: Gauss–Newton on the two images with the network's own focal, depth "
-                  "and confidence; docs/model.md, round 12). A ratio above 1 here is mostly an overestimate of "
+                  "and confidence; docs/model.md#the-direct-refinement-stage-4). A ratio above 1 here is mostly an overestimate of "
                   "the motion's size in a good direction, which the loop's gain absorbs.", "",
                   format_tables(refined)]
     keyed = _contraction(diag_dir / "keyframe") if diag_dir is not None else None
@@ -264,7 +264,7 @@ def build_report(eval_dir: Path, train_dir: Path | None, out_dir: Path, diag_dir
                   "(`controller.keyframe_depth`, the CNN controller's default: each translated, mixed and goal "
                   f"pair also gets a frame {mm:g} mm from the current camera in a random direction, with its pose "
                   "as the loop's odometry knows it; the network's inverse depths rescaled per image block by the "
-                  "photometric cost of warping into it; docs/model.md, round 16). Pure rotations get none.", "",
+                  "photometric cost of warping into it; docs/model.md#keyframe-depth-stage-2). Pure rotations get none.", "",
                   format_tables(keyed)]
     if train_metrics:
         experiment = _experiment(train_dir)

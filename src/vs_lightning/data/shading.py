@@ -1,6 +1,6 @@
 """Random light pools and shadows on training images: a change of light that is not a motion.
 
-Why: under moved lamps the shipped network's estimate at the goal is 5–13 mm (docs/model.md,
+Why: under moved lamps the shipped network's estimate at the goal is 5–13 mm (docs/history.md,
 rounds 8–9): the pools of light and the shadow edges that move with the lamps are real image
 structure that moves, and the flow follows them. The renderer's relit twins show the network such
 pairs, but only ≈ 4 % of the training pairs are twins. This transform puts a random shading field

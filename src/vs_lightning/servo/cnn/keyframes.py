@@ -1,7 +1,7 @@
 """Keyframe depth: the network's inverse depths rescaled from the loop's own baseline.
 
 The refinement's translation is only as right as the inverse depth it is given, and a single
-image's depth has a scale that is off by 0.5–0.66 on a few views (docs/model.md). The servo loop
+image's depth has a scale that is off by 0.5–0.66 on a few views (docs/model.md#keyframe-depth-stage-2; docs/history.md round 15). The servo loop
 knows what a single pair does not: its own metric motion between frames (the robot's odometry,
 :meth:`~vs_lightning.servo.controllers.Controller.odometry`). So it keeps earlier frames and
 uses the latest at least ``baseline_mm`` away, the *keyframe*, to measure how far the network's

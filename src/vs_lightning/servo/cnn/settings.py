@@ -31,7 +31,7 @@ class CNNSettings:
     (:mod:`vs_lightning.servo.cnn.network`); ``device``: the torch backend's; ``threads``: one
     inference's CPU threads. ``gain``: the PBVS law's λ; the stop rule: the estimate below
     ``stop_translation_m`` and ``stop_rotation_deg`` for ``stop_patience`` iterations in a row
-    (chosen on training-family runs, docs/model.md); each step saturated at ``max_step_m`` and
+    (chosen on training-family runs: docs/model.md#the-pbvs-law-and-the-stop-rule-stage-5); each step saturated at ``max_step_m`` and
     ``max_step_deg``. ``photometric``: the direct refinement (``iterations: 0`` turns it off, and
     the tracked steps with it); ``tracking``: the tracked steps near the goal; ``keyframe_depth``:
     the inverse depth rescaled from the loop's own baseline (``enabled: false`` turns it off)."""

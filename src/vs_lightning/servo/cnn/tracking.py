@@ -4,7 +4,7 @@ Near the goal the camera moves a fraction of a pixel per iteration, so the last 
 start well inside the direct refinement's reach: between two network runs the step is the
 refinement alone (:func:`vs_lightning.models.direct.track`), from the last estimate with the last
 network run's maps. Chosen on training-family servo runs (``benchmarks/selection_probes.py``,
-docs/model.md): every 5th iteration within 50 mm and 2° is as precise as every iteration and
+docs/model.md#tracked-steps-near-the-goal, docs/history.md rounds 13–15): every 5th iteration within 50 mm and 2° is as precise as every iteration and
 cheaper. Far from the goal every step is the network's.
 """
 from __future__ import annotations
