@@ -252,19 +252,6 @@ def test_relit_twins_are_the_same_pose_under_other_light_after_each_frame(tiny_d
     labels = np.stack([pairs[i]["pose"].numpy() for i in range(len(pairs))])
     zero = np.linalg.norm(labels[:, :3], axis=1) < 1e-9
     assert zero.sum() == 2 * n  # each twin with its original, in both orders
-    # data.zero_motion_relit: the loader's zero-motion pairs become (frame, twin) pairs
-    relit = SevenScenesPairs(tmp_path / "twins", "all", split="train", max_gap=1, image_size=(48, 64),
-                             zero_motion_fraction=0.5, zero_motion_relit=True)
-    assert relit.num_relit_twins == 2 * n and relit.num_zero_motion_pairs > 0
-    differ = 0
-    for index in range(relit.num_motion_pairs, len(relit)):
-        item = relit[index]
-        assert abs(item["current_frame"] - item["desired_frame"]) == 1  # each frame with its twin
-        assert item["current_frame"] // 2 == item["desired_frame"] // 2
-        assert np.allclose(item["pose"].numpy(), [0, 0, 0, 1, 0, 0, 0], atol=1e-6)
-        differ += not torch.equal(item["current"], item["desired"])
-    assert differ >= 0.6 * relit.num_zero_motion_pairs
-    assert relit.pair_frames(3) == pairs.pair_frames(3)  # the motion pairs as without the option
     with pytest.raises(VSLightningError, match="relit_twin_fraction"):
         render_dataset(RenderConfig(**{**cfg.__dict__, "out_dir": str(tmp_path / "x"), "relit_twin_fraction": 2.0}),
                        progress=False)

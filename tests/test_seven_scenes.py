@@ -165,12 +165,6 @@ def test_zero_motion_pairs(tree):
     assert len(seen) == ds.num_zero_motion_pairs  # spread over distinct frames
     # the motion part is unchanged
     assert base[3]["desired_frame"] == ds[3]["desired_frame"]
-    # zero_motion_relit on a tree without relit twins (no two frames share a pose): the same pairs
-    relit = SevenScenesPairs(root, "all", max_gap=2, image_size=(6, 8), zero_motion_fraction=0.25,
-                             zero_motion_relit=True)
-    assert relit.num_relit_twins == 0
-    assert all(np.array_equal(a, b) for a, b in zip(relit.pair_frames(np.arange(len(ds))),
-                                                    ds.pair_frames(np.arange(len(ds)))))
     with pytest.raises(VSLightningError, match="zero_motion_fraction"):
         SevenScenesPairs(root, "all", zero_motion_fraction=1.0)
 

@@ -12,10 +12,7 @@ num_workers: 4
 seed: ${oc.select:seed,0}       # the top-level seed when there is one
 pairs_per_epoch: null           # null: all pairs each epoch; N: a fresh random N per epoch (all ranks together)
 zero_motion_fraction: 0.0       # share of extra (i, i) identity pairs
-zero_motion_relit: false        # true: a frame with a relit twin (same pose, next frame) pairs with it, not itself
 shading_fraction: 0.0           # fraction of training images given random light pools and shadows (vs_lightning.data.shading)
-rotation_pair_fraction: 0.0     # fraction of training items made pure rotations of the desired frame (exact labels)
-rotation_pair_max_deg: 3.0      # their largest angle
 jitter:                         # torchvision ColorJitter values, train only; 0 = off (the paper uses none)
   brightness: 0.0
   contrast: 0.0

@@ -12,9 +12,6 @@ seed: ${oc.select:seed,0}
 pairs_per_epoch: null
 zero_motion_fraction: 0.0
 shading_fraction: 0.0           # fraction of training images given random light pools and shadows (vs_lightning.data.shading)
-rotation_pair_fraction: 0.0     # fraction of training items made pure rotations of the desired frame (exact labels)
-rotation_pair_max_deg: 3.0      # their largest angle
-zero_motion_relit: false         # true: a frame with a relit twin (render relit_twin_fraction) pairs with its twin, not itself
 jitter:                         # mild photometric jitter, train only (helps across rendered lighting)
   brightness: 0.2
   contrast: 0.2

@@ -154,13 +154,8 @@ class PairDataModule(L.LightningDataModule):
         pairs_per_epoch: total training pairs per epoch over all ranks, a fresh seeded
             random subset each epoch (``None``: all pairs).
         zero_motion_fraction: fraction of training items that are (i, i) identity pairs.
-        zero_motion_relit: a frame with a relit twin gives (frame, twin) as its zero-motion
-            pair instead of (frame, frame): same pose, other light (:class:`SevenScenesPairs`).
         shading_fraction: fraction of the training images given random light pools and shadows
             (:class:`~vs_lightning.data.shading.RandomShading`; a change of light, not a motion).
-        rotation_pair_fraction: fraction of the training items made **pure rotations**: the
-            desired frame turned by a random rotation of up to ``rotation_pair_max_deg`` about its
-            optical centre (a homography warp; flow, depth and pose labels exact; ``T_c_cs = [R | 0]``).
         jitter: ``{brightness, contrast, saturation, hue}`` (torchvision ColorJitter values),
             applied independently to the two training images; ``None`` or zeros = off.
         val_pairs: cap on validation pairs (a fixed seeded subset); ``None`` = all.
@@ -196,10 +191,7 @@ class PairDataModule(L.LightningDataModule):
         seed: int = 0,
         pairs_per_epoch: int | None = None,
         zero_motion_fraction: float = 0.0,
-        zero_motion_relit: bool = False,
         shading_fraction: float = 0.0,
-        rotation_pair_fraction: float = 0.0,
-        rotation_pair_max_deg: float = 3.0,
         jitter: Mapping[str, Any] | None = None,
         val_pairs: int | None = None,
         val_batch_size: int | None = None,
@@ -228,10 +220,7 @@ class PairDataModule(L.LightningDataModule):
         self.seed = int(seed)
         self.pairs_per_epoch = None if pairs_per_epoch is None else int(pairs_per_epoch)
         self.zero_motion_fraction = float(zero_motion_fraction)
-        self.zero_motion_relit = bool(zero_motion_relit)
         self.shading_fraction = float(shading_fraction)
-        self.rotation_pair_fraction = float(rotation_pair_fraction)
-        self.rotation_pair_max_deg = float(rotation_pair_max_deg)
         self.jitter = None if jitter is None else dict(jitter)
         self.val_pairs = None if val_pairs is None else int(val_pairs)
         if self.val_pairs is not None and self.val_pairs < 1:
@@ -251,9 +240,8 @@ class PairDataModule(L.LightningDataModule):
             "image_size": list(self.image_size), "batch_size": self.batch_size,
             "num_workers": self.num_workers, "seed": self.seed,
             "pairs_per_epoch": self.pairs_per_epoch,
-            "zero_motion_fraction": self.zero_motion_fraction, "zero_motion_relit": self.zero_motion_relit,
+            "zero_motion_fraction": self.zero_motion_fraction,
             "shading_fraction": self.shading_fraction,
-            "rotation_pair_fraction": self.rotation_pair_fraction, "rotation_pair_max_deg": self.rotation_pair_max_deg,
             "jitter": self.jitter,
             "val_pairs": self.val_pairs,
         })
@@ -267,10 +255,7 @@ class PairDataModule(L.LightningDataModule):
         return SevenScenesPairs(
             self.root, self.scenes, split=split, max_gap=self.max_gap, image_size=self.image_size,
             zero_motion_fraction=self.zero_motion_fraction if train else 0.0,
-            zero_motion_relit=self.zero_motion_relit and train,
             shading_fraction=self.shading_fraction if train else 0.0,
-            rotation_pair_fraction=self.rotation_pair_fraction if train else 0.0,
-            rotation_pair_max_deg=self.rotation_pair_max_deg,
             color_jitter=self.jitter if train and self.jitter_on == "loader" else None,
             jitter_params=self.jitter if train and self.jitter_on == "batch" else None, seed=self.seed,
             frame_cache=self.frame_cache,

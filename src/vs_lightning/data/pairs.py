@@ -135,11 +135,7 @@ class SevenScenesPairs(Dataset):
 
     ``zero_motion_fraction = f`` appends ``round(f / (1 − f) · n_motion)`` pairs (i, i) with
     identity label, so that they make up a fraction ``f`` of the data set (indices
-    ``n_motion .. len − 1``, spread evenly over all frames). With ``zero_motion_relit``, such a
-    pair of a frame that has a **relit twin** (the renderer's ``relit_twin_fraction``: the next
-    frame of its sequence, same pose, other light) is (frame, twin) — or (twin, frame) for the
-    twin — instead of the frame with itself: a zero-motion pair under a change of light, the end
-    of a servo run under moved or tinted light. Frames without a twin keep (i, i).
+    ``n_motion .. len − 1``, spread evenly over all frames).
 
     ``shading_fraction``: that fraction of the images (each image of a pair drawn on its own) gets
     random light pools and shadows (:class:`~vs_lightning.data.shading.RandomShading`, after the
@@ -160,10 +156,7 @@ class SevenScenesPairs(Dataset):
         image_size: Sequence[int] | None = (384, 512),
         *,
         zero_motion_fraction: float = 0.0,
-        zero_motion_relit: bool = False,
         shading_fraction: float = 0.0,
-        rotation_pair_fraction: float = 0.0,
-        rotation_pair_max_deg: float = 3.0,
         color_jitter: Any = None,
         seed: int = 0,
         intrinsics: PinholeCamera | Mapping[str, Any] | None = None,
@@ -199,12 +192,6 @@ class SevenScenesPairs(Dataset):
         self.frame_cache = None if frame_cache in (None, "") else Path(frame_cache).expanduser()
         from vs_lightning.data.shading import RandomShading
 
-        rf, rmax = float(rotation_pair_fraction), float(rotation_pair_max_deg)
-        if not 0.0 <= rf < 1.0:
-            raise VSLightningError(f"rotation_pair_fraction={rotation_pair_fraction!r}: expected 0 ≤ f < 1")
-        if not 0.0 < rmax <= 20.0:
-            raise VSLightningError(f"rotation_pair_max_deg={rotation_pair_max_deg!r}: expected 0 < degrees ≤ 20")
-        self.rotation_pair_fraction, self.rotation_pair_max_deg = rf, rmax
         shading = RandomShading(shading_fraction)  # checks the fraction
         self.shading = shading if shading.enabled else None
 
@@ -240,29 +227,10 @@ class SevenScenesPairs(Dataset):
         self.num_frames = int(self._seq_offsets[-1])
         self.num_motion_pairs = int(self._pair_offsets[-1])
         self.num_zero_motion_pairs = int(round(zf / (1.0 - zf) * self.num_motion_pairs)) if zf else 0
-        #: global frame → the frame its zero-motion pair uses (its relit twin, or itself)
-        self._zero_partner: np.ndarray | None = self._twin_partners() if zero_motion_relit else None
         if len(self) == 0:
             raise VSLightningError(
                 f"{self.root}: scenes {self.scenes} split {self.split!r} give no pairs with "
                 f"max_gap={self.max_gap}; expected sequences with at least 2 frames")
-
-    def _twin_partners(self) -> np.ndarray:
-        """Global frame → its relit twin's global frame (frames of one sequence, next to each
-        other, with the same pose: how the renderer writes a twin), or the frame itself."""
-        partner = np.arange(len(self._poses), dtype=np.int64)
-        same = np.all(self._poses[1:] == self._poses[:-1], axis=(1, 2))  # frame f+1 has f's pose
-        same &= np.isin(np.arange(1, len(self._poses)), self._seq_offsets[1:-1], invert=True)  # one sequence
-        first = np.flatnonzero(same)
-        partner[first], partner[first + 1] = first + 1, first
-        return partner
-
-    @property
-    def num_relit_twins(self) -> int:
-        """Frames whose zero-motion pair is their relit twin (0 without ``zero_motion_relit``)."""
-        if self._zero_partner is None:
-            return 0
-        return int(np.count_nonzero(self._zero_partner != np.arange(len(self._zero_partner))))
 
     def _probe_depth(self) -> None:
         """Decode each sequence's first depth frame and check its type and scale
@@ -317,7 +285,7 @@ class SevenScenesPairs(Dataset):
             z = np.where(motion, 0, idx - self.num_motion_pairs)
             zg = (z * self.num_frames) // self.num_zero_motion_pairs
             g = np.where(motion, g, zg)
-            j = np.where(motion, j, zg if self._zero_partner is None else self._zero_partner[zg])
+            j = np.where(motion, j, zg)
         return g, j
 
     def frame_info(self, global_frame: int) -> tuple[SequenceInfo, int]:
@@ -463,39 +431,6 @@ class SevenScenesPairs(Dataset):
             image = self.shading(image, gen)
         return normalize_image(image, self.mean)
 
-    def rotation_of(self, index: int, epoch: int | None) -> np.ndarray | None:
-        """The rotation ``R`` (3×3) that makes item ``index`` a pure-rotation pair in ``epoch``, or
-        ``None`` (its own stream: ``rotation_pair_fraction=0`` draws nothing)."""
-        if not self.rotation_pair_fraction:
-            return None
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, -1 if epoch is None else int(epoch), int(index), 23]))
-        if rng.random() >= self.rotation_pair_fraction:
-            return None
-        from vs_lightning.geometry import axis_angle_to_matrix
-
-        axis = rng.normal(size=3)
-        angle = np.radians(rng.uniform(0.0, self.rotation_pair_max_deg))
-        return np.asarray(axis_angle_to_matrix((axis / np.linalg.norm(axis) * angle)[None])[0], np.float64)
-
-    def _rotated(self, image: torch.Tensor, depth: torch.Tensor | None, K: np.ndarray, R: np.ndarray
-                 ) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """The desired view turned by ``R`` about its optical centre (``T_c_cs = [R | 0]``): the image
-        through the homography ``K R K⁻¹`` (edge pixels repeated where the turn uncovers the border)
-        and the depth of the same points seen from the turned camera (0 where none is seen)."""
-        H = K @ R @ np.linalg.inv(K)
-        h, w = image.shape[-2:]
-        chw = image.numpy()
-        warped = np.stack([cv2.warpPerspective(c, H, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-                           for c in chw])
-        if depth is None:
-            return torch.from_numpy(warped), None
-        z = cv2.warpPerspective(depth.numpy().astype(np.float32), H, (w, h), flags=cv2.INTER_NEAREST,
-                                borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-        uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-        rays = np.stack([uu, vv, np.ones_like(uu)], -1) @ np.linalg.inv(K).T  # K⁻¹ x_c, unit z
-        z_scale = 1.0 / np.maximum((rays @ R)[..., 2], 1e-6)  # Z_c = Z_d / (Rᵀ y)_z
-        return torch.from_numpy(warped), torch.from_numpy((z * z_scale).astype(np.float32))
-
     def _depth(self, seq: SequenceInfo, frame: int, cache: dict | None = None) -> torch.Tensor:
         return torch.from_numpy(self._decoded(seq, frame, "depth", cache))
 
@@ -541,18 +476,6 @@ class SevenScenesPairs(Dataset):
         if self.return_depth:
             item["current_depth"] = self._depth(seq_c, frame_c, cache)
             item["desired_depth"] = self._depth(seq_d, frame_d, cache)
-        R = self.rotation_of(index, epoch)
-        if R is not None:  # a pure rotation: the desired frame, turned; exact labels
-            K = self.camera_matrix(seq_d.scene)
-            item["current"], depth = self._rotated(self._image(seq_d, frame_d, gen, cache),
-                                                   item.get("desired_depth"), K, R)
-            T = np.eye(4)
-            T[:3, :3] = R
-            item["T_c_cs"] = torch.from_numpy(T.astype(np.float32))
-            item["pose"] = torch.from_numpy(np.asarray(matrix_to_pose(T), np.float32))
-            item["current_frame"] = frame_d
-            if depth is not None:
-                item["current_depth"] = depth
         return item
 
     def __repr__(self) -> str:
