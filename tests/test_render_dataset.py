@@ -5,7 +5,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from vs_lightning.data.render import RenderConfig, load_config, main, render_dataset
 from vs_lightning.errors import VSLightningError

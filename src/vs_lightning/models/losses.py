@@ -32,7 +32,6 @@ import torch
 from torch import nn
 
 from vs_lightning.camera import backproject_pixels, project_points
-from vs_lightning.geometry_torch import quaternion_angle
 
 __all__ = ["PoseNetLoss", "LearnedPoseLoss", "pose_loss_terms", "rigid_flow", "flow_epe",
            "coarse_inverse_depth"]
